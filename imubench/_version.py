@@ -1,0 +1,3 @@
+"""Single source of the suite version (recorded in every result file)."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,113 @@
+"""The catalog of known datasets, where each lives under the data home, and how to obtain it."""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from pathlib import Path
+
+from imubench.data.dataset import Dataset
+from imubench.io import file_lock
+from imubench.paths import datasets_dir
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """One catalog row: the name used everywhere (CLI, API, result files) and its provenance."""
+
+    name: str
+    description: str
+    n_segments: int
+    fs: float
+    kind: str  # "synthetic" (generated locally) or "imported" (from a user's copy)
+    env_id: str
+    obtain: str  # what to run when it is absent
+
+
+DATASETS: dict[str, DatasetInfo] = {
+    d.name: d
+    for d in (
+        DatasetInfo(
+            "synth-ergowear", "simulated low-cost MPU9250 garment, indoor magnetic disturbances, loose sensors",
+            9, 60.0, "synthetic", "imubench/SynthErgowear-v0", "imubench generate synth-ergowear",
+        ),
+        DatasetInfo(
+            "synth-mtwawinda", "simulated high-end Xsens MTw, outdoor, strapped sensors",
+            17, 60.0, "synthetic", "imubench/SynthMTwAwinda-v0", "imubench generate synth-mtwawinda",
+        ),
+        DatasetInfo(
+            "cip-ergowear", "real CIP dataset, Ergowear part (Zenodo 10.5281/zenodo.5801928)",
+            9, 60.0, "imported", "imubench/CIPErgowear-v0",
+            "download CIP from https://doi.org/10.5281/zenodo.5801928, then: imubench import cip-ergowear PATH",
+        ),
+        DatasetInfo(
+            "cip-mtwawinda", "real CIP dataset, MTw Awinda part (Zenodo 10.5281/zenodo.5801928)",
+            17, 60.0, "imported", "imubench/CIPMTwAwinda-v0",
+            "download CIP from https://doi.org/10.5281/zenodo.5801928, then: imubench import cip-mtwawinda PATH",
+        ),
+        DatasetInfo(
+            "broad", "real BROAD benchmark, single IMU with optical ground truth (Laidig et al. 2021)",
+            1, 2000.0 / 7.0, "imported", "imubench/BROAD-v0",
+            "download BROAD from https://github.com/dlaidig/broad, then: imubench import broad PATH/data_hdf5",
+        ),
+    )
+}  # fmt: skip
+
+
+class DatasetNotFoundError(FileNotFoundError):
+    """A known dataset is not present locally; the message says how to get it."""
+
+
+def info(name: str) -> DatasetInfo:
+    """Catalog row for ``name``; unknown names get close-match suggestions."""
+    if name not in DATASETS:
+        close = difflib.get_close_matches(name, DATASETS, n=3)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        raise KeyError(f"unknown dataset {name!r}; known datasets: {', '.join(DATASETS)}.{hint}")
+    return DATASETS[name]
+
+
+def resolve_scale(name: str, scale: float | str | None) -> float | None:
+    """The concrete scale of a synthetic dataset (default when None); None for imported datasets."""
+    if info(name).kind != "synthetic":
+        if scale is not None:
+            raise ValueError(f"dataset {name!r} is imported from real recordings and has no scale")
+        return None
+    from imubench.data import synth
+
+    return synth.resolve_scale(synth.DEFAULT_SCALE if scale is None else scale)
+
+
+def dataset_path(name: str, scale: float | str | None = None, seed: int = 0) -> Path:
+    """Where dataset ``name`` lives (or will live) under the data home."""
+    s = resolve_scale(name, scale)
+    folder = datasets_dir() / name
+    if s is None:
+        return folder / f"{name}.h5"
+    return folder / f"{name}_scale-{s:g}_seed-{seed}.h5"
+
+
+def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bool:
+    return dataset_path(name, scale, seed).exists()
+
+
+def load_dataset(
+    name: str, scale: float | str | None = None, seed: int = 0, generate: bool = True, progress: bool = False
+) -> Dataset:
+    """Open dataset ``name``; synthetic datasets are generated on first use (deterministic in ``seed``).
+
+    ``scale`` multiplies the synthetic trial durations (``None``: the default scale; ``"small"`` for tests).
+    Imported datasets that are absent raise :class:`DatasetNotFoundError` saying how to import them.
+    """
+    row = info(name)
+    path = dataset_path(name, scale, seed)
+    if not path.exists():
+        if row.kind != "synthetic" or not generate:
+            raise DatasetNotFoundError(f"dataset {name!r} is not present at {path}. To get it: {row.obtain}")
+        from imubench.data import synth
+
+        # A lock, so two processes asking for the same dataset generate it once.
+        with file_lock(path.with_suffix(".lock")):
+            if not path.exists():
+                synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress)
+    return Dataset(path, scale=resolve_scale(name, scale), seed=seed if row.kind == "synthetic" else None)

@@ -1,0 +1,90 @@
+"""Dataset: a lazy, picklable view of one canonical dataset file.
+
+A Dataset holds a path, not an open handle, so it crosses process boundaries (joblib, Dask) and every
+trial is read on demand.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from imubench.data.format import DatasetMeta, read_meta, read_trial, trial_ids, verify
+from imubench.data.trial import Trial
+
+
+class Dataset:
+    """A canonical dataset on disk: metadata in memory, trials read lazily by id."""
+
+    def __init__(self, path: str | os.PathLike[str], scale: float | None = None, seed: int | None = None):
+        self.path = Path(path)
+        self.meta: DatasetMeta = read_meta(self.path)
+        self.scale = scale if scale is not None else self.meta.provenance.get("scale")
+        self.seed = seed if seed is not None else self.meta.provenance.get("seed")
+
+    # Identity ---------------------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.meta.name
+
+    @property
+    def version(self) -> str:
+        return self.meta.version
+
+    @property
+    def sha256(self) -> str:
+        """Content hash recorded in the file (see :func:`imubench.data.format.verify`)."""
+        return self.meta.content_sha256
+
+    @property
+    def fs(self) -> float:
+        return self.meta.fs
+
+    @property
+    def segments(self) -> tuple[str, ...]:
+        return self.meta.segments
+
+    @property
+    def splits(self) -> dict[str, list[str]]:
+        """Split name -> sorted trial ids."""
+        return {k: sorted(v) for k, v in self.meta.splits.items()}
+
+    @cached_property
+    def trial_ids(self) -> list[str]:
+        return trial_ids(self.path)
+
+    # Access -----------------------------------------------------------------------------------------
+    def split(self, name: str) -> list[str]:
+        """Sorted trial ids of split ``name``; a clear error for unknown splits."""
+        if name not in self.meta.splits:
+            raise KeyError(f"dataset {self.name!r} has no split {name!r}; available: {sorted(self.meta.splits)}")
+        return sorted(self.meta.splits[name])
+
+    def trial(self, trial_id: str) -> Trial:
+        """Read and validate one trial."""
+        if trial_id not in self.trial_ids:
+            raise KeyError(f"dataset {self.name!r} has no trial {trial_id!r}")
+        return read_trial(self.path, trial_id, self.segments)
+
+    def trials(self, split: str | None = None) -> Iterator[Trial]:
+        """Iterate trials of ``split`` (all trials when None), one at a time."""
+        for tid in self.split(split) if split is not None else self.trial_ids:
+            yield self.trial(tid)
+
+    def verify(self) -> str:
+        """Recompute and check the content hash; returns it."""
+        return verify(self.path)
+
+    def describe(self) -> dict[str, Any]:
+        """Identity record used in result files: name, version, sha256, scale."""
+        return {"name": self.name, "version": self.version, "sha256": self.sha256, "scale": self.scale}
+
+    def __repr__(self) -> str:
+        n = {k: len(v) for k, v in self.meta.splits.items()}
+        return f"Dataset({self.name!r}, version={self.version!r}, splits={n}, path={str(self.path)!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Dataset, (str(self.path), self.scale, self.seed))
