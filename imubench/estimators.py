@@ -123,7 +123,13 @@ def run_trial(estimator: Any, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray
     else:
         out = np.empty((t, spec.n_segments, 4))
         for k in range(t):
-            out[k] = estimator.step(acc[k], gyr[k], mag[k], float(dt_arr[k]))
+            q = np.asarray(estimator.step(acc[k], gyr[k], mag[k], float(dt_arr[k])))
+            if q.shape != out.shape[1:]:
+                raise ValueError(
+                    f"estimator {type(estimator).__name__}.step returned shape {q.shape} at sample {k}, "
+                    f"expected {out.shape[1:]}"
+                )
+            out[k] = q
     expected = (t, spec.n_segments, 4)
     if out.shape != expected:
         raise ValueError(f"estimator {type(estimator).__name__} returned shape {out.shape}, expected {expected}")

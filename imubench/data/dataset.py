@@ -74,6 +74,19 @@ class Dataset:
         for tid in self.split(split) if split is not None else self.trial_ids:
             yield self.trial(tid)
 
+    def split_summary(self) -> dict[str, dict[str, int]]:
+        """Per split: number of subjects, trials and samples (read from array shapes, no data loaded)."""
+        import h5py
+
+        out: dict[str, dict[str, int]] = {}
+        with h5py.File(self.path, "r") as f:
+            trials = f["trials"]
+            for split, ids in sorted(self.meta.splits.items()):
+                subjects = {str(trials[t].attrs["subject"]) for t in ids}
+                samples = sum(int(trials[t]["quat"].shape[0]) for t in ids)
+                out[split] = {"subjects": len(subjects), "trials": len(ids), "samples": samples}
+        return out
+
     def verify(self) -> str:
         """Recompute and check the content hash; returns it."""
         return verify(self.path)
