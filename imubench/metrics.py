@@ -68,7 +68,7 @@ def heading_inclination(
 def relative_to_root(q: ArrayLike, root: int = 0) -> Array:
     """Express every segment relative to the root segment: ``q_root⁻¹ ⊗ q_s``; ``q`` is ``(..., S, 4)``."""
     q = _unit(q)
-    return rot.multiply(rot.conjugate(q[..., root : root + 1, :]), q)
+    return rot.multiply(rot.conjugate(q[..., root, :][..., None, :]), q)
 
 
 def rel_qad(q_est: ArrayLike, q_ref: ArrayLike, root: int = 0, degrees: bool = False) -> Array:
@@ -109,7 +109,8 @@ class PooledStats:
 
     n_segments: int
     count: int = 0
-    total: float = 0.0
+    _mean: float = 0.0
+    _m2: float = 0.0  # sum of squared deviations from the mean (Chan's parallel update: no cancellation)
     total_sq: float = 0.0
     n_nan: int = 0
     _per_segment: list[list[NDArray[np.float32]]] = field(default_factory=list)
@@ -125,23 +126,28 @@ class PooledStats:
         valid = np.isfinite(e)
         self.n_nan += int(e.size - valid.sum())
         v = e[valid]
-        self.count += v.size
-        self.total += float(v.sum())
-        self.total_sq += float((v * v).sum())
+        if v.size:
+            n_b = v.size
+            mean_b = float(v.mean())
+            m2_b = float(((v - mean_b) ** 2).sum())
+            n = self.count + n_b
+            delta = mean_b - self._mean
+            self._mean += delta * n_b / n
+            self._m2 += m2_b + delta * delta * self.count * n_b / n
+            self.count = n
+            self.total_sq += float((v * v).sum())
         for s in range(self.n_segments):
             col = e[:, s]
             self._per_segment[s].append(col[np.isfinite(col)].astype(np.float32))
 
     @property
     def mean(self) -> float:
-        return self.total / self.count if self.count else float("nan")
+        return self._mean if self.count else float("nan")
 
     @property
     def std(self) -> float:
-        if not self.count:
-            return float("nan")
-        var = max(self.total_sq / self.count - self.mean**2, 0.0)
-        return float(np.sqrt(var))
+        """Population standard deviation (ddof 0), as numpy's ``nanstd`` in the paper's analysis."""
+        return float(np.sqrt(self._m2 / self.count)) if self.count else float("nan")
 
     @property
     def rmse(self) -> float:

@@ -92,7 +92,10 @@ def normalize(q: ArrayLike) -> Array:
 
 
 def canonical(q: ArrayLike) -> Array:
-    """Sign-canonical form: the one of ``±q`` with ``w >= 0`` (ties broken by the first non-zero entry)."""
+    """Sign-canonical form: the one of ``±q`` whose first component with ``|c| > 1e-12`` is positive.
+
+    For ordinary quaternions that means ``w > 0``; when ``|w| <= 1e-12`` the next component decides.
+    """
     q = _as_quat(q)
     # The first non-zero component decides the sign, so w == 0 cases stay deterministic.
     nz = np.abs(q) > _EPS
@@ -223,17 +226,26 @@ def from_two_vectors(u: ArrayLike, v: ArrayLike) -> Array:
     if np.any(nu < _EPS) or np.any(nv < _EPS):
         raise ValueError("cannot build a rotation from a zero-length vector")
     u, v = u / nu, v / nv
+    u, v = np.broadcast_arrays(u, v)
     d = np.sum(u * v, axis=-1, keepdims=True)
-    c = np.cross(u, v)
-    q = np.concatenate([1.0 + d, c], axis=-1)
-    anti = (1.0 + d)[..., 0] < 1e-9
-    if np.any(anti):
-        # Any axis orthogonal to u works; pick the one built from u's smallest component.
-        ua = np.broadcast_to(u, q[..., 1:].shape)[anti]
-        helper = np.eye(3)[np.argmin(np.abs(ua), axis=-1)]
-        axis = np.cross(ua, helper)
-        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-        q[anti] = np.concatenate([np.zeros((axis.shape[0], 1)), axis], axis=-1)
+    # Half-way construction q = (1 + u·v, u × v) loses precision as u → −v. For u·v < 0 build the
+    # well-conditioned rotation onto −v instead and follow it by a half-turn about an axis ⟂ v.
+    flip = d[..., 0] < 0
+    target = np.where(flip[..., None], -v, v)
+    dt = np.where(flip[..., None], -d, d)
+    q = np.concatenate([1.0 + dt, np.cross(u, target)], axis=-1)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(flip):
+        # A half-turn about n ⟂ v maps −v to v; n = normalised (u × v) keeps the arc shortest, and any
+        # axis ⟂ v serves when u is exactly antiparallel.
+        n = np.cross(u, v)
+        nn = np.linalg.norm(n, axis=-1, keepdims=True)
+        helper = np.eye(3)[np.argmin(np.abs(v), axis=-1)]
+        fallback = np.cross(v, helper)
+        n = np.where(nn > 1e-12, n / np.where(nn > 1e-12, nn, 1.0), fallback)
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        half_turn = np.concatenate([np.zeros_like(d), n], axis=-1)
+        q = np.where(flip[..., None], multiply(half_turn, q), q)
     return normalize(q)
 
 
@@ -269,6 +281,7 @@ def from_acc_mag(acc: ArrayLike, mag: ArrayLike) -> Array:
     if np.any(np.linalg.norm(acc, axis=-1) < _EPS) or np.any(nw < _EPS):
         raise ValueError("TRIAD needs non-zero, non-parallel accelerometer and magnetometer readings")
     west = west / nw
+    up = np.broadcast_to(up, west.shape)
     north = np.cross(west, up)
     # The rows of R (v_world = R @ v_segment) are the world axes expressed in the segment frame.
     return from_matrix(np.stack([north, west, up], axis=-2))
@@ -295,6 +308,8 @@ def angular_velocity(q: ArrayLike, fs: float) -> Array:
     the convention gyroscopes and filters share.
     """
     q = normalize(q)
+    if q.shape[0] < 2:
+        raise ValueError(f"angular velocity needs at least 2 samples, got {q.shape[0]}")
     dq = multiply(conjugate(q[:-1]), q[1:])
     w = to_rotvec(dq) * fs
     return np.concatenate([w[:1], w], axis=0)
