@@ -141,6 +141,9 @@ def _report(result: Any, fmt: Format) -> None:
     if fmt is Format.json:
         emit_json(payload)
         return
+    if hasattr(result, "summary"):
+        typer.echo(result.summary())
+        return
     for key, value in payload.items():
         typer.echo(f"{key}: {value}")
 

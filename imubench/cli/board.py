@@ -1,0 +1,88 @@
+"""The leaderboard side: ``submit``, ``leaderboard``, ``compare`` and ``plot``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from imubench.cli import app
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json
+
+
+@app.command()
+def submit(
+    predictions: Path = typer.Argument(..., help="predictions HDF5 file (one (T,S,4) array per trial)"),
+    name: str = typer.Option(..., "--name", "-n", help="leaderboard name of the estimator"),
+    meta: Path | None = typer.Option(None, help="JSON file with metadata (version, family, reference, ...)"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Score a predictions file with the suite's own scorer and add it to the leaderboard."""
+    from imubench.leaderboard import SubmissionError
+    from imubench.leaderboard import submit as do_submit
+    from imubench.results import format_result
+
+    try:
+        outcome = do_submit(predictions, name, meta=str(meta) if meta else None)
+    except SubmissionError as err:
+        typer.echo(f"error: submission rejected:\n{err}", err=True)
+        raise typer.Exit(2) from None
+    if fmt is Format.json:
+        emit_json({"entry": str(outcome.path), "created": outcome.created, "result": outcome.result.to_dict()})
+    else:
+        typer.echo(format_result(outcome.result))
+        typer.echo(f"\n{'added' if outcome.created else 'unchanged (identical entry)'}: {outcome.path}")
+
+
+
+
+@app.command()
+def leaderboard(
+    dataset: list[str] = typer.Option(None, "--dataset", "-d", help="only these datasets"),
+    fmt: str = typer.Option("md", "--format", "-f", help="md, csv or json"),
+) -> None:
+    """Render the leaderboard: rows ranked within one dataset version, like the paper's tables."""
+    from imubench.leaderboard import leaderboard as render
+
+    if fmt not in ("md", "csv", "json", "table"):
+        typer.echo(f"error: --format must be md, csv or json, got {fmt!r}", err=True)
+        raise typer.Exit(2)
+    typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt))
+
+
+@app.command()
+def compare(
+    a: str = typer.Argument(..., help="estimator name (its latest result) or a result JSON file"),
+    b: str = typer.Argument(..., help="estimator name or result JSON file"),
+    dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset the results are on"),
+    n_boot: int = typer.Option(10000, help="bootstrap resamples"),
+    seed: int = typer.Option(0, help="bootstrap seed"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI over trials."""
+    from imubench.compare import compare as do_compare
+    from imubench.compare import format_comparison
+
+    result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed)
+    if fmt is Format.json:
+        emit_json(result.as_dict())
+    else:
+        typer.echo(format_comparison(result))
+
+
+@app.command()
+def plot(
+    result: Path = typer.Argument(..., help="result JSON file"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="output folder (default: beside the result)"),
+    trial: str | None = typer.Option(None, help="trial for the QAD-over-time figure (default: the first)"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Write PNGs: QAD boxplot per segment, and QAD over time for one trial."""
+    from imubench.plots import plot_result
+
+    paths = plot_result(result, out_dir=out, trial=trial)
+    if fmt is Format.json:
+        emit_json([str(p) for p in paths])
+    else:
+        for p in paths:
+            typer.echo(str(p))

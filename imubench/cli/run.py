@@ -1,0 +1,104 @@
+"""Running estimators: ``evaluate``, ``run-baselines``, ``tune`` and ``bench``."""
+
+from __future__ import annotations
+
+import typer
+
+from imubench.cli import app
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale
+
+BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
+
+
+@app.command()
+def evaluate(
+    estimator: str = typer.Argument(..., help="registered estimator name (see `imubench estimators`)"),
+    dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name, e.g. synth-mtwawinda"),
+    split: str = typer.Option("test", help="split to evaluate"),
+    param: list[str] = typer.Option(None, "--param", "-p", help="estimator parameter name=value (repeatable)"),
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    backend: str = typer.Option("local", help=BACKEND_HELP),
+    scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Run one estimator over a split; write predictions and result files; print the summary."""
+    from imubench.harness import evaluate as run_evaluate
+    from imubench.results import format_result
+
+    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=jobs, backend=backend,
+                          scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))  # fmt: skip
+    if fmt is Format.json:
+        emit_json(result.to_dict())
+    else:
+        typer.echo(format_result(result))
+
+
+@app.command("run-baselines")
+def run_baselines(
+    dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
+    estimator: list[str] = typer.Option(None, "--estimator", "-e", help="only these baselines (repeatable)"),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    backend: str = typer.Option("local", help=BACKEND_HELP),
+    scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Every registered baseline on the test split of each dataset; leaderboard entries and LEADERBOARD.md."""
+    from imubench.harness import run_baselines as run
+
+    report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None, jobs=jobs,
+                 progress=fmt is Format.table, backend=backend, scheduler=scheduler)  # fmt: skip
+    if fmt is Format.json:
+        emit_json({"ok": report.ok, "n_jobs": report.n_jobs, "n_computed": report.n_computed,
+                   "n_cached": report.n_cached, "wall_s": report.wall_s,
+                   "results": [r.to_dict() for r in report.results],
+                   "failures": [f.describe() for f in report.failures]})  # fmt: skip
+    else:
+        typer.echo(report.format())
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+@app.command()
+def tune(
+    estimator: str = typer.Argument(..., help="registered estimator name"),
+    dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name"),
+    split: str = typer.Option("val", help="split to tune on (test is refused unless it is the only split)"),
+    grid: list[str] = typer.Option(..., "--grid", "-g", help="name=start:stop:n (repeatable)"),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    top: int = typer.Option(20, help="rows of the table to print"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Trial-agnostic tuning: one parameter set minimising the mean per-trial error on a non-test split."""
+    from imubench import tune as tuning
+
+    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=jobs)
+    if fmt is Format.json:
+        emit_json(result.as_dict())
+    else:
+        typer.echo(tuning.format_result(result, top=top))
+
+
+@app.command()
+def bench(
+    segments: int = typer.Option(17, help="segments for the per-sample·segment figures"),
+    seconds: float = typer.Option(60.0, help="signal length in seconds"),
+    fs: float = typer.Option(100.0, help="sampling rate of the test signal (Hz)"),
+    repeats: int = typer.Option(3, help="repeats per timing (the best is kept)"),
+    peers: bool = typer.Option(True, help="also time ahrs and vqf when installed"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Speed of every baseline (streaming and batch) beside ahrs and vqf, in one run, with ratios."""
+    from imubench import bench as benchmark
+
+    if segments < 1 or seconds <= 0 or fs <= 0 or repeats < 1:
+        fail("--segments, --seconds, --fs and --repeats must be positive")
+    if fmt is Format.table:
+        info("timing filters (numba kernels compile on first use)...")
+    df = benchmark.run_bench(segments=segments, seconds=seconds, fs=fs, repeats=repeats, peers=peers)
+    if fmt is Format.json:
+        emit_json({"rows": df.to_dict(orient="records"),
+                   "ratios": benchmark.ratios(df, segments=segments).to_dict(orient="records")})  # fmt: skip
+    else:
+        typer.echo(benchmark.format_bench(df, segments=segments))
