@@ -1,0 +1,196 @@
+"""Hardware profiles: every error source of a simulated sensor setup, as named, documented parameters.
+
+Two profiles mirror the two CIP setups. Each is a frozen dataclass, so a variant is one
+``dataclasses.replace(profile, knob=value)`` away; every field goes into the dataset provenance.
+Units: rad, rad/s, m/s², µT, s, Hz unless a name says otherwise (``_deg``, ``_dps``, ``_g``).
+The difficulty knobs that issue 8 tunes are: ``field`` (disturbance strength/extent), ``slip_*``
+(loose garment), ``sta_*`` and ``wobble_g`` (soft tissue), ``gyr_bias_rw_dps`` (bias random walk) and the
+noise densities.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from imubench.data.synth.field import FieldProfile
+
+
+@dataclass(frozen=True)
+class HardwareProfile:
+    """Sensor, mounting and environment parameters of one simulated dataset.
+
+    Sampling: ``fs`` raw rate (Hz); ``clock_error`` relative std of the sensor clock rate; ``jitter_s`` std of
+    the recorded time stamps around the true sampling instants; ``drop_rate`` probability that a packet
+    (all sensors of one sample) starts a loss burst, of geometric length with mean ``drop_burst`` samples
+    (capped at 30, the interpolation limit).
+
+    Noise and biases (per axis): ``gyr_noise_dps_rthz`` / ``acc_noise_ug_rthz`` noise densities (white noise
+    std = density·sqrt(fs/2)); ``mag_noise_ut`` white noise std; ``gyr_bias_dps`` turn-on bias std (new each
+    trial); ``gyr_bias_rw_dps`` bias random walk (deg/s per sqrt(s)); ``acc_bias_g`` bias std.
+
+    Deterministic errors of each device (drawn once per dataset, the same garment/sensor set is used by all
+    subjects): ``scale`` std of scale-factor errors, ``misalignment`` std of cross-axis coupling (rad);
+    ``hard_iron_ut`` / ``soft_iron`` magnetometer offsets and matrix errors. ``calib_residual`` is the
+    fraction of every deterministic error (acc/gyr bias, scale, misalignment, hard/soft iron) left after
+    the offline bias/scale calibration the pipeline applies (1 = no calibration; 0 = perfect).
+
+    Ranges: ``gyr_range_dps``, ``acc_range_g``, ``mag_range_ut`` saturation limits.
+
+    Mounting: ``mount_deg`` std of the rotation of each sensor away from its nominal placement (per trial
+    when ``mount_per_trial`` — a loose garment re-seats every time it is put on — else per subject);
+    ``mount_pos_m`` std of the position offset. ``slip_rw_deg`` slow random-walk slip of the garment
+    (deg per sqrt(s)); ``slip_events_per_min`` and ``slip_event_deg`` sudden slips during a trial.
+
+    Soft tissue: ``sta_rot_deg`` / ``sta_pos_m`` std of skin-motion rotation/displacement of the sensor
+    relative to the bone (band-limited, scaled by how fast the segment moves); ``wobble_g`` peak
+    acceleration (g) of the damped soft-tissue oscillation after a heel strike at the foot
+    (smaller further up the body), ``wobble_hz`` its frequency.
+
+    Pipeline: ``resample`` (raw rate → 60 Hz), ``gyro_bias_from_npose`` (remove the N-pose gyro mean),
+    ``acc_norm_from_npose`` (divide acc by the N-pose magnitude, else by 9.80665), ``s2s`` = ``"trial"``
+    (static N-pose calibration in every trial) or ``"subject"`` (one fixed calibration per subject).
+    """
+
+    name: str
+    fs: float
+    clock_error: float = 0.0
+    jitter_s: float = 0.0
+    drop_rate: float = 0.0
+    drop_burst: float = 1.0
+    gyr_noise_dps_rthz: float = 0.0
+    acc_noise_ug_rthz: float = 0.0
+    mag_noise_ut: float = 0.0
+    gyr_bias_dps: float = 0.0
+    gyr_bias_rw_dps: float = 0.0
+    acc_bias_g: float = 0.0
+    scale: float = 0.0
+    misalignment: float = 0.0
+    hard_iron_ut: float = 0.0
+    soft_iron: float = 0.0
+    calib_residual: float = 0.0
+    gyr_range_dps: float = 2000.0
+    acc_range_g: float = 16.0
+    mag_range_ut: float = 4800.0
+    mount_deg: float = 0.0
+    mount_pos_m: float = 0.0
+    mount_per_trial: bool = False
+    slip_rw_deg: float = 0.0
+    slip_events_per_min: float = 0.0
+    slip_event_deg: float = 0.0
+    sta_rot_deg: float = 0.0
+    sta_pos_m: float = 0.0
+    wobble_g: float = 0.0
+    wobble_hz: float = 18.0
+    resample: bool = False
+    gyro_bias_from_npose: bool = False
+    acc_norm_from_npose: bool = False
+    s2s: str = "subject"
+    field: FieldProfile = field(default_factory=FieldProfile)
+
+    def __post_init__(self) -> None:
+        if self.fs <= 0:
+            raise ValueError(f"profile {self.name!r}: fs must be positive, got {self.fs}")
+        if self.s2s not in ("trial", "subject"):
+            raise ValueError(f"profile {self.name!r}: s2s must be 'trial' or 'subject', got {self.s2s!r}")
+        if not 0.0 <= self.drop_rate < 0.5:
+            raise ValueError(f"profile {self.name!r}: drop_rate must be in [0, 0.5), got {self.drop_rate}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """All parameters as plain JSON-able values (for the dataset provenance)."""
+        d = dataclasses.asdict(self)
+        d["field"]["height_m"] = list(d["field"]["height_m"])
+        d["field"]["near_distance_m"] = list(d["field"]["near_distance_m"])
+        return d
+
+    def noise_free(self) -> HardwareProfile:
+        """The same sampling and pipeline with every error source off and a uniform Earth field."""
+        zero = {
+            f.name: 0.0
+            for f in dataclasses.fields(self)
+            if f.type in ("float", float) and f.name not in ("fs", "wobble_hz", "gyr_range_dps", "acc_range_g",
+                                                             "mag_range_ut")
+        }
+        zero["drop_burst"] = 1.0
+        return dataclasses.replace(
+            self, name=self.name + "-noise-free", field=dataclasses.replace(self.field, n_room=0, n_near=0), **zero
+        )
+
+
+#: Low-cost Ergowear garment: 9 InvenSense MPU9250 (gyro, acc) + AK8963 (mag) sensors, indoors.
+#: Datasheet figures: gyro noise 0.01 °/s/√Hz, ZRO ±5 °/s (turn-on bias, removed by the N-pose mean);
+#: accel noise 300 µg/√Hz, zero-g offset ±60 mg, sensitivity tolerance ±3 %, cross-axis ±2 %;
+#: magnetometer resolution 0.6 µT, range ±4800 µT. Packets over the garment bus arrive at about 100 Hz with
+#: jitter and losses. The fabric lets sensors sit differently each trial and slip during it; the room has
+#: steel furniture and structures (the paper: "high presence of magnetic perturbations").
+MPU9250_GARMENT = HardwareProfile(
+    name="mpu9250-garment",
+    fs=100.0,
+    clock_error=1e-3,
+    jitter_s=1e-3,
+    drop_rate=0.004,
+    drop_burst=3.0,
+    gyr_noise_dps_rthz=0.01,
+    acc_noise_ug_rthz=300.0,
+    mag_noise_ut=0.6,
+    gyr_bias_dps=3.0,
+    gyr_bias_rw_dps=0.02,
+    acc_bias_g=0.06,
+    scale=0.03,
+    misalignment=0.02,
+    hard_iron_ut=25.0,
+    soft_iron=0.06,
+    calib_residual=0.15,
+    mount_deg=7.0,
+    mount_pos_m=0.015,
+    mount_per_trial=True,
+    slip_rw_deg=0.35,
+    slip_events_per_min=0.6,
+    slip_event_deg=5.0,
+    sta_rot_deg=2.0,
+    sta_pos_m=0.006,
+    wobble_g=0.6,
+    resample=True,
+    gyro_bias_from_npose=True,
+    acc_norm_from_npose=True,
+    s2s="trial",
+    field=FieldProfile(n_room=14, room_moment_am2=6.0, extent_m=3.5, n_near=2, near_moment_am2=3.0),
+)
+
+#: High-end Xsens MTw Awinda: 17 factory-calibrated sensors at 60 Hz, outdoors, strapped tight.
+#: Datasheet figures: gyro noise 0.01 °/s/√Hz, in-run bias stability 10 °/h; accel noise 200 µg/√Hz;
+#: magnetometer noise about 0.2 mGauss/√Hz (≈0.02 µT); factory calibration leaves small residual errors.
+#: Straps hold each sensor at a fixed pose per subject; outdoors the field is near uniform, with a few
+#: objects along the walking circuit (benches, poles, parked cars) as the only disturbances.
+MTW_AWINDA = HardwareProfile(
+    name="xsens-mtw",
+    fs=60.0,
+    drop_rate=0.0005,
+    drop_burst=2.0,
+    gyr_noise_dps_rthz=0.01,
+    acc_noise_ug_rthz=200.0,
+    mag_noise_ut=0.05,
+    gyr_bias_dps=0.2,
+    gyr_bias_rw_dps=0.0004,
+    acc_bias_g=0.005,
+    scale=0.003,
+    misalignment=0.002,
+    hard_iron_ut=0.5,
+    soft_iron=0.005,
+    calib_residual=1.0,
+    mount_deg=3.0,
+    mount_pos_m=0.01,
+    mount_per_trial=False,
+    sta_rot_deg=0.7,
+    sta_pos_m=0.003,
+    wobble_g=1.5,
+    resample=False,
+    gyro_bias_from_npose=False,
+    acc_norm_from_npose=False,
+    s2s="subject",
+    field=FieldProfile(n_room=10, room_moment_am2=15.0, extent_m=15.0, height_m=(0.2, 1.5), moment_spread=0.6,
+                       source_radius_m=0.3),
+)
+
+PROFILES: dict[str, HardwareProfile] = {"synth-ergowear": MPU9250_GARMENT, "synth-mtwawinda": MTW_AWINDA}

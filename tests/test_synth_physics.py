@@ -1,0 +1,102 @@
+"""Physics of the simulated sensors, on the noise-free path: readings come from the kinematics."""
+
+import numpy as np
+import pytest
+
+from imubench import rotations as rot
+from imubench.data.synth.body import SKELETONS, Body, forward_kinematics, npose_channels
+from imubench.data.synth.field import MU0_4PI_UT, FieldProfile, MagneticField, earth_field
+from imubench.data.synth.motion import Motion, Style, generate_motion
+from imubench.data.synth.sensors import (
+    G,
+    SensorMotion,
+    ideal_readings,
+    mount_positions,
+    nominal_mounting,
+    sensor_poses,
+)
+
+
+def _setup(family: str, sequence: str, duration: float, seed: int = 3):
+    model = SKELETONS[family]
+    body = Body(model, 1.78)
+    rng = np.random.default_rng(seed)
+    style = Style.draw(rng, len(model.channel_names()))
+    motion = generate_motion(body, sequence, duration, rng, style, (0.3, -0.2), 40.0)
+    sm = SensorMotion.rigid(nominal_mounting(model.segments), mount_positions(body))
+    return body, motion, sm
+
+
+@pytest.fixture(scope="module")
+def random_trial():
+    body, motion, sm = _setup("mtwawinda", "random", 60.0)
+    fieldm = MagneticField(earth_field(FieldProfile()), np.array([[1.0, 0.5, 1.0]]), np.array([[0.0, 5.0, 2.0]]))
+    t = np.arange(int(60.0 * 60)) / 60.0 + 5.0
+    return body, motion, sm, fieldm, t, ideal_readings(body, motion, sm, fieldm, t)
+
+
+def test_gyro_integrates_to_the_reference_within_half_a_degree_over_60s(random_trial):
+    *_, t, r = random_trial
+    q = r.q_sens[0].copy()
+    worst = 0.0
+    dt = np.diff(t)
+    for k in range(1, t.size):
+        q = rot.normalize(rot.multiply(q, rot.from_rotvec(r.gyr[k] * dt[k - 1])))
+        if k % 60 == 0:
+            err = 2 * np.arccos(np.clip(np.abs(np.sum(q * r.q_sens[k], -1)), 0, 1))
+            worst = max(worst, float(np.degrees(err).max()))
+    assert worst < 0.5
+    # The motion is genuinely dynamic (a trivial signal would pass the check above too).
+    assert np.abs(r.gyr).max() > 2.0
+
+
+def test_accelerometer_is_the_finite_difference_specific_force(random_trial):
+    body, motion, sm, _, t, r = random_trial
+    h = 5e-4  # a different step than the simulator's (2e-4 s)
+    _, _, _, p_m = sensor_poses(body, motion, sm, t - h)
+    _, _, _, p_p = sensor_poses(body, motion, sm, t + h)
+    f_world = (p_p - 2 * r.p_sens + p_m) / h**2 + G * np.array([0, 0, 1.0])
+    f = rot.rotate_inverse(r.q_sens, f_world)
+    rel = np.linalg.norm(r.acc - f, axis=-1) / np.linalg.norm(f, axis=-1)
+    assert rel.max() < 0.01
+    assert np.abs(np.linalg.norm(r.acc, axis=-1) - G).max() > 3.0  # dynamic, not just gravity
+
+
+def test_static_sensor_reads_one_g_up():
+    model = SKELETONS["ergowear"]
+    body = Body(model, 1.65)
+    knots = np.repeat(npose_channels(model)[None], 40, axis=0)
+    motion = Motion(knots=knots, spacing=0.05, duration=1.9)
+    sm = SensorMotion.rigid(rot.identity((9,)), mount_positions(body))
+    r = ideal_readings(body, motion, sm, MagneticField(earth_field(FieldProfile()), np.zeros((0, 3)),
+                                                       np.zeros((0, 3))), np.arange(100) / 100.0)
+    assert np.allclose(r.acc[:, 0], [0.0, 0.0, G], atol=1e-6)  # pelvis sensor, z up
+    assert np.allclose(np.linalg.norm(r.acc, axis=-1), G, atol=1e-6)
+    assert np.abs(r.gyr).max() < 1e-9
+
+
+def test_magnetometer_is_the_field_at_the_sensor_in_the_sensor_frame(random_trial):
+    *_, fieldm, _, r = random_trial
+    expected = rot.rotate_inverse(r.q_sens, fieldm.at(r.p_sens))
+    assert np.allclose(r.mag, expected, atol=1e-9)
+    # The field model itself: on the axis of a dipole B = 2·(µ0/4π)·m / r³ (plus Earth).
+    m = np.array([[0.0, 0.0, 3.0]])
+    dip = MagneticField(np.zeros(3), np.zeros((1, 3)), m, radius=0.0)
+    assert np.allclose(dip.at(np.array([0.0, 0.0, 0.5])), [0, 0, 2 * MU0_4PI_UT * 3.0 / 0.125])
+    # A sensor moving through the dipole's neighbourhood sees a non-uniform field.
+    assert np.ptp(np.linalg.norm(r.mag, axis=-1)) > 0.5
+
+
+def test_reference_is_identity_in_tpose_and_unit_everywhere(random_trial):
+    model = SKELETONS["mtwawinda"]
+    body = Body(model, 1.71)
+    c = npose_channels(model)[None]
+    c[:, 6:] = 0.0
+    q, _ = forward_kinematics(body, c)
+    assert np.allclose(q, rot.identity((1, 17)))
+    _, motion, *_ = random_trial
+    q, p = forward_kinematics(body, motion.channels(np.linspace(0, 60, 500)))
+    assert np.allclose(np.linalg.norm(q, axis=-1), 1.0)
+    # Bones keep their length: the forearm origin stays one upper-arm length from the upper arm's.
+    i, j = model.segments.index("right_upper_arm"), model.segments.index("right_forearm")
+    assert np.allclose(np.linalg.norm(p[:, j] - p[:, i], axis=-1), 0.35 * body.scale)
