@@ -114,14 +114,16 @@ def test_initial_orientation_is_triad() -> None:
         rot.canonical(initial_orientation(acc, mag, True)), rot.canonical(rot.from_acc_mag(acc, mag)), atol=1e-12
     )
     # At rest with consistent data, the first output of the correct filters is the TRIAD solution itself.
-    for name in ("madgwick-marg", "mahony-marg", "ekf-marg", "complementary", "integral"):
+    # IMU-only filters use the field for their start only, so they start at TRIAD too.
+    for name in ("madgwick-marg", "mahony-marg", "ekf-marg", "complementary", "integral",
+                 "madgwick-imu", "mahony-imu", "ekf-imu"):  # fmt: skip
         est = make_estimator(name)
         est.reset(_spec(2))
         q = est.step(acc, np.zeros((2, 3)), mag, 1 / FS)
         assert np.max(qad(q, q_true, degrees=True)) < 1e-6, name
-    # Without a magnetometer the start is tilt only (zero heading).
+    # With the magnetometer switched off the start is tilt only (zero heading).
     est = make_estimator("madgwick-imu")
-    est.reset(_spec(2))
+    est.reset(TrialSpec(segments=("a", "b"), fs=FS, use_magnetometer=False))
     q = est.step(acc, np.zeros((2, 3)), mag, 1 / FS)
     np.testing.assert_allclose(rot.canonical(q), rot.canonical(rot.from_acc(acc)), atol=1e-9)
 

@@ -128,8 +128,11 @@ def broad_initial_orientation(acc0: Any, mag0: Any) -> Array:
 class KernelFilter(BaseEstimator):
     """Base of the numba filters: subclasses define ``_alloc``, ``_run`` and their parameters.
 
-    ``uses_mag`` says whether the algorithm reads the magnetometer (it still needs
-    ``spec.use_magnetometer``); the state is initialised from the first sample seen.
+    ``uses_mag`` says whether the update reads the magnetometer (it still needs
+    ``spec.use_magnetometer``). The state is initialised from the first sample seen, by TRIAD whenever the
+    magnetometer may be used (``spec.use_magnetometer``), IMU-only filters included: they use the field
+    for their start only, so their heading starts right and then drifts with the gyro bias, as in the paper's
+    protocol. With ``use_magnetometer=False`` the start is tilt only (zero heading).
     """
 
     uses_mag: ClassVar[bool] = False
@@ -142,6 +145,7 @@ class KernelFilter(BaseEstimator):
             raise ValueError("spec.segments must name at least one segment")
         self._n = n
         self._use_mag = bool(self.uses_mag and spec.use_magnetometer)
+        self._init_mag = bool(spec.use_magnetometer)
         self._ready = False
         self._q = rot.identity((n,))
         self._alloc(n)
@@ -161,7 +165,7 @@ class KernelFilter(BaseEstimator):
         if getattr(self, "broad_compat", False) and self._use_mag:
             self._q[:] = broad_initial_orientation(acc0, mag0)
         else:
-            self._q[:] = initial_orientation(acc0, mag0, self._use_mag)
+            self._q[:] = initial_orientation(acc0, mag0, self._init_mag)
 
     def _run(self, acc: Array, gyr: Array, mag: Array, dt: Array, out: Array) -> None:
         raise NotImplementedError

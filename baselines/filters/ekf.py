@@ -231,7 +231,7 @@ class _EKF(KernelFilter):
         self._mref = np.tile([1.0, 0.0, 0.0], (n, 1))
 
     def _start(self, acc0: np.ndarray, mag0: np.ndarray) -> None:
-        self._q[:] = initial_orientation(acc0, mag0, self._use_mag)
+        self._q[:] = initial_orientation(acc0, mag0, self._init_mag)
         self._mref[:] = reference_field(self._q, mag0)
 
     def _run(self, acc, gyr, mag, dt, out) -> None:  # type: ignore[no-untyped-def]
