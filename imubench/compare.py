@@ -1,0 +1,174 @@
+"""Compare two estimators on one dataset split: per-segment and overall QAD difference with a paired
+bootstrap 95 % confidence interval over trials (seeded, so the interval is reproducible).
+
+The difference is ``A − B`` in degrees (negative: A has the lower error). Trials are resampled with
+replacement; each trial's mean QAD is weighted by its number of valid samples, so the point estimate
+equals the difference of the pooled means (the paper's figure). A gain is "real" at the 95 % level when
+the interval excludes zero.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imubench.results import Result, jsonable, validate_result
+
+N_BOOT = 10_000
+
+
+@dataclass
+class Comparison:
+    """Rows ``{segment, a_mean_deg, b_mean_deg, diff_deg, ci_low_deg, ci_high_deg, p_value, verdict}``.
+
+    The first row is ``overall``; the rest are per segment, in dataset order.
+    """
+
+    a: str
+    b: str
+    dataset: dict[str, Any]
+    split: dict[str, Any]
+    n_trials: int
+    n_boot: int
+    seed: int
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return jsonable(asdict(self))
+
+    as_dict = to_dict  # the name the CLI uses
+
+
+def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str, Any]]:
+    from imubench import leaderboard
+    from imubench.paths import results_dir
+
+    est, _, version = name.partition("@")
+    found = [d for d in leaderboard.load_entries(directory, [dataset] if dataset else None)
+             if d["estimator"]["name"] == est]  # fmt: skip
+    folders = [results_dir() / dataset] if dataset else [p for p in results_dir().iterdir() if p.is_dir()]
+    for folder in folders:
+        for path in sorted(folder.glob(f"{est}__*.json")) if folder.is_dir() else []:
+            try:
+                d = json.loads(path.read_text())
+                validate_result(d, str(path))
+            except Exception:  # noqa: BLE001 - a stray file is not a candidate
+                continue
+            if d["estimator"]["name"] == est:
+                found.append(d)
+    return [d for d in found if not version or str(d["estimator"]["version"]) == version]
+
+
+def _load(x: Any) -> dict[str, Any] | None:
+    if isinstance(x, Result):
+        return x.to_dict()
+    if isinstance(x, dict):
+        validate_result(x)
+        return x
+    p = Path(x)
+    if p.suffix == ".json" and p.exists():
+        return Result.load(p).to_dict()
+    return None
+
+
+def resolve_pair(a: Any, b: Any, dataset: str | None = None,
+                 directory: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+    """Result dicts for ``a`` and ``b``: Results, result/entry JSON paths, or names (``name`` or ``name@version``)
+    looked up in the leaderboard and in ``results_dir()``; the pair must share one dataset hash and split.
+    """
+    da, db = _load(a), _load(b)
+    ca = [da] if da is not None else _candidates(str(a), dataset, directory)
+    cb = [db] if db is not None else _candidates(str(b), dataset, directory)
+    for x, c in ((a, ca), (b, cb)):
+        if not c:
+            where = f" on {dataset}" if dataset else ""
+            raise LookupError(f"no result or leaderboard entry for {x!r}{where}; run `imubench evaluate {x} "
+                              f"--dataset ...` first or pass a result JSON file")  # fmt: skip
+
+    def key(d: dict[str, Any]) -> tuple[str, str]:
+        return d["dataset"]["sha256"], d["split"]["trials_sha256"]
+
+    common = sorted({key(d) for d in ca} & {key(d) for d in cb})
+    if not common:
+        raise ValueError(f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
+                         f"{sorted({k[0][:12] for k in map(key, ca)})} vs {sorted({k[0][:12] for k in map(key, cb)})}")
+    if len(common) > 1:
+        raise ValueError(f"{a!r} and {b!r} share several dataset versions/scales ({[c[0][:12] for c in common]}); "
+                         "pass result JSON files to choose one")  # fmt: skip
+
+    def latest(c: list[dict[str, Any]]) -> dict[str, Any]:
+        return max((d for d in c if key(d) == common[0]), key=lambda d: d.get("date", ""))
+
+    return latest(ca), latest(cb)
+
+
+def _matrix(d: dict[str, Any], trials: list[str]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    by = {r["trial"]: r for r in d["per_trial"]}
+    mean = np.array([[np.nan if v is None else v for v in by[t]["per_segment_qad_mean_deg"]] for t in trials])
+    n = np.array([by[t]["per_segment_n"] for t in trials], dtype=np.float64)
+    return mean, n
+
+
+def _boot(diff: NDArray[np.float64], w: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.float64]:
+    dw = np.where(w > 0, diff, 0.0) * w
+    return dw[idx].sum(axis=1) / np.maximum(w[idx].sum(axis=1), 1e-300)
+
+
+def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, seed: int = 0,
+            directory: str | os.PathLike[str] | None = None) -> Comparison:  # fmt: skip
+    """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be).
+
+    Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` resamples of trials (seeded).
+    """
+    ra, rb = resolve_pair(a, b, dataset, directory)
+    ta = sorted(r["trial"] for r in ra["per_trial"])
+    tb = sorted(r["trial"] for r in rb["per_trial"])
+    if ta != tb:
+        raise ValueError(f"{a!r} and {b!r} cover different trials ({len(ta)} vs {len(tb)})")
+    ma, na = _matrix(ra, ta)
+    mb, nb = _matrix(rb, ta)
+    if not np.array_equal(na, nb):
+        raise ValueError("valid-sample counts differ between the two results; they were not scored on the same data")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(ta), size=(n_boot, len(ta)))
+    segments = [r["segment"] for r in ra["per_segment"]]
+    rows = []
+    # overall: per-trial pooled means over segments, weighted by valid samples
+    wa = na.sum(axis=1)
+    oa = np.nansum(ma * na, axis=1) / np.maximum(wa, 1e-300)
+    ob = np.nansum(mb * na, axis=1) / np.maximum(wa, 1e-300)
+    columns = [("overall", oa, ob, wa)] + [(s, ma[:, i], mb[:, i], na[:, i]) for i, s in enumerate(segments)]
+    for name, xa, xb, w in columns:
+        w = np.where(np.isfinite(xa) & np.isfinite(xb), w, 0.0)
+        tot = w.sum()
+        mean_a = float(np.nansum(xa * w) / tot) if tot else float("nan")
+        mean_b = float(np.nansum(xb * w) / tot) if tot else float("nan")
+        boots = _boot(xa - xb, w, idx)
+        lo, hi = np.percentile(boots, [2.5, 97.5])
+        p = float(min(1.0, 2 * min((boots <= 0).mean(), (boots >= 0).mean())))
+        verdict = "A better" if hi < 0 else "B better" if lo > 0 else "no significant difference"
+        rows.append({"segment": name, "a_mean_deg": mean_a, "b_mean_deg": mean_b, "diff_deg": mean_a - mean_b,
+                     "ci_low_deg": float(lo), "ci_high_deg": float(hi), "p_value": p, "verdict": verdict})  # fmt: skip
+    name_a = f"{ra['estimator']['name']}@{ra['estimator']['version']}"
+    name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
+    return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows)
+
+
+def format_comparison(c: Comparison) -> str:
+    """The printed comparison table."""
+    from tabulate import tabulate
+
+    head = (f"A = {c.a}, B = {c.b} on {c.dataset['name']} (sha256 {c.dataset['sha256'][:12]}) split "
+            f"{c.split['name']}: {c.n_trials} trials, paired bootstrap over trials ({c.n_boot} resamples, seed "
+            f"{c.seed}); diff = A - B in degrees, negative means A is better")  # fmt: skip
+    rows = [[r["segment"], f"{r['a_mean_deg']:.2f}", f"{r['b_mean_deg']:.2f}", f"{r['diff_deg']:+.2f}",
+             f"[{r['ci_low_deg']:+.2f}, {r['ci_high_deg']:+.2f}]", f"{r['p_value']:.4f}", r["verdict"]]
+            for r in c.rows]  # fmt: skip
+    return head + "\n\n" + tabulate(rows, headers=["segment", "A", "B", "diff", "95% CI", "p", "verdict"],
+                                    tablefmt="github", disable_numparse=True)  # fmt: skip

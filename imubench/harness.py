@@ -1,0 +1,605 @@
+"""Run estimators over dataset splits and write result and predictions files.
+
+The unit of work is one (estimator, trial) job: it builds the estimator in the worker, runs the whole
+trial (the ``estimate`` fast path when it exists) and returns ``(T, S, 4)`` float32 quaternions
+(w, x, y, z, segment -> NWU world). Jobs run in-process (``jobs=1``), in local processes through joblib
+(``jobs=N``), or on an existing Dask cluster (``backend="dask", scheduler=ADDRESS``). Workers receive the
+Dataset (it pickles as its path) and the estimator's factory and parameters, never open files.
+
+Before the jobs, the main process checks on a prefix of the first trial that ``estimate`` equals stepping
+(refusing to report otherwise) and measures the per-sample full-body streaming latency. With ``cache=True``
+(the default of :func:`run_baselines`) each finished job is stored under ``cache_dir()/jobs`` keyed by
+dataset SHA-256, estimator name/version/parameters and trial id, so an interrupted run resumes without
+recomputing; stored jobs are reused only for an identical key.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import gc
+import hashlib
+import inspect
+import json
+import os
+import sys
+import time
+import traceback
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imubench._version import __version__
+from imubench.estimators import TrialSpec, estimator_info, get_params, list_estimators, make_estimator, run_trial
+from imubench.io import atomic_path, atomic_write_json
+from imubench.paths import cache_dir, results_dir
+from imubench.results import (
+    PREDICTIONS_DTYPE,
+    ZERO_NORM,
+    PredictionsError,
+    Result,
+    dataset_record,
+    predictions_sha256,
+    score_predictions,
+    split_record,
+    write_predictions,
+)
+from imubench.sysinfo import environment
+
+DEFAULT_DATASETS = ("synth-ergowear", "synth-mtwawinda")
+STREAM_CHECK_SAMPLES = 300
+STREAM_CHECK_ATOL = 1e-6
+LATENCY_WARMUP = 20
+LATENCY_STEPS = 200
+
+
+class StreamMismatchError(RuntimeError):
+    """An estimator's ``estimate`` fast path differs from stepping it sample by sample."""
+
+
+class EvaluationError(RuntimeError):
+    """One or more jobs of an evaluation failed; ``failures`` lists them."""
+
+    def __init__(self, failures: list[JobFailure]):
+        self.failures = failures
+        lines = "\n".join(f"  - {f.describe()}" for f in failures[:20])
+        more = f"\n  ... and {len(failures) - 20} more" if len(failures) > 20 else ""
+        super().__init__(f"{len(failures)} job(s) failed:\n{lines}{more}")
+
+
+# ----------------------------------------------------------------------------------------------------
+# Estimator recipes (what a worker builds)
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """A picklable recipe for an estimator: registry metadata plus a factory and parameters, or an instance."""
+
+    name: str
+    version: str
+    family: str
+    params: dict[str, Any]
+    trained_on: tuple[str, ...] = ()
+    tuned_on: tuple[str, ...] = ()
+    reference: str = ""
+    target: str = ""
+    weights_sha256: str | None = None
+    factory: Any = None
+    instance: Any = None
+
+    def build(self) -> Any:
+        """A fresh estimator (a copy of the instance, or ``factory(**params)``)."""
+        if self.instance is not None:
+            return copy.deepcopy(self.instance)
+        return self.factory(**self.params)
+
+    def record(self) -> dict[str, Any]:
+        """The ``estimator`` block of a result file."""
+        return {"name": self.name, "version": self.version, "family": self.family, "params": self.params,
+                "trained_on": list(self.trained_on), "tuned_on": list(self.tuned_on),
+                "reference": self.reference, "target": self.target}  # fmt: skip
+
+    @property
+    def key(self) -> str:
+        """Cache key of the estimator: name, version and parameters (JSON, sorted)."""
+        blob = json.dumps([self.name, self.version, self.params], sort_keys=True, default=repr)
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = None) -> EstimatorSpec:
+    """An :class:`EstimatorSpec` from a registered name (plus ``params``) or an estimator instance."""
+    params = dict(params or {})
+    if isinstance(estimator_or_name, EstimatorSpec):
+        if params:
+            raise ValueError("params cannot be combined with an EstimatorSpec")
+        return estimator_or_name
+    if isinstance(estimator_or_name, str):
+        info = estimator_info(estimator_or_name)
+        est = make_estimator(estimator_or_name, **params)  # validates the parameter names now, in the caller
+        full = {**info.default_params(), **params}
+        with contextlib.suppress(Exception):  # an estimator without readable params still runs
+            full = {**full, **get_params(est)}
+        factory = info.load()
+        rec = info.as_dict()
+        return EstimatorSpec(
+            name=info.name, version=info.version, family=info.family, params=full, trained_on=info.trained_on,
+            tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=info.reference, target=rec["target"],
+            weights_sha256=getattr(est, "weights_sha256", None),
+            factory=factory if _accepts(factory, full) else None, instance=None if _accepts(factory, full) else est,
+        )  # fmt: skip
+    if params:
+        raise ValueError("params can only be given with a registered estimator name, not with an instance")
+    est = estimator_or_name
+    if not (hasattr(est, "reset") and hasattr(est, "step")):
+        raise TypeError(f"expected a registered estimator name or an object with reset() and step(), got {est!r}")
+    name = getattr(est, "registry_name", None) or type(est).__name__
+    version, family, trained, ref = str(getattr(est, "version", "0")), "user", (), ""
+    try:
+        info = estimator_info(name)
+        version, family, trained, ref = info.version, info.family, info.trained_on, info.reference
+    except KeyError:
+        pass
+    try:
+        p = get_params(est)
+    except Exception:  # noqa: BLE001
+        p = {}
+    return EstimatorSpec(
+        name=name, version=version, family=family, params=p, trained_on=tuple(trained),
+        tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=ref,
+        target=f"{type(est).__module__}:{type(est).__qualname__}",
+        weights_sha256=getattr(est, "weights_sha256", None), instance=est,
+    )  # fmt: skip
+
+
+def _accepts(factory: Any, params: dict[str, Any]) -> bool:
+    try:
+        sig = inspect.signature(factory.__init__ if inspect.isclass(factory) else factory)
+    except (TypeError, ValueError):
+        return False
+    names = {p for p in sig.parameters if p != "self"}
+    return all(k in names for k in params) or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+
+
+# ----------------------------------------------------------------------------------------------------
+# Jobs
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class JobFailure:
+    """One (estimator, dataset, trial) job that failed, with the error text."""
+
+    estimator: str
+    dataset: str
+    trial: str
+    error: str
+    traceback: str = ""
+
+    def describe(self) -> str:
+        return f"{self.estimator} on {self.dataset} trial {self.trial}: {self.error}"
+
+
+@dataclass
+class JobOutput:
+    """What a job returns: ``q`` (T, S, 4) float32 or an error, and the compute time in seconds."""
+
+    key: str
+    dataset_sha256: str
+    trial: str
+    q: NDArray[np.float32] | None
+    compute_s: float
+    error: str | None = None
+    traceback: str = ""
+    cached: bool = False
+
+
+def _trial_spec(dataset: Any, trial: Any) -> TrialSpec:
+    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name)
+
+
+def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
+    return (np.asarray(trial.acc, np.float64), np.asarray(trial.gyr, np.float64),
+            np.asarray(trial.mag, np.float64), trial.dt())  # fmt: skip
+
+
+def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str) -> JobOutput:
+    """Run one estimator over one trial (in whatever process this is called); never raises."""
+    try:
+        trial = dataset.trial(trial_id)
+        est = spec.build()
+        acc, gyr, mag, dt = _inputs(trial)
+        t0 = time.perf_counter()
+        q = run_trial(est, acc, gyr, mag, dt, _trial_spec(dataset, trial))
+        compute = time.perf_counter() - t0
+        bad = ~np.isfinite(q).all(axis=-1)
+        if bad.any():
+            raise ValueError(f"estimator returned {int(bad.sum())} non-finite quaternion(s)")
+        if (np.linalg.norm(q, axis=-1) < ZERO_NORM).any():
+            raise ValueError("estimator returned zero-norm quaternion(s)")
+        return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute)
+    except Exception as err:  # noqa: BLE001 - a failing job is reported, the others go on
+        return JobOutput(spec.key, dataset.sha256, trial_id, None, 0.0, f"{type(err).__name__}: {err}",
+                         traceback.format_exc())
+
+
+def _job_cache_path(spec: EstimatorSpec, dataset: Any, trial_id: str) -> Path:
+    folder = f"{spec.name}__{spec.version}__{spec.key[:16]}"
+    return cache_dir() / "jobs" / f"v{__version__}" / dataset.sha256[:16] / folder / f"{trial_id}.npz"
+
+
+def _load_cached(path: Path, spec: EstimatorSpec, dataset: Any, trial_id: str) -> JobOutput | None:
+    try:
+        with np.load(path) as z:
+            return JobOutput(spec.key, dataset.sha256, trial_id, z["q"].astype(PREDICTIONS_DTYPE),
+                             float(z["compute_s"]), cached=True)
+    except (OSError, KeyError, ValueError):
+        return None  # missing or corrupt: recompute
+
+
+def _save_cached(path: Path, out: JobOutput) -> None:
+    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s))
+
+
+def _iter_local(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int) -> Iterator[JobOutput]:
+    if jobs == 1 or len(calls) <= 1:
+        for c in calls:
+            yield run_job(*c)
+        return
+    from joblib import Parallel, delayed
+
+    par = Parallel(n_jobs=jobs, return_as="generator_unordered")
+    yield from par(delayed(run_job)(*c) for c in calls)
+
+
+def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str]], scheduler: Any) -> Iterator[JobOutput]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as err:
+        raise ImportError("backend='dask' needs the optional extra: pip install 'imubench[dask]'") from err
+    if scheduler is None:
+        raise ValueError("backend='dask' needs scheduler=ADDRESS (e.g. 'tcp://host:8786') of a running cluster")
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(run_job, *c, pure=False) for c in calls]
+        for fut in as_completed(futures):
+            yield fut.result()
+            fut.release()
+    finally:
+        if own:
+            client.close()
+
+
+@dataclass
+class _Stats:
+    n_jobs: int = 0
+    n_cached: int = 0
+    n_computed: int = 0
+
+
+def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: str, scheduler: Any,
+             progress: bool, cache: bool, stats: _Stats) -> dict[tuple[str, str, str], JobOutput]:  # fmt: skip
+    """Run ``calls`` (spec, dataset, trial), reusing and filling the job cache; keyed by (spec, sha, trial)."""
+    from tqdm.auto import tqdm
+
+    done: dict[tuple[str, str, str], JobOutput] = {}
+    todo = []
+    for spec, ds, tid in calls:
+        out = _load_cached(_job_cache_path(spec, ds, tid), spec, ds, tid) if cache else None
+        if out is not None:
+            done[(spec.key, ds.sha256, tid)] = out
+        else:
+            todo.append((spec, ds, tid))
+    stats.n_jobs += len(calls)
+    stats.n_cached += len(calls) - len(todo)
+    by_key = {(s.key, d.sha256, t): (s, d) for s, d, t in todo}
+    if backend == "local":
+        it = _iter_local(todo, max(1, int(jobs)))
+    elif backend == "dask":
+        it = _iter_dask(todo, scheduler)
+    else:
+        raise ValueError(f"backend must be 'local' or 'dask', got {backend!r}")
+    with tqdm(total=len(calls), initial=len(calls) - len(todo), disable=not progress, file=sys.stderr,
+              desc="jobs (estimator x trial)", unit="job", leave=False) as bar:  # fmt: skip
+        for out in it:
+            key = (out.key, out.dataset_sha256, out.trial)
+            spec, ds = by_key[key]
+            if out.error is None and cache:
+                _save_cached(_job_cache_path(spec, ds, out.trial), out)
+            stats.n_computed += 1
+            done[key] = out
+            bar.update(1)
+    return done
+
+
+# ----------------------------------------------------------------------------------------------------
+# Stream check and latency (main process)
+# ----------------------------------------------------------------------------------------------------
+
+
+def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int = STREAM_CHECK_SAMPLES,
+                 atol: float = STREAM_CHECK_ATOL) -> dict[str, Any]:  # fmt: skip
+    """Compare ``estimate`` with stepping on the first ``n`` samples; raise :class:`StreamMismatchError` if off.
+
+    Quaternions are compared up to sign (q and -q are the same rotation), max abs component difference.
+    """
+    est = spec.build()
+    if not callable(getattr(est, "estimate", None)):
+        return {"checked": False, "reason": "no estimate() fast path; stepping is the only path"}
+    k = min(n, trial.n_samples)
+    acc, gyr, mag, dt = (x[:k] for x in _inputs(trial))
+    ts = _trial_spec(dataset, trial)
+    fast = run_trial(est, acc, gyr, mag, dt, ts, stream=False)
+    slow = run_trial(spec.build(), acc, gyr, mag, dt, ts, stream=True)
+    diff = float(np.max(np.minimum(np.abs(fast - slow).max(-1), np.abs(fast + slow).max(-1))))
+    if not diff <= atol:
+        raise StreamMismatchError(
+            f"estimator {spec.name!r}: estimate() differs from stepping by {diff:.3g} (> {atol:g}) on the first "
+            f"{k} samples of trial {trial.id!r}; the harness refuses to report a fast path that streaming "
+            "would not reproduce. Fix estimate() or remove it."
+        )
+    return {"checked": True, "n_samples": k, "trial": trial.id, "max_abs_diff": diff, "atol": atol}
+
+
+def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int = LATENCY_STEPS,
+                    warmup: int = LATENCY_WARMUP) -> dict[str, Any]:  # fmt: skip
+    """Per-sample full-body ``step`` latency in ms (median, std, p95) over ``n_steps`` steps after ``warmup``.
+
+    The steps are the first samples of ``trial`` (wrapping around a shorter trial); garbage collection is
+    paused while timing.
+    """
+    est = spec.build()
+    est.reset(_trial_spec(dataset, trial))
+    acc, gyr, mag, dt = _inputs(trial)
+    t = trial.n_samples
+    times = np.empty(n_steps)
+    was_enabled = gc.isenabled()
+    gc.disable()  # as timeit does: a collector pause is not the estimator's latency
+    try:
+        for i in range(warmup + n_steps):
+            k = i % t
+            a, g, m, d = acc[k], gyr[k], mag[k], float(dt[k])
+            t0 = time.perf_counter_ns()
+            est.step(a, g, m, d)
+            if i >= warmup:
+                times[i - warmup] = (time.perf_counter_ns() - t0) / 1e6
+    finally:
+        if was_enabled:
+            gc.enable()
+    return {"latency_ms_median": float(np.median(times)), "latency_ms_std": float(np.std(times)),
+            "latency_ms_p95": float(np.percentile(times, 95)), "latency_n_steps": n_steps,
+            "latency_warmup_steps": warmup, "latency_trial": trial.id}  # fmt: skip
+
+
+def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool) -> dict[str, Any]:
+    """Stream check + latency on the first trial of the split; cached with the jobs when ``cache``."""
+    first = dataset.split(split)[0]
+    path = _job_cache_path(spec, dataset, first).with_name(f"_probe__{split}.json")
+    if cache and path.exists():
+        try:
+            probe = json.loads(path.read_text())
+            if probe.get("stream", {}).get("checked") or not stream_check:
+                return probe
+        except (OSError, json.JSONDecodeError):
+            pass
+    trial = dataset.trial(first)
+    stream = check_stream(spec, dataset, trial) if stream_check else {"checked": False, "reason": "disabled"}
+    probe = {"stream": stream, "latency": measure_latency(spec, dataset, trial)}
+    if cache:
+        atomic_write_json(path, probe)
+    return probe
+
+
+# ----------------------------------------------------------------------------------------------------
+# Evaluate
+# ----------------------------------------------------------------------------------------------------
+
+
+def _resolve_dataset(dataset: Any, scale: Any = None) -> Any:
+    if isinstance(dataset, str):
+        from imubench.data import load_dataset
+
+        return load_dataset(dataset, scale=scale)
+    if isinstance(dataset, os.PathLike):
+        from imubench.data import Dataset
+
+        return Dataset(dataset)
+    if not (hasattr(dataset, "split") and hasattr(dataset, "sha256")):
+        raise TypeError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
+    return dataset
+
+
+def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
+    """File stem ``<estimator>__<version>__<dataset>-<sha12>__<split>`` of result and predictions files."""
+    return f"{spec.name}__{spec.version}__{dataset.name}-{dataset.sha256[:12]}__{split}"
+
+
+def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput],
+                  probe: dict[str, Any], out_dir: Path | None, wall_s: float) -> Result:  # fmt: skip
+    arrays = {tid: outputs[tid].q for tid in dataset.split(split)}
+    scores = score_predictions(arrays, dataset, split)  # the same function submit uses
+    compute = sum(o.compute_s for o in outputs.values())
+    n_seg_samples = sum(a.shape[0] * a.shape[1] for a in arrays.values())
+    n_frames = sum(a.shape[0] for a in arrays.values())
+    lat = probe["latency"]
+    summary = {**scores["summary"], "latency_ms_median": lat["latency_ms_median"],
+               "latency_ms_std": lat["latency_ms_std"],
+               "throughput_samples_per_s": n_seg_samples / compute if compute > 0 else None,
+               "throughput_frames_per_s": n_frames / compute if compute > 0 else None}  # fmt: skip
+    pred_sha = predictions_sha256(arrays)
+    result = Result(
+        dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=spec.record(),
+        summary=summary, per_trial=scores["per_trial"], per_segment=scores["per_segment"],
+        environment=environment(), date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s,
+        seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
+        provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
+                    "weights_sha256": spec.weights_sha256, "stream_check": probe["stream"],
+                    "predictions_sha256": pred_sha, "scored_by": "imubench.results.score_predictions"},
+        timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
+                "n_cached": sum(o.cached for o in outputs.values())},
+    )  # fmt: skip
+    if out_dir is not None:
+        stem = output_stem(spec, dataset, split)
+        pred_path = out_dir / f"{stem}.predictions.h5"
+        res_path = out_dir / f"{stem}.json"
+        write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record())
+        result.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}
+        result.save(res_path)
+    return result
+
+
+def _run(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
+         scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
+         strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+    t0 = time.perf_counter()
+    failures: list[JobFailure] = []
+    probes: dict[tuple[str, str], dict[str, Any]] = {}
+    calls = []
+    for spec, ds in specs_and_datasets:
+        try:
+            probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
+        except Exception as err:  # noqa: BLE001
+            if strict:
+                raise
+            failures.append(JobFailure(spec.name, ds.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
+                                       traceback.format_exc()))  # fmt: skip
+            continue
+        calls += [(spec, ds, tid) for tid in ds.split(split)]
+    stats = _Stats()
+    done = _execute(calls, jobs, backend, scheduler, progress, cache, stats)
+    results = []
+    for spec, ds in specs_and_datasets:
+        if (spec.key, ds.sha256) not in probes:
+            continue
+        outs = {tid: done[(spec.key, ds.sha256, tid)] for tid in ds.split(split)}
+        bad = [JobFailure(spec.name, ds.name, tid, o.error or "", o.traceback) for tid, o in outs.items() if o.error]
+        if bad:
+            failures += bad
+            continue
+        folder = Path(out_dir) if out_dir is not None else results_dir() / ds.name
+        try:
+            results.append(_build_result(spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder,
+                                         time.perf_counter() - t0))  # fmt: skip
+        except PredictionsError as err:
+            failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+    if strict and failures:
+        raise EvaluationError(failures)
+    return results, failures, stats
+
+
+def evaluate(
+    estimator_or_name: Any,
+    dataset: Any,
+    split: str = "test",
+    params: dict[str, Any] | None = None,
+    jobs: int = 1,
+    backend: str = "local",
+    scheduler: Any = None,
+    stream_check: bool = True,
+    progress: bool = True,
+    out_dir: str | os.PathLike[str] | None = None,
+    cache: bool = False,
+    scale: Any = None,
+) -> Result:
+    """Run one estimator over ``split`` of ``dataset`` and score it; writes result + predictions files.
+
+    ``estimator_or_name``: a registered name (with ``params``) or an estimator instance. ``dataset``: a
+    Dataset, a catalog name (generated on first use, at ``scale``) or a path. Files go to ``out_dir``
+    (default ``results_dir()/<dataset>``); ``Result.files`` names them. Quaternions are w, x, y, z,
+    segment -> NWU world; errors in degrees; latency in ms per full-body sample. Raises
+    :class:`StreamMismatchError` when ``estimate`` differs from stepping, :class:`EvaluationError` when a
+    job fails.
+    """
+    ds = _resolve_dataset(dataset, scale)
+    ds.split(split)  # unknown split: clear KeyError before any work
+    spec = resolve_estimator(estimator_or_name, params)
+    results, _, _ = _run([(spec, ds)], split, jobs, backend, scheduler, stream_check, progress, cache,
+                         Path(out_dir) if out_dir is not None else None, strict=True)  # fmt: skip
+    return results[0]
+
+
+# ----------------------------------------------------------------------------------------------------
+# Baselines
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunReport:
+    """Outcome of :func:`run_baselines`: results, failures, job counts and the files written."""
+
+    results: list[Result]
+    failures: list[JobFailure]
+    n_jobs: int
+    n_computed: int
+    n_cached: int
+    wall_s: float
+    entries: list[Path] = field(default_factory=list)
+    leaderboard_md: Path | None = None
+    table: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    def format(self) -> str:
+        """The printed report: the leaderboard table, job counts, and every failure."""
+        lines = [self.table, "",
+                 f"{len(self.results)} result(s); jobs: {self.n_jobs} total, {self.n_computed} computed, "
+                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s"]  # fmt: skip
+        if self.leaderboard_md:
+            lines.append(f"rendered {self.leaderboard_md}")
+        if self.failures:
+            lines.append(f"{len(self.failures)} FAILURE(S):")
+            lines += [f"  - {f.describe()}" for f in self.failures]
+        return "\n".join(lines)
+
+
+def baseline_names(families: Sequence[str] = ("classical",)) -> list[str]:
+    """Registered estimators of ``families`` (sorted): the baseline suite."""
+    return [i.name for i in list_estimators() if i.family in families]
+
+
+def run_baselines(
+    datasets: Sequence[Any] | None = None,
+    scale: Any = None,
+    estimators: Sequence[str] | None = None,
+    jobs: int = 1,
+    progress: bool = True,
+    backend: str = "local",
+    scheduler: Any = None,
+    split: str = "test",
+    leaderboard_dir: str | os.PathLike[str] | None = None,
+    cache: bool = True,
+) -> RunReport:
+    """Every baseline (family ``classical``) on ``split`` of each dataset; entries written, table rendered.
+
+    ``datasets``: names (generated on first use at ``scale``) or Dataset objects; default both synthetic
+    datasets. Jobs are cached (see module docs), so an interrupted run resumes. Failures are collected in
+    the report (``report.ok`` is False), never raised, so the other jobs go on.
+    """
+    from imubench import leaderboard
+
+    t0 = time.perf_counter()
+    dsets = [_resolve_dataset(d, scale) if isinstance(d, str) else _resolve_dataset(d)
+             for d in (datasets or DEFAULT_DATASETS)]  # fmt: skip
+    names = list(estimators) if estimators is not None else baseline_names()
+    if not names:
+        raise RuntimeError("no baseline estimators are registered (is the 'baselines' package installed?)")
+    specs = [resolve_estimator(n) for n in names]
+    pairs = [(s, d) for d in dsets for s in specs]
+    results, failures, stats = _run(pairs, split, jobs, backend, scheduler, True, progress, cache, None,
+                                    strict=False)  # fmt: skip
+    lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
+    entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
+    md = leaderboard.write_markdown(directory=lb_dir)
+    table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
+                                                           datasets=sorted({d.name for d in dsets})))  # fmt: skip
+    return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
+                     time.perf_counter() - t0, entries, md, table)  # fmt: skip

@@ -1,0 +1,126 @@
+"""Figures of a result, rendered headless (Agg canvas; the global matplotlib backend is never touched).
+
+- QAD boxplot per segment (the paper's figures), drawn from the result's per-segment statistics: box =
+  25th-75th percentile, line = median, triangle = mean, whiskers = 5th and 95th percentiles.
+- QAD over time for one trial, one line per segment, motion phases (mask) shaded; needs the result's
+  predictions file and the dataset.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from imubench import metrics
+from imubench.results import Result, read_predictions
+
+
+def _as_result(result: Result | str | os.PathLike[str]) -> Result:
+    return result if isinstance(result, Result) else Result.load(result)
+
+
+def boxplot_figure(result: Result | str | os.PathLike[str]) -> Figure:
+    """QAD (degrees) per segment as boxes built from the result's percentiles."""
+    r = _as_result(result)
+    stats = [{"label": s["segment"], "med": s["qad_median_deg"], "q1": s["qad_q25_deg"], "q3": s["qad_q75_deg"],
+              "whislo": s["qad_p05_deg"], "whishi": s["qad_p95_deg"], "mean": s["qad_mean_deg"], "fliers": []}
+             for s in r.per_segment if s.get("qad_median_deg") is not None]  # fmt: skip
+    if not stats:
+        raise ValueError("result has no per-segment percentiles to plot (was it scored by this imubench?)")
+    fig = Figure(figsize=(max(6.0, 0.55 * len(stats) + 2), 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.bxp(stats, showmeans=True, showfliers=False)
+    ax.set_ylabel("QAD (°)")
+    ax.set_ylim(bottom=0)
+    ax.tick_params(axis="x", labelrotation=45)
+    s = r.summary
+    ax.set_title(f"{r.name} on {r.dataset['name']} ({r.split['name']}): QAD {s['qad_mean_deg']:.2f} ± "
+                 f"{s['qad_std_deg']:.2f}°  (whiskers 5-95 %)", fontsize=10)  # fmt: skip
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
+def _dataset_for(r: Result, dataset: Any) -> Any:
+    if dataset is not None:
+        return dataset
+    from imubench.data import Dataset, load_dataset
+
+    path = r.files.get("dataset")
+    if path and Path(path).exists():
+        ds = Dataset(path)
+    else:
+        ds = load_dataset(r.dataset["name"], scale=r.dataset.get("scale"), seed=r.seeds.get("dataset") or 0,
+                          generate=False)  # fmt: skip
+    if ds.sha256 != r.dataset["sha256"]:
+        raise ValueError(f"dataset {ds.name} at {ds.path} has sha256 {ds.sha256[:12]}, the result was scored on "
+                         f"{r.dataset['sha256'][:12]}")  # fmt: skip
+    return ds
+
+
+def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
+                    predictions: Any = None) -> Figure:  # fmt: skip
+    """QAD (degrees) over time (s) for ``trial`` (default: the first of the split), one line per segment."""
+    r = _as_result(result)
+    if predictions is None:
+        path = r.files.get("predictions")
+        if not path:
+            raise ValueError("the result names no predictions file; pass predictions= or re-run evaluate")
+        predictions = read_predictions(path)
+    arrays = predictions.arrays if hasattr(predictions, "arrays") else predictions
+    trial = trial or sorted(arrays)[0]
+    if trial not in arrays:
+        raise KeyError(f"trial {trial!r} is not in the predictions; available: {sorted(arrays)[:5]} ...")
+    ds = _dataset_for(r, dataset)
+    tr = ds.trial(trial)
+    err = metrics.qad(np.asarray(arrays[trial], np.float64), tr.quat, degrees=True)
+    t = np.arange(tr.n_samples) / tr.fs if tr.time is None else tr.time - tr.time[0]
+    fig = Figure(figsize=(9.0, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for s, name in enumerate(tr.segments):
+        ax.plot(t, err[:, s], lw=0.9, label=name)
+    if tr.mask is not None and not tr.mask.all():
+        ax.fill_between(t, 0, 1, where=tr.mask, transform=ax.get_xaxis_transform(), color="0.85", alpha=0.5,
+                        step="mid", label="motion mask")  # fmt: skip
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("QAD (°)")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"{r.name} on {r.dataset['name']}, trial {trial}", fontsize=10)
+    ax.legend(fontsize=7, ncol=max(1, len(tr.segments) // 6), loc="upper right")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None,
+                trial: str | None = None, dataset: Any = None, dpi: int = 120) -> list[Path]:  # fmt: skip
+    """Write the boxplot PNG and, when predictions are available, the QAD-over-time PNG; returns the paths.
+
+    ``out_dir`` defaults to the folder of the result file (or ``results_dir()/plots``).
+    """
+    from imubench.io import atomic_path
+    from imubench.paths import results_dir
+
+    r = _as_result(result)
+    if out_dir is None:
+        res = r.files.get("result") or (str(result) if not isinstance(result, Result) else None)
+        out_dir = Path(res).parent if res else results_dir() / "plots"
+    out = Path(out_dir)
+    stem = f"{r.name}__{r.estimator['version']}__{r.dataset['name']}-{r.dataset['sha256'][:12]}__{r.split['name']}"
+    figs = [(out / f"{stem}__qad_box.png", boxplot_figure(r))]
+    if r.files.get("predictions") or trial is not None:
+        trial = trial or r.per_trial[0]["trial"]
+        fig = qad_time_figure(r, trial=trial, dataset=dataset)
+        name = trial.replace("/", "_")
+        figs.append((out / f"{stem}__qad_time__{name}.png", fig))
+    paths = []
+    for path, fig in figs:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+        paths.append(path)
+    return paths

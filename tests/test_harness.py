@@ -1,0 +1,140 @@
+"""The harness: evaluate writes consistent files, refuses a fast path that stepping does not reproduce,
+runs in processes with the same result, and run_baselines resumes without recomputing finished jobs."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_results import ToyTilt, make_toy_dataset
+
+from imubench import harness
+from imubench.data import Dataset
+from imubench.estimators import register_estimator, unregister_estimator
+from imubench.results import read_predictions, score_predictions
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory: pytest.TempPathFactory) -> Dataset:
+    return make_toy_dataset(tmp_path_factory.mktemp("toyh") / "toy.h5")
+
+
+@pytest.fixture()
+def toy_registered() -> Iterator[list[str]]:
+    names = ["toy-tilt-a", "toy-tilt-b"]
+    register_estimator(names[0], ToyTilt, version="1", family="classical", params={"yaw_deg": 5.0})
+    register_estimator(names[1], ToyTilt, version="1", family="classical", params={"yaw_deg": 20.0},
+                       trained_on=["toy:test"])  # fmt: skip
+    yield names
+    for n in names:
+        unregister_estimator(n)
+    ToyTilt.fail_lengths = set()
+
+
+class Drifting(ToyTilt):
+    """A broken fast path: ``estimate`` adds a tiny drift that stepping does not have."""
+
+    def estimate(self, acc, gyr, mag, dt):  # type: ignore[no-untyped-def]
+        q = self._q(acc)
+        q[:, :, 1] += 1e-4 * np.arange(len(q))[:, None]
+        return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+class NoFastPath:
+    """A plain object (no BaseEstimator, no estimate): stepping only."""
+
+    def reset(self, spec):  # type: ignore[no-untyped-def]
+        self.n = spec.n_segments
+
+    def step(self, acc, gyr, mag, dt):  # type: ignore[no-untyped-def]
+        return np.tile([1.0, 0.0, 0.0, 0.0], (self.n, 1))
+
+
+def test_evaluate_writes_result_and_predictions_that_rescore_identically(toy: Dataset, tmp_path: Path) -> None:
+    r = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path)
+    assert Path(r.files["result"]).exists() and Path(r.files["predictions"]).exists()
+    again = score_predictions(read_predictions(r.files["predictions"]), toy)
+    assert again["summary"] == {k: r.summary[k] for k in again["summary"]}
+    assert again["per_trial"] == r.per_trial
+    assert r.estimator["name"] == "ToyTilt" and r.estimator["params"] == {"yaw_deg": 5.0}
+    assert r.provenance["stream_check"]["checked"] and r.provenance["stream_check"]["max_abs_diff"] <= 1e-6
+    assert r.summary["latency_ms_median"] > 0 and r.timing["latency_n_steps"] == harness.LATENCY_STEPS
+    assert r.summary["throughput_samples_per_s"] > 0
+    assert [p["trial"] for p in r.per_trial] == toy.split("test")
+
+
+def test_evaluate_by_name_records_registry_metadata(toy: Dataset, tmp_path: Path, toy_registered: list[str]) -> None:
+    r = harness.evaluate("toy-tilt-b", toy, progress=False, out_dir=tmp_path, params={"yaw_deg": 7.0})
+    assert r.estimator["name"] == "toy-tilt-b" and r.estimator["family"] == "classical"
+    assert r.estimator["params"]["yaw_deg"] == 7.0 and r.estimator["trained_on"] == ["toy:test"]
+    with pytest.raises(TypeError, match="no parameter"):
+        harness.evaluate("toy-tilt-b", toy, progress=False, params={"gain": 1})
+
+
+def test_fast_path_that_differs_from_stepping_is_refused(toy: Dataset, tmp_path: Path) -> None:
+    with pytest.raises(harness.StreamMismatchError, match="differs from stepping"):
+        harness.evaluate(Drifting(), toy, progress=False, out_dir=tmp_path)
+    assert not list(tmp_path.iterdir())  # nothing reported
+
+
+def test_stepping_only_estimator_and_bad_inputs(toy: Dataset, tmp_path: Path) -> None:
+    r = harness.evaluate(NoFastPath(), toy, progress=False, out_dir=tmp_path)
+    assert not r.provenance["stream_check"]["checked"]
+    with pytest.raises(KeyError, match="no split 'validation'"):
+        harness.evaluate(NoFastPath(), toy, split="validation", progress=False)
+    with pytest.raises(TypeError, match="reset\\(\\) and step\\(\\)"):
+        harness.evaluate(object(), toy, progress=False)
+    with pytest.raises(ValueError, match="backend must be"):
+        harness.evaluate(NoFastPath(), toy, progress=False, backend="ray", out_dir=tmp_path)
+
+
+def test_failing_job_names_the_trial(toy: Dataset, tmp_path: Path) -> None:
+    ToyTilt.fail_lengths = {160}
+    try:
+        with pytest.raises(harness.EvaluationError) as info:
+            harness.evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path)
+    finally:
+        ToyTilt.fail_lengths = set()
+    assert len(info.value.failures) == 1 and info.value.failures[0].trial == toy.split("test")[1]
+    assert "simulated crash" in str(info.value)
+
+
+def test_processes_give_the_same_result_as_in_process(toy: Dataset, tmp_path: Path) -> None:
+    one = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "a")
+    two = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "b", jobs=2)
+    assert two.per_trial == one.per_trial and two.per_segment == one.per_segment
+    assert two.provenance["predictions_sha256"] == one.provenance["predictions_sha256"]
+
+
+def _cache_files() -> list[Path]:
+    from imubench.paths import cache_dir
+
+    return sorted((cache_dir() / "jobs").rglob("*.npz"))
+
+
+def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered: list[str],
+                                                    isolated_home: Path) -> None:  # fmt: skip
+    kw = {"datasets": [toy], "estimators": toy_registered, "progress": False}
+    ToyTilt.fail_lengths = {170}  # one trial crashes for both estimators: the "interrupted" run
+    first = harness.run_baselines(**kw)
+    assert not first.ok and len(first.failures) == 2 and first.n_computed == 8
+    assert {f.trial for f in first.failures} == {toy.split("test")[2]}
+    assert "FAILURE" in first.format()
+    assert len(_cache_files()) == 6  # finished jobs were kept
+
+    ToyTilt.fail_lengths = set()
+    second = harness.run_baselines(**kw)
+    assert second.ok and second.n_computed == 2 and second.n_cached == 6
+    for path in _cache_files()[:3]:
+        path.unlink()
+    third = harness.run_baselines(**kw)
+    assert third.ok and third.n_computed == 3 and third.n_cached == 5
+    assert third.table == second.table
+    assert "toy-tilt-a" in third.table and "toy-tilt-b †" in third.table  # trained on toy:test: flagged
+    md = (isolated_home / "leaderboard" / "LEADERBOARD.md").read_text()
+    assert third.leaderboard_md is not None and third.table in md
+    scored = ("qad_mean_deg", "qad_std_deg", "heading_rmse_deg", "latency_ms_median")  # latency probe is cached too
+    assert [[r.summary[k] for k in scored] for r in third.results] == [
+        [r.summary[k] for k in scored] for r in second.results]

@@ -1,0 +1,108 @@
+"""Leaderboard entries and rendering: where it lives, deterministic output, ranking, duplicates, flags."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from test_results import ToyTilt, make_toy_dataset
+
+from imubench import leaderboard as lb
+from imubench.data import Dataset
+from imubench.harness import evaluate
+from imubench.results import Result
+
+
+@pytest.fixture(scope="module")
+def two(tmp_path_factory: pytest.TempPathFactory) -> tuple[Dataset, Dataset]:
+    root = tmp_path_factory.mktemp("toylb")
+    return make_toy_dataset(root / "a.h5", seed=0), make_toy_dataset(root / "b.h5", seed=1)
+
+
+def _res(ds: Dataset, yaw: float, tmp: Path) -> Result:
+    return evaluate(ToyTilt(yaw_deg=yaw), ds, progress=False, out_dir=tmp)
+
+
+def _named(r: Result, name: str, trained_on: list[str] | None = None) -> Result:
+    d = r.to_dict()
+    d["estimator"] |= {"name": name, "trained_on": trained_on or []}
+    return Result.from_dict(d)
+
+
+def test_directory_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IMUBENCH_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv(lb.ENV_VAR, raising=False)
+    assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
+    monkeypatch.setenv(lb.ENV_VAR, str(tmp_path / "lb"))
+    assert lb.leaderboard_dir() == tmp_path / "lb"
+    assert lb.leaderboard_dir(tmp_path / "explicit") == tmp_path / "explicit"
+    assert (tmp_path / "explicit" / "entries").is_dir()
+
+
+def test_render_is_deterministic_ranked_per_dataset_hash_and_flags(two: tuple[Dataset, Dataset],
+                                                                   tmp_path: Path) -> None:  # fmt: skip
+    a, b = two
+    results = [_named(_res(a, 30.0, tmp_path), "far"), _named(_res(a, 0.0, tmp_path), "near", ["toy:test"]),
+               _named(_res(b, 0.0, tmp_path), "far")]  # fmt: skip
+    d1, d2 = tmp_path / "lb1", tmp_path / "lb2"
+    for r in results:
+        lb.write_entry(r, directory=d1)
+    for r in reversed(results):
+        lb.write_entry(r, directory=d2)
+    for fmt in lb.FORMATS:
+        assert lb.leaderboard(fmt=fmt, directory=d1) == lb.leaderboard(fmt=fmt, directory=d2)
+    rows = lb.load_rows(d1)
+    groups = {(r.dataset_sha256, r.name): r for r in rows}
+    assert len({r.dataset_sha256 for r in rows}) == 2
+    assert groups[(b.sha256, "far")].rank == 1  # alone in its dataset hash: ranked separately
+    ranked_a = sorted((r for r in rows if r.dataset_sha256 == a.sha256), key=lambda r: r.rank)
+    assert [r.name for r in ranked_a] == sorted([r.name for r in ranked_a],
+                                                key=lambda n: groups[(a.sha256, n)].qad_mean_deg)  # fmt: skip
+    assert groups[(a.sha256, "near")].flagged and not groups[(a.sha256, "far")].flagged
+    md = lb.leaderboard(directory=d1)
+    assert md.count("## toy v1") == 2 and a.sha256[:12] in md and "near †" in md
+    parsed = list(csv.DictReader(io.StringIO(lb.leaderboard(fmt="csv", directory=d1))))
+    assert len(parsed) == 3 and {p["name"] for p in parsed} == {"far", "near"}
+    assert len(json.loads(lb.leaderboard(fmt="json", directory=d1))) == 3
+    assert lb.leaderboard(dataset="other", directory=d1).strip().endswith("(no leaderboard entries)")
+    with pytest.raises(ValueError, match="format must be one of"):
+        lb.render(rows, "html")
+
+
+def test_duplicate_rule_latest_date_wins(two: tuple[Dataset, Dataset], tmp_path: Path) -> None:
+    a, _ = two
+    d = tmp_path / "lb"
+    old = _named(_res(a, 10.0, tmp_path), "dup")
+    path = lb.write_entry(old, directory=d)
+    newer = _named(_res(a, 40.0, tmp_path), "dup").to_dict()
+    newer["date"] = "2999-01-01T00:00:00+00:00"
+    newer["entry"] = {"kind": "baseline", "content_sha256": "f" * 64}
+    (path.parent / "dup__copy.json").write_text(json.dumps(newer))
+    rows = lb.load_rows(d)
+    assert len(rows) == 1 and rows[0].qad_mean_deg == pytest.approx(newer["summary"]["qad_mean_deg"])
+
+
+def test_write_entry_conflicts_and_overwrite(two: tuple[Dataset, Dataset], tmp_path: Path) -> None:
+    a, _ = two
+    d = tmp_path / "lb"
+    p = lb.write_entry(_named(_res(a, 10.0, tmp_path), "x"), directory=d)
+    before = p.read_bytes()
+    assert lb.write_entry(_named(_res(a, 10.0, tmp_path), "x"), directory=d) == p  # same content: kept
+    with pytest.raises(lb.SubmissionError, match="already exists"):
+        lb.write_entry(_named(_res(a, 20.0, tmp_path), "x"), directory=d)
+    assert p.read_bytes() == before
+    lb.write_entry(_named(_res(a, 20.0, tmp_path), "x"), directory=d, overwrite=True)
+    assert p.read_bytes() != before
+
+
+def test_invalid_entry_file_is_named(two: tuple[Dataset, Dataset], tmp_path: Path) -> None:
+    d = tmp_path / "lb"
+    p = lb.write_entry(_named(_res(two[0], 0.0, tmp_path), "ok"), directory=d)
+    shutil.copy(p, p.with_name("broken__1.json"))
+    p.with_name("broken__1.json").write_text('{"schema_version": 1}')
+    with pytest.raises(Exception, match="broken__1.json"):
+        lb.load_rows(d)
