@@ -1,0 +1,380 @@
+"""check_estimator: the conformance suite any estimator (built-in or third-party) can run.
+
+It feeds an estimator short recordings through the contract of :mod:`imubench.estimators` and checks
+output shape and unit norm, that ``estimate`` (when present) equals stepping, causality (changing the
+inputs after sample t changes no output at or before t), that ``reset`` makes a second run identical
+(also after another trial), and that no reference data is reachable from what the estimator is given or
+keeps. Every check runs; all failures are reported together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imubench.estimators import TrialSpec, make_estimator
+
+#: The only fields an estimator may be told before a trial.
+ALLOWED_SPEC_FIELDS = frozenset({"segments", "fs", "dataset", "use_magnetometer"})
+#: Tolerance on ``| |q| - 1 |`` of estimator outputs.
+NORM_TOL = 1e-5
+BUILTIN_NAME = "imubench-check"
+#: Items looked at per container when searching an estimator's state (keeps big buffers cheap to scan).
+_MAX_ITEMS = 1000
+
+
+@dataclass
+class CheckResult:
+    """One named check: passed, failed (with what went wrong) or skipped (with why)."""
+
+    name: str
+    passed: bool
+    detail: str = ""
+    skipped: bool = False
+
+
+@dataclass
+class CheckReport:
+    """Outcome of :func:`check_estimator`: one :class:`CheckResult` per check, in order."""
+
+    estimator: str
+    recordings: list[str]
+    results: list[CheckResult] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed or r.skipped for r in self.results)
+
+    @property
+    def failures(self) -> list[CheckResult]:
+        return [r for r in self.results if not (r.passed or r.skipped)]
+
+    def __getitem__(self, name: str) -> CheckResult:
+        for r in self.results:
+            if r.name == name:
+                return r
+        raise KeyError(f"no check named {name!r}; checks: {[r.name for r in self.results]}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"estimator": self.estimator, "recordings": self.recordings, "passed": self.passed,
+                "checks": [dataclasses.asdict(r) for r in self.results]}  # fmt: skip
+
+    def __str__(self) -> str:
+        lines = [f"check_estimator({self.estimator}) on {', '.join(self.recordings)}:"]
+        for r in self.results:
+            mark = "skip" if r.skipped else ("ok  " if r.passed else "FAIL")
+            lines.append(f"  [{mark}] {r.name}" + (f": {r.detail}" if r.detail else ""))
+        return "\n".join(lines)
+
+
+class EstimatorCheckError(AssertionError):
+    """An estimator failed one or more conformance checks; ``.report`` holds every result."""
+
+    def __init__(self, report: CheckReport):
+        self.report = report
+        failed = "\n".join(f"  - {r.name}: {r.detail}" for r in report.failures)
+        super().__init__(f"estimator {report.estimator} failed {len(report.failures)} check(s):\n{failed}")
+
+
+@dataclass
+class _Recording:
+    name: str
+    spec: TrialSpec
+    acc: NDArray[np.float32]
+    gyr: NDArray[np.float32]
+    mag: NDArray[np.float32]
+    dt: NDArray[np.float64]
+    quat: NDArray[Any]  # kept by the checker only, to prove the estimator cannot reach it
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.acc.shape[0])
+
+
+class _Failed(Exception):
+    """A check's own failure (its message is the check's detail)."""
+
+
+def check_estimator(
+    estimator: Any,
+    dataset: Any = None,
+    *,
+    split: str | None = None,
+    trials: int = 1,
+    max_samples: int = 600,
+    atol: float = 1e-6,
+    raise_on_failure: bool = True,
+) -> CheckReport:
+    """Run the conformance suite on ``estimator`` (an instance or a registered name).
+
+    ``dataset``: None for a built-in in-memory recording (3 segments, 60 Hz, ``max_samples`` samples;
+    no files), a :class:`~imubench.data.Dataset`, a catalog name, a canonical file path or a
+    :class:`~imubench.data.Trial`. ``split`` (default ``"test"`` or the first split) and ``trials``
+    (count) pick the trials; each is cut to its first ``max_samples`` samples. Outputs are compared up
+    to the quaternion sign with tolerance ``atol`` (radian-scale, on components). Inputs are
+    ``(T, S, 3)`` float32 (acc g, gyr rad/s, mag normalised) and ``dt`` s; outputs ``(T, S, 4)``
+    ``(w, x, y, z)`` segment->NWU world. Raises :class:`EstimatorCheckError` listing every failed check
+    unless ``raise_on_failure=False``; returns the :class:`CheckReport`.
+    """
+    if max_samples < 4:
+        raise ValueError(f"max_samples must be at least 4 to test causality, got {max_samples}")
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    est = make_estimator(estimator) if isinstance(estimator, str) else estimator
+    label = estimator if isinstance(estimator, str) else getattr(est, "registry_name", type(est).__name__)
+    recs = list(_recordings(dataset, split, trials, max_samples))
+    report = CheckReport(estimator=str(label), recordings=[r.name for r in recs])
+    _run_checks(est, recs, atol, report)
+    if raise_on_failure and not report.passed:
+        raise EstimatorCheckError(report)
+    return report
+
+
+# ----------------------------------------------------------------------------------------------------
+# Recordings
+# ----------------------------------------------------------------------------------------------------
+
+
+def _recordings(dataset: Any, split: str | None, trials: int, max_samples: int) -> Iterator[_Recording]:
+    from imubench.data import Dataset, Trial
+
+    if dataset is None:
+        from imubench.envs.toy import toy_trial
+
+        yield _from_trial(toy_trial(n_samples=max_samples, seed=0), BUILTIN_NAME, max_samples)
+        return
+    if isinstance(dataset, Trial):
+        yield _from_trial(dataset, "trial", max_samples)
+        return
+    if not isinstance(dataset, Dataset):
+        from imubench.envs.trial_env import _open_dataset
+
+        dataset = _open_dataset(dataset, None, 0)
+    if split is None:
+        split = "test" if "test" in dataset.splits else sorted(dataset.splits)[0]
+    for tid in dataset.split(split)[:trials]:
+        yield _from_trial(dataset.trial(tid), dataset.name, max_samples)
+
+
+def _from_trial(trial: Any, dataset_name: str, max_samples: int) -> _Recording:
+    n = min(trial.n_samples, max_samples)
+    if n < 4:
+        raise ValueError(f"trial {trial.id!r} has {trial.n_samples} samples; check_estimator needs at least 4")
+    spec = TrialSpec(segments=tuple(trial.segments), fs=float(trial.fs), dataset=dataset_name)
+    return _Recording(
+        name=f"{dataset_name}:{trial.id}[:{n}]", spec=spec,
+        acc=np.array(trial.acc[:n], dtype=np.float32), gyr=np.array(trial.gyr[:n], dtype=np.float32),
+        mag=np.array(trial.mag[:n], dtype=np.float32), dt=np.array(trial.dt()[:n], dtype=np.float64),
+        quat=trial.quat,
+    )  # fmt: skip
+
+
+def _perturb_after(rec: _Recording, t: int, seed: int) -> _Recording:
+    """A copy whose inputs after sample ``t`` are replaced by different, still plausible readings."""
+    rng = np.random.default_rng(seed)
+    out = dataclasses.replace(rec, acc=rec.acc.copy(), gyr=rec.gyr.copy(), mag=rec.mag.copy(), dt=rec.dt.copy())
+    tail = slice(t + 1, None)
+    out.acc[tail] = -rec.acc[tail][::-1] + rng.normal(scale=0.2, size=out.acc[tail].shape)
+    out.gyr[tail] = rec.gyr[tail][::-1] * 1.5 + 0.3
+    out.mag[tail] = rec.mag[tail][:, :, [1, 2, 0]]
+    out.dt[tail] = rec.dt[tail] * 1.25
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------
+# Running an estimator
+# ----------------------------------------------------------------------------------------------------
+
+
+def _stream(est: Any, rec: _Recording) -> NDArray[np.float64]:
+    """Reset, then step through ``rec`` with fresh copies of each sample; ``(T, S, 4)``."""
+    s = rec.spec.n_segments
+    est.reset(rec.spec)
+    out = np.empty((rec.n_samples, s, 4))
+    for k in range(rec.n_samples):
+        q = np.asarray(est.step(rec.acc[k].copy(), rec.gyr[k].copy(), rec.mag[k].copy(), float(rec.dt[k])))
+        if q.shape != (s, 4):
+            raise _Failed(f"step() returned shape {q.shape} at sample {k}, expected ({s}, 4)")
+        out[k] = q
+    return out
+
+
+def _batch(est: Any, rec: _Recording, dt: Any = None) -> NDArray[np.float64]:
+    """Reset, then ``estimate`` the whole recording; ``(T, S, 4)``."""
+    expected = (rec.n_samples, rec.spec.n_segments, 4)
+    est.reset(rec.spec)
+    q = np.asarray(est.estimate(rec.acc.copy(), rec.gyr.copy(), rec.mag.copy(), rec.dt.copy() if dt is None else dt))
+    if q.shape != expected:
+        raise _Failed(f"estimate() returned shape {q.shape}, expected {expected}")
+    return q.astype(np.float64)
+
+
+def _quat_diff(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per-quaternion max-abs difference, up to sign (q and -q are one rotation); ``(T, S)``."""
+    return np.minimum(np.abs(a - b).max(axis=-1), np.abs(a + b).max(axis=-1))
+
+
+def _first_bad(mask: NDArray[np.bool_]) -> str:
+    k, s = np.argwhere(mask)[0][:2]
+    return f"sample {k}, segment {s}"
+
+
+def _validate_output(q: NDArray[np.float64], what: str) -> None:
+    finite = np.all(np.isfinite(q), axis=-1)
+    if not finite.all():
+        raise _Failed(f"{what} output is not finite at {_first_bad(~finite)}")
+    off = np.abs(np.linalg.norm(q, axis=-1) - 1.0) > NORM_TOL
+    if off.any():
+        k, s = np.argwhere(off)[0][:2]
+        raise _Failed(f"{what} output is not unit norm at sample {k}, segment {s} "
+                      f"(|q| = {np.linalg.norm(q[k, s]):.6g}; tolerance {NORM_TOL})")  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------------------
+# The checks
+# ----------------------------------------------------------------------------------------------------
+
+
+def _run_checks(est: Any, recs: list[_Recording], atol: float, report: CheckReport) -> None:
+    def check(name: str, fn: Callable[[], str], skip: str = "") -> bool:
+        if skip:
+            report.results.append(CheckResult(name, passed=False, detail=skip, skipped=True))
+            return False
+        try:
+            detail = fn()
+        except _Failed as err:
+            report.results.append(CheckResult(name, passed=False, detail=str(err)))
+            return False
+        except Exception as err:  # noqa: BLE001 - the estimator's own error is the finding
+            report.results.append(CheckResult(name, passed=False, detail=f"raised {type(err).__name__}: {err}"))
+            return False
+        report.results.append(CheckResult(name, passed=True, detail=detail))
+        return True
+
+    has_estimate = callable(getattr(est, "estimate", None))
+    streamed: dict[str, NDArray[np.float64]] = {}
+    batched: dict[str, NDArray[np.float64]] = {}
+
+    def interface() -> str:
+        missing = [m for m in ("reset", "step") if not callable(getattr(est, m, None))]
+        if missing:
+            raise _Failed(f"missing method(s) {missing}; an estimator needs reset(spec) and step(acc, gyr, mag, dt)")
+        return "reset, step" + (", estimate" if has_estimate else " (no estimate)")
+
+    def step_output() -> str:
+        for rec in recs:
+            streamed[rec.name] = q = _stream(est, rec)
+            _validate_output(q, f"step() on {rec.name}:")
+        return f"(T, S, 4) unit quaternions on {len(recs)} recording(s)"
+
+    def estimate_output() -> str:
+        for rec in recs:
+            batched[rec.name] = q = _batch(est, rec)
+            _validate_output(q, f"estimate() on {rec.name}:")
+        return "(T, S, 4) unit quaternions"
+
+    def estimate_matches_step() -> str:
+        worst = 0.0
+        for rec in recs:
+            d = _quat_diff(batched[rec.name], streamed[rec.name])
+            if d.max() > atol:
+                raise _Failed(f"estimate() differs from stepping by {d.max():.3g} (> atol {atol}) on {rec.name}, "
+                              f"first at {_first_bad(d > atol)}")  # fmt: skip
+            worst = max(worst, float(d.max()))
+            if np.allclose(rec.dt, rec.dt[0], rtol=0, atol=0):
+                d = _quat_diff(_batch(est, rec, float(rec.dt[0])), streamed[rec.name])
+                if d.max() > atol:
+                    raise _Failed(f"estimate() with a float dt differs from stepping by {d.max():.3g} on {rec.name}")
+        return f"max difference {worst:.2g}"
+
+    def causality(run: Callable[[Any, _Recording], NDArray[np.float64]], ref: dict[str, NDArray[np.float64]],
+                  what: str) -> Callable[[], str]:  # fmt: skip
+        def fn() -> str:
+            for i, rec in enumerate(recs):
+                for t in (rec.n_samples // 4, rec.n_samples // 2):
+                    q = run(est, _perturb_after(rec, t, seed=i))
+                    d = _quat_diff(q[: t + 1], ref[rec.name][: t + 1])
+                    if d.max() > atol:
+                        k = int(np.argwhere(d > atol)[0][0])
+                        raise _Failed(f"{what} is not causal: changing inputs after sample {t} changed the output "
+                                      f"at sample {k} by {d.max():.3g} on {rec.name}")  # fmt: skip
+            return "inputs after t never change outputs at or before t"
+
+        return fn
+
+    def determinism() -> str:
+        for rec in recs:
+            other = _perturb_after(rec, -1, seed=99)  # a different trial in between: state must not leak
+            _stream(est, other)
+            again = _stream(est, rec)
+            d = _quat_diff(again, streamed[rec.name])
+            if d.max() > atol:
+                raise _Failed(f"a second run after reset() differs by {d.max():.3g} on {rec.name}, first at "
+                              f"{_first_bad(d > atol)}; reset(spec) must restore the initial state and any "
+                              "randomness must be seeded")  # fmt: skip
+            if has_estimate:
+                d = _quat_diff(_batch(est, rec), batched[rec.name])
+                if d.max() > atol:
+                    raise _Failed(f"a second estimate() after reset() differs by {d.max():.3g} on {rec.name}")
+        return "identical after reset()"
+
+    def no_reference() -> str:
+        extra = {f.name for f in dataclasses.fields(TrialSpec)} - ALLOWED_SPEC_FIELDS
+        if extra:
+            raise _Failed(f"TrialSpec carries fields {sorted(extra)} beyond {sorted(ALLOWED_SPEC_FIELDS)}")
+        found = _find_reference(est, [r.quat for r in recs])
+        if found:
+            raise _Failed(f"the estimator holds reference data: {found}")
+        return "given only acc, gyr, mag, dt and a TrialSpec; holds no Trial, Dataset, file or reference array"
+
+    ok = check("interface", interface)
+    ran = check("step_output", step_output, "" if ok else "no usable interface")
+    no_est = "" if has_estimate else "estimator has no estimate()"
+    est_ok = check("estimate_output", estimate_output, no_est or ("" if ok else "no usable interface"))
+    check("estimate_matches_step", estimate_matches_step,
+          no_est or ("" if ran and est_ok else "needs step_output and estimate_output to pass"))  # fmt: skip
+    check("causality_step", causality(_stream, streamed, "step()"), "" if ran else "needs step_output to pass")
+    check("causality_estimate", causality(_batch, batched, "estimate()"),
+          no_est or ("" if est_ok else "needs estimate_output to pass"))  # fmt: skip
+    check("reset_determinism", determinism, "" if ran else "needs step_output to pass")
+    check("no_reference", no_reference, "" if ok else "no usable interface")
+
+
+def _find_reference(obj: Any, refs: list[NDArray[Any]], depth: int = 4) -> str:
+    """A path to any Trial, Dataset, h5py object, env or reference array reachable from ``obj``."""
+    import h5py
+
+    from imubench.data import Dataset, Trial
+
+    seen: set[int] = set()
+
+    def walk(o: Any, path: str, d: int) -> str:
+        if id(o) in seen or d < 0:
+            return ""
+        seen.add(id(o))
+        if isinstance(o, Trial | Dataset | h5py.HLObject):
+            return f"{path} is a {type(o).__name__}"
+        if type(o).__name__ == "TrialEnv":
+            return f"{path} is a TrialEnv"
+        if isinstance(o, np.ndarray):
+            return f"{path} shares memory with a reference array" if any(np.shares_memory(o, r) for r in refs) else ""
+        if isinstance(o, dict):
+            items = [(f"{path}[{k!r}]", v) for k, v in o.items()]
+        elif isinstance(o, list | tuple | set | frozenset):
+            items = [(f"{path}[{i}]", v) for i, v in enumerate(o)]
+        elif hasattr(o, "__dict__") and not isinstance(o, type):
+            items = [(f"{path}.{k}", v) for k, v in vars(o).items()]
+        else:
+            return ""
+        for p, v in items[:_MAX_ITEMS]:
+            hit = walk(v, p, d - 1)
+            if hit:
+                return hit
+        return ""
+
+    return walk(obj, "estimator", depth)

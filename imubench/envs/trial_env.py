@@ -1,0 +1,282 @@
+"""TrialEnv: one gymnasium episode per recorded trial of a dataset split.
+
+Each step emits one sample of every segment's readings and takes the estimator's orientation of every
+segment for that sample as the action; the reward is minus the mean QAD over segments (rad). The
+reference orientations stay inside the env: they are read only to score an action already given.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from numpy.typing import NDArray
+
+from imubench.data.catalog import DATASETS, DatasetNotFoundError, load_dataset
+from imubench.data.dataset import Dataset
+from imubench.envs._score import NON_FINITE, OK, ZERO_NORM, normalize_rows, score_step
+from imubench.estimators import TrialSpec
+from imubench.metrics import rms
+
+Obs = dict[str, NDArray[Any]]
+
+
+class InvalidActionError(ValueError):
+    """An action is not ``(S, 4)`` finite, non-zero quaternions; the message says what and where."""
+
+
+class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
+    """One episode per trial of ``dataset``'s ``split``.
+
+    Observation (a ``Dict``): ``acc`` (g, specific force), ``gyr`` (rad/s), ``mag`` (normalised,
+    zeros when ``use_magnetometer=False``), each ``Box(-inf, inf, (S, 3), float32)`` in the segment
+    frames, and ``dt`` ``Box(0, inf, (1,), float64)``: seconds since the previous sample (``1/fs`` at
+    sample 0). Action: ``Box(-1, 1, (S, 4), float32)``, one ``(w, x, y, z)`` segment->NWU-world
+    quaternion per segment for the sample just observed; any non-zero finite norm and either sign is
+    accepted (it is normalised), other actions raise :class:`InvalidActionError`.
+
+    Reward: ``-mean_s QAD(action_s, reference_s)`` in rad (segments without reference skipped; 0.0
+    if none). ``info["qad_deg"]`` holds the per-segment QAD (degrees) and ``info["scored"]`` which
+    segments had a reference at this sample (unscored ones read 0.0 and are left out of the reward). A trial of
+    ``T`` samples is ``T`` steps; the last returns ``truncated=True, terminated=False``, repeats the
+    last observation and carries ``info["summary"]`` (pooled mean/std/RMSE QAD in degrees).
+
+    ``dataset`` is a :class:`~imubench.data.Dataset`, a catalog name (``"synth-mtwawinda"``) or a
+    path to a canonical file. ``trials`` restricts the episodes: a list of trial ids of the split or a
+    count (the first ``n`` ids). ``scale``/``data_seed`` select a synthetic dataset's variant.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["ansi"], "render_fps": 60}
+
+    def __init__(
+        self,
+        dataset: Dataset | str | os.PathLike[str],
+        split: str = "test",
+        trials: Sequence[str] | int | None = None,
+        use_magnetometer: bool = True,
+        scale: float | str | None = None,
+        data_seed: int = 0,
+        render_mode: str | None = None,
+    ):
+        self.dataset = _open_dataset(dataset, scale, data_seed)
+        self.split = split
+        self.trial_ids = _select_trials(self.dataset, split, trials)
+        self.use_magnetometer = bool(use_magnetometer)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": float(self.dataset.fs)}
+        s = len(self.dataset.segments)
+        vec = spaces.Box(-np.inf, np.inf, shape=(s, 3), dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {"acc": vec, "gyr": vec, "mag": vec, "dt": spaces.Box(0.0, np.inf, shape=(1,), dtype=np.float64)}
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(s, 4), dtype=np.float32)
+        self._order: NDArray[np.int64] | None = None
+        self._pos = 0
+        self._loaded: str | None = None
+        self._k: int | None = None  # index of the sample whose action is awaited; None before reset
+        self._last_reward = float("nan")
+
+    # ------------------------------------------------------------------------------------------------
+    @property
+    def trial_spec(self) -> TrialSpec:
+        """What an estimator is told before an episode (no reference data)."""
+        return TrialSpec(
+            segments=tuple(self.dataset.segments), fs=float(self._fs if self._loaded else self.dataset.fs),
+            dataset=self.dataset.name, use_magnetometer=self.use_magnetometer,
+        )  # fmt: skip
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.dataset.segments)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Obs, dict[str, Any]]:
+        """Start the episode of ``options["trial"]`` (an id or an index into ``trial_ids``), else the next
+        trial of a shuffled order drawn from ``np_random`` (redrawn on every seeded reset, so each trial
+        comes once per pass). Returns sample 0's observation and the trial's identity (no reference).
+        """
+        super().reset(seed=seed)
+        options = dict(options or {})
+        choice = options.pop("trial", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; the only option is 'trial'")
+        if seed is not None or self._order is None:
+            self._order = self.np_random.permutation(len(self.trial_ids))
+            self._pos = 0
+        if choice is None:
+            tid = self.trial_ids[int(self._order[self._pos % len(self.trial_ids)])]
+            self._pos += 1
+        else:
+            tid = self._resolve_trial(choice)
+        self._load(tid)
+        self._k = 0
+        self._last_reward = float("nan")
+        return self._obs(0), self._reset_info()
+
+    def step(self, action: NDArray[Any]) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Score ``action`` ``(S, 4)`` for the current sample and move to the next one."""
+        k = self._k
+        if k is None:
+            raise ResetNeeded("call reset() before step()")
+        if k >= self._t:
+            raise ResetNeeded(f"the episode of trial {self._loaded!r} is over (truncated); call reset()")
+        a = np.ascontiguousarray(action, dtype=np.float64)
+        if a.shape != self._qshape:
+            raise InvalidActionError(
+                f"action must be an array of shape {self._qshape} (one w, x, y, z quaternion per segment), "
+                f"got shape {a.shape}"
+            )
+        err = self._err[k]
+        status, seg, mean = score_step(a, self._ref[k], self._valid[k], err)
+        if status != OK:
+            raise self._action_error(status, seg, a, k)
+        self._k = k + 1
+        truncated = self._k >= self._t
+        self._last_reward = -mean
+        # NaN would make equal infos compare unequal (gymnasium's checker), so unscored segments read 0.0
+        # and ``scored`` says which were scored.
+        valid = self._valid[k]
+        info: dict[str, Any] = {"sample": k, "qad_deg": np.where(valid, np.degrees(err), 0.0),
+                                "scored": valid.copy()}  # fmt: skip
+        if truncated:
+            info["summary"] = self.summary()
+        return self._obs(min(self._k, self._t - 1)), -mean, False, truncated, info
+
+    def summary(self) -> dict[str, Any]:
+        """Errors of the samples scored so far, in degrees: pooled mean/std/RMSE over samples and segments,
+        RMSE over the motion mask (``rmse_total_deg``) and per-segment means."""
+        n = self._k or 0
+        err = np.degrees(self._err[:n])
+        scored = np.isfinite(err)
+        v = err[scored]
+        count = np.maximum(scored.sum(axis=0), 1)
+        per_segment = np.where(scored.any(axis=0), np.where(scored, err, 0.0).sum(axis=0) / count, np.nan)
+        nan = float("nan")
+        return {
+            "trial": self._loaded,
+            "n_samples": n,
+            "n_nan": int(err.size - v.size),
+            "qad_mean_deg": float(v.mean()) if v.size else nan,
+            "qad_std_deg": float(v.std()) if v.size else nan,
+            "qad_rmse_deg": float(np.sqrt(np.mean(v * v))) if v.size else nan,
+            "rmse_total_deg": float(rms(err, self._mask[:n, None])) if n else nan,
+            "qad_mean_deg_per_segment": dict(zip(self.dataset.segments, per_segment.tolist(), strict=True)),
+        }
+
+    def render(self) -> str | None:
+        """``"ansi"``: one line with the trial, the position and the last reward."""
+        if self.render_mode != "ansi":
+            return None
+        if self._k is None:
+            return "TrialEnv: not reset\n"
+        qad = np.degrees(-self._last_reward)
+        return f"trial {self._loaded} sample {self._k}/{self._t} mean QAD {qad:.2f} deg\n"
+
+    def close(self) -> None:
+        """Drop the loaded trial (safe to call twice)."""
+        self._loaded = None
+        self._k = None
+
+    # ------------------------------------------------------------------------------------------------
+    def _resolve_trial(self, choice: Any) -> str:
+        if isinstance(choice, int | np.integer):
+            if not 0 <= int(choice) < len(self.trial_ids):
+                raise IndexError(f"trial index {choice} out of range for {len(self.trial_ids)} trials")
+            return self.trial_ids[int(choice)]
+        if choice in self.trial_ids:
+            return str(choice)
+        close = difflib.get_close_matches(str(choice), self.trial_ids, n=3)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        raise KeyError(f"trial {choice!r} is not among this env's {len(self.trial_ids)} trials "
+                       f"(dataset {self.dataset.name!r}, split {self.split!r}).{hint}")  # fmt: skip
+
+    def _load(self, tid: str) -> None:
+        """Read a trial once and lay out every array a step needs (float32 obs, float64 reference)."""
+        if tid == self._loaded:
+            return
+        trial = self.dataset.trial(tid)
+        t, s = trial.n_samples, trial.n_segments
+        self._acc = np.ascontiguousarray(trial.acc, dtype=np.float32)
+        self._gyr = np.ascontiguousarray(trial.gyr, dtype=np.float32)
+        self._mag = (np.ascontiguousarray(trial.mag, dtype=np.float32) if self.use_magnetometer
+                     else np.zeros((t, s, 3), dtype=np.float32))  # fmt: skip
+        self._dt = np.ascontiguousarray(trial.dt().reshape(t, 1), dtype=np.float64)
+        ref = np.asarray(trial.quat, dtype=np.float64)
+        self._valid = np.all(np.isfinite(ref), axis=-1)
+        ref = np.where(self._valid[..., None], ref, np.array([1.0, 0.0, 0.0, 0.0]))
+        self._ref = normalize_rows(np.ascontiguousarray(ref.reshape(t * s, 4))).reshape(t, s, 4)
+        self._mask = trial.mask if trial.mask is not None else np.ones(t, dtype=bool)
+        self._err = np.full((t, s), np.nan)
+        self._t, self._qshape, self._fs = t, (s, 4), float(trial.fs)
+        self._info = {
+            "trial": trial.id, "subject": trial.subject, "sequence": trial.sequence,
+            "repetition": trial.repetition, "segments": tuple(trial.segments), "fs": float(trial.fs),
+            "n_samples": t, "dataset": self.dataset.name, "dataset_version": self.dataset.version,
+            "dataset_sha256": self.dataset.sha256, "split": self.split,
+            "use_magnetometer": self.use_magnetometer,
+        }  # fmt: skip
+        self._loaded = tid
+
+    def _obs(self, k: int) -> Obs:
+        # Fresh copies: a view would let the caller reach later samples through ``.base``.
+        return {"acc": self._acc[k].copy(), "gyr": self._gyr[k].copy(), "mag": self._mag[k].copy(),
+                "dt": self._dt[k].copy()}  # fmt: skip
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {**self._info, "trial_spec": self.trial_spec}
+
+    def _action_error(self, status: int, seg: int, a: NDArray[np.float64], k: int) -> InvalidActionError:
+        name = self.dataset.segments[seg]
+        where = f"segment {seg} ({name!r}) at sample {k} of trial {self._loaded!r}"
+        if status == NON_FINITE:
+            return InvalidActionError(f"action has a non-finite (NaN or inf) quaternion {a[seg].tolist()} for {where}; "
+                                      "expected finite w, x, y, z")  # fmt: skip
+        assert status == ZERO_NORM
+        return InvalidActionError(f"action has a zero-norm quaternion {a[seg].tolist()} for {where}; "
+                                  "expected a non-zero (ideally unit) w, x, y, z quaternion")  # fmt: skip
+
+
+def _open_dataset(dataset: Dataset | str | os.PathLike[str], scale: float | str | None, seed: int) -> Dataset:
+    """A Dataset from an instance, a catalog name or a canonical file path."""
+    if isinstance(dataset, Dataset):
+        return dataset
+    if isinstance(dataset, str) and dataset in DATASETS:
+        try:
+            return load_dataset(dataset, scale=scale, seed=seed)
+        except DatasetNotFoundError as err:
+            row = DATASETS[dataset]
+            raise DatasetNotFoundError(f"env {row.env_id}: {err}") from err
+    path = Path(dataset)
+    if path.suffix in (".h5", ".hdf5") or path.exists():
+        return Dataset(path)
+    raise KeyError(f"dataset {dataset!r} is neither a known dataset name ({', '.join(DATASETS)}) nor a file; "
+                   "pass a name, a path to a canonical .h5 file, or an imubench Dataset")  # fmt: skip
+
+
+def _select_trials(dataset: Dataset, split: str, trials: Sequence[str] | int | None) -> list[str]:
+    ids = dataset.split(split)
+    if trials is None:
+        chosen = ids
+    elif isinstance(trials, int | np.integer):
+        if trials < 1:
+            raise ValueError(f"trials must be a positive count or a list of trial ids, got {trials}")
+        chosen = ids[: int(trials)]
+    else:
+        if isinstance(trials, str):
+            trials = [trials]
+        missing = [t for t in trials if t not in ids]
+        if missing:
+            raise KeyError(f"trial(s) {missing[:5]} are not in split {split!r} of dataset {dataset.name!r} "
+                           f"({len(ids)} trials, e.g. {ids[:3]})")  # fmt: skip
+        chosen = list(trials)
+    if not chosen:
+        raise ValueError(f"split {split!r} of dataset {dataset.name!r} has no trials")
+    return chosen
