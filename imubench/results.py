@@ -501,4 +501,5 @@ def format_result(result: Result) -> str:
     rows = [[r["segment"], _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_std_deg")), _fmt(r.get("qad_median_deg")),
              _fmt(r.get("qad_p95_deg"))] for r in result.per_segment]  # fmt: skip
     table = tabulate(rows, headers=["segment", "mean", "std", "median", "p95"], tablefmt="github")
-    return head + "\n\n" + table
+    files = "".join(f"\n{kind}: {path}" for kind, path in sorted(result.files.items()) if path)
+    return head + "\n\n" + table + ("\n" + files if files else "")

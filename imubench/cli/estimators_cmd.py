@@ -39,3 +39,24 @@ def estimators(
             ]
         )
     )
+
+
+@app.command()
+def check(
+    estimator: str = typer.Argument(..., help="registered estimator name"),
+    dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset to check on (default: built-in)"),
+    param: list[str] = typer.Option(None, "--param", "-p", help="estimator parameter name=value (repeatable)"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Run the conformance suite (shape, unit norm, estimate == step, causality, determinism, no leaks)."""
+    from imubench.checks import check_estimator
+    from imubench.cli._common import parse_params
+    from imubench.estimators import make_estimator
+
+    report = check_estimator(make_estimator(estimator, **parse_params(param)), dataset, raise_on_failure=False)
+    if fmt is Format.json:
+        emit_json(report.as_dict())
+    else:
+        typer.echo(str(report))
+    if not report.passed:
+        raise typer.Exit(1)

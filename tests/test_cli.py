@@ -1,0 +1,87 @@
+"""The command line: JSON output is pure JSON, errors are one clear line with a non-zero exit."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from imubench.cli import app
+
+runner = CliRunner()
+
+
+def run(*args: str) -> tuple[int, str, str]:
+    res = runner.invoke(app, list(args))
+    return res.exit_code, res.stdout, res.stderr
+
+
+def test_datasets_json_lists_every_catalog_name() -> None:
+    code, out, _ = run("datasets", "--format", "json")
+    assert code == 0
+    names = {row["name"] for row in json.loads(out)}
+    assert names == {"synth-ergowear", "synth-mtwawinda", "cip-ergowear", "cip-mtwawinda", "broad"}
+
+
+def test_estimators_json_has_the_classical_baselines_with_paper_defaults() -> None:
+    code, out, _ = run("estimators", "--format", "json", "--family", "classical")
+    assert code == 0
+    rows = {r["name"]: r for r in json.loads(out)}
+    assert rows["madgwick-marg"]["params"]["beta"] == pytest.approx(0.041)
+    assert rows["madgwick-imu"]["params"]["beta"] == pytest.approx(0.033)
+    assert (rows["mahony-imu"]["params"]["kp"], rows["mahony-imu"]["params"]["ki"]) == (1.0, 0.3)
+
+
+def test_generate_then_datasets_reports_split_sizes() -> None:
+    code, out, _ = run("generate", "synth-mtwawinda", "--scale", "small", "--format", "json")
+    assert code == 0
+    info = json.loads(out)
+    assert {k: v["subjects"] for k, v in info["splits"].items()} == {"train": 7, "val": 1, "test": 2}
+    assert {k: v["trials"] for k, v in info["splits"].items()} == {"train": 117, "val": 20, "test": 41}
+    code, out, _ = run("datasets", "--format", "json")
+    present = [r for r in json.loads(out) if r["present"]]
+    assert any(r["sha256"] == info["sha256"] for r in present)
+
+
+def test_evaluate_json_is_a_valid_result() -> None:
+    from imubench.results import Result
+
+    code, out, _ = run("evaluate", "madgwick-marg", "-d", "synth-mtwawinda", "--scale", "small",
+                       "--param", "beta=0.1", "--format", "json")  # fmt: skip
+    assert code == 0, out
+    result = Result.from_dict(json.loads(out))
+    assert result.estimator["params"]["beta"] == 0.1
+    assert result.split["n_trials"] == 41
+    assert 0 < result.qad_mean_deg < 90
+
+
+def test_check_command_passes_for_a_baseline() -> None:
+    code, out, _ = run("check", "mahony-marg", "--format", "json")
+    assert code == 0
+    assert json.loads(out)["passed"] is True
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["evaluate", "madgwik-marg", "-d", "synth-mtwawinda", "--scale", "small"], "Did you mean 'madgwick-marg'"),
+        (["evaluate", "madgwick-marg", "-d", "synth-mtw"], "unknown dataset 'synth-mtw'"),
+        (["evaluate", "madgwick-marg", "-d", "cip-ergowear"], "imubench import cip-ergowear"),
+        (["evaluate", "madgwick-marg", "-d", "synth-mtwawinda", "--scale", "small", "-p", "gain=1"],
+         "no parameter(s) ['gain']"),
+        (["generate", "synth-ergowear", "--scale", "-1"], "--scale must be positive"),
+    ],
+)  # fmt: skip
+def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Path) -> None:
+    env = {**os.environ, "IMUBENCH_HOME": os.environ["IMUBENCH_HOME"]}
+    proc = subprocess.run([sys.executable, "-c", "from imubench.cli import main; main()", *args],
+                          capture_output=True, text=True, env=env, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
