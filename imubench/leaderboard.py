@@ -1,9 +1,9 @@
 """The leaderboard: entry files, honest submission, deterministic rendering (md, csv, json).
 
-Where it lives (first that applies): the ``directory`` argument; ``$IMUBENCH_LEADERBOARD``;
-``$IMUBENCH_HOME/leaderboard`` when ``IMUBENCH_HOME`` is set (so an isolated home, as in tests, never
-touches a checkout); the checkout's committed ``leaderboard/`` when running from a source tree; else
-``<data home>/leaderboard``.
+Where it lives (first that applies): the ``directory`` argument; ``$IMUBENCH_LEADERBOARD``; the
+checkout's committed ``leaderboard/`` when running from a source tree (so `imubench run-baselines` in a
+clone updates the committed LEADERBOARD.md); else ``<data home>/leaderboard`` (an installed package).
+The test suite points ``$IMUBENCH_LEADERBOARD`` at a temporary folder, so tests never touch a checkout.
 
 Entries are result JSON files (see :mod:`imubench.results`) with an ``entry`` block, one per
 estimator × version × dataset version × dataset content hash::
@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 from imubench.io import atomic_write_json, atomic_write_text, file_lock
-from imubench.paths import ENV_VAR as HOME_VAR
 from imubench.paths import data_home
 from imubench.results import (
     PredictionsError,
@@ -71,8 +70,6 @@ def leaderboard_dir(directory: str | os.PathLike[str] | None = None) -> Path:
         path = Path(directory)
     elif os.environ.get(ENV_VAR):
         path = Path(os.environ[ENV_VAR]).expanduser()
-    elif os.environ.get(HOME_VAR):
-        path = data_home() / "leaderboard"
     elif (source_root() / "pyproject.toml").exists() and (source_root() / "leaderboard").is_dir():
         path = source_root() / "leaderboard"
     else:

@@ -2,6 +2,7 @@
 
 Every test session gets its own data home (``IMUBENCH_HOME``) in a temporary directory, so nothing is
 written to the user's real data directory and small synthetic datasets are generated once per session.
+Every test gets its own leaderboard folder (``IMUBENCH_LEADERBOARD``), so the committed one is never touched.
 Tests that need an isolated home monkeypatch ``IMUBENCH_HOME`` themselves.
 """
 
@@ -30,6 +31,14 @@ def _session_data_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
         os.environ.pop("IMUBENCH_HOME", None)
     else:
         os.environ["IMUBENCH_HOME"] = old
+
+
+@pytest.fixture(autouse=True)
+def _isolated_leaderboard(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Each test writes leaderboard entries into its own folder, never into the checkout."""
+    path = tmp_path_factory.mktemp("leaderboard")
+    monkeypatch.setenv("IMUBENCH_LEADERBOARD", str(path))
+    return path
 
 
 @pytest.fixture()

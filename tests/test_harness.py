@@ -133,7 +133,9 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
     assert third.ok and third.n_computed == 3 and third.n_cached == 5
     assert third.table == second.table
     assert "toy-tilt-a" in third.table and "toy-tilt-b †" in third.table  # trained on toy:test: flagged
-    md = (isolated_home / "leaderboard" / "LEADERBOARD.md").read_text()
+    from imubench.leaderboard import leaderboard_dir
+
+    md = (leaderboard_dir() / "LEADERBOARD.md").read_text()
     assert third.leaderboard_md is not None and third.table in md
     scored = ("qad_mean_deg", "qad_std_deg", "heading_rmse_deg", "latency_ms_median")  # latency probe is cached too
     assert [[r.summary[k] for k in scored] for r in third.results] == [

@@ -34,9 +34,20 @@ def _named(r: Result, name: str, trained_on: list[str] | None = None) -> Result:
 
 
 def test_directory_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from imubench import sysinfo
+
     monkeypatch.setenv("IMUBENCH_HOME", str(tmp_path / "home"))
     monkeypatch.delenv(lb.ENV_VAR, raising=False)
+    # From a source checkout the committed leaderboard/ is used ...
+    checkout = tmp_path / "checkout"
+    (checkout / "leaderboard").mkdir(parents=True)
+    (checkout / "pyproject.toml").write_text("")
+    monkeypatch.setattr(lb, "source_root", lambda: checkout)
+    assert lb.leaderboard_dir() == checkout / "leaderboard"
+    # ... an installed package uses the data home.
+    monkeypatch.setattr(lb, "source_root", lambda: tmp_path / "site-packages")
     assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
+    assert sysinfo.source_root().name  # the real helper still resolves
     monkeypatch.setenv(lb.ENV_VAR, str(tmp_path / "lb"))
     assert lb.leaderboard_dir() == tmp_path / "lb"
     assert lb.leaderboard_dir(tmp_path / "explicit") == tmp_path / "explicit"
