@@ -243,3 +243,21 @@ def test_vqf_adapter_outputs_nwu() -> None:
     est.reset(_spec(1))
     q = est.estimate(d["acc"], d["gyr"], d["mag"], 1 / FS)
     assert float(np.median(qad(q[2000:], d["q"][2000:], degrees=True))) < 3.0
+
+
+def test_ekf_imu_does_not_diverge_on_body_motion() -> None:
+    """Regression: with an uninformative prior the heading-blind EKF diverged within seconds of motion."""
+    import imubench
+    from imubench.estimators import run_trial
+
+    ds = imubench.load_dataset("synth-mtwawinda", scale="small")
+    tid = next(t for t in ds.split("test") if "random" in t)
+    tr = ds.trial(tid)
+    spec = TrialSpec(tr.segments, tr.fs, ds.name)
+    args = (tr.acc.astype(float), tr.gyr.astype(float), tr.mag.astype(float), tr.dt(), spec)
+    err = {name: float(np.nanmean(qad(run_trial(make_estimator(name), *args), tr.quat, degrees=True)))
+           for name in ("ekf-imu", "madgwick-imu")}  # fmt: skip
+    assert err["ekf-imu"] < 2.0 * err["madgwick-imu"] + 2.0, err
+    # ahrs's prior (p0 = 1) is still available and is what diverges.
+    diverged = float(np.nanmean(qad(run_trial(make_estimator("ekf-imu", p0=1.0), *args), tr.quat, degrees=True)))
+    assert diverged > err["ekf-imu"]

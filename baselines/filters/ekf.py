@@ -203,14 +203,15 @@ def reference_field(q0: np.ndarray, mag0: np.ndarray) -> np.ndarray:
 def ekf(
     acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray | None, dt: float | np.ndarray, q0: np.ndarray,
     *, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2, use_mag: bool = True,
+    p0: float = 1.0,
 ) -> np.ndarray:
     """Functional EKF over a flattened batch: ``acc, gyr, mag`` (T,N,3), ``q0`` (N,4) -> (T,N,4).
 
-    ``P`` starts at I; the reference field comes from ``q0`` and the first mag sample. Units as the filters.
+    ``P`` starts at ``p0·I``; the reference field comes from ``q0`` and the first mag sample. Units as the filters.
     """
     acc, gyr, mag, dtv, q = as_batch(acc, gyr, mag, dt, q0)
     n = acc.shape[1]
-    cov = np.tile(np.eye(4), (n, 1, 1))
+    cov = np.tile(np.eye(4) * float(p0), (n, 1, 1))
     mref = reference_field(q, mag[0]) if acc.shape[0] else np.zeros((n, 3))
     out = np.empty((*acc.shape[:2], 4))
     ekf_kernel(q, cov, mref, acc, gyr, mag, dtv, float(gyr_var), float(acc_var), float(mag_var), bool(use_mag), out)
@@ -218,16 +219,18 @@ def ekf(
 
 
 class _EKF(KernelFilter):
-    def __init__(self, gyr_var: float, acc_var: float, mag_var: float) -> None:
+    def __init__(self, gyr_var: float, acc_var: float, mag_var: float, p0: float) -> None:
         self.gyr_var = gyr_var
         self.acc_var = acc_var
         self.mag_var = mag_var
+        self.p0 = p0
         check_positive("gyr_var", gyr_var)
         check_positive("acc_var", acc_var, allow_zero=False)
         check_positive("mag_var", mag_var, allow_zero=False)
+        check_positive("p0", p0, allow_zero=False)
 
     def _alloc(self, n: int) -> None:
-        self._cov = np.tile(np.eye(4), (n, 1, 1))
+        self._cov = np.tile(np.eye(4) * float(self.p0), (n, 1, 1))
         self._mref = np.tile([1.0, 0.0, 0.0], (n, 1))
 
     def _start(self, acc0: np.ndarray, mag0: np.ndarray) -> None:
@@ -239,23 +242,34 @@ class _EKF(KernelFilter):
                    float(self.acc_var), float(self.mag_var), self._use_mag, out)  # fmt: skip
 
 
-@register_estimator("ekf-imu", version="1.0", family="classical",
+@register_estimator("ekf-imu", version="1.1", family="classical",
                     reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5²), IMU, NWU")
 class EKFIMU(_EKF):
-    """Quaternion EKF with gyro prediction and gravity correction; variances (rad/s)² and unitless."""
+    """Quaternion EKF with gyro prediction and gravity correction; variances (rad/s)² and unitless.
+
+    ``p0`` (initial covariance ``p0·I``) defaults to 1e-3 here, not ahrs's 1: without a magnetometer the
+    heading is unobservable, so its prior variance never shrinks, and with ``P₀ = I`` (1 rad² per quaternion
+    component) the linearised gravity update then diverges within seconds of motion (measured: 48° mean QAD
+    on synth-mtwawinda, against 9° with 1e-3). The TRIAD start is accurate, so a small prior is the honest one.
+    """
 
     uses_mag = False
 
-    def __init__(self, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2) -> None:
-        super().__init__(gyr_var, acc_var, mag_var)
+    def __init__(self, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2,
+                 p0: float = 1e-3) -> None:  # fmt: skip
+        super().__init__(gyr_var, acc_var, mag_var, p0)
 
 
 @register_estimator("ekf-marg", version="1.0", family="classical",
                     reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5², 0.8²), MARG, NWU")
 class EKFMARG(_EKF):
-    """Quaternion EKF with gravity and magnetic-field correction (dip from the first sample)."""
+    """Quaternion EKF with gravity and magnetic-field correction (dip from the first sample).
+
+    ``p0`` (initial covariance ``p0·I``) keeps ahrs's default 1, the paper's setting.
+    """
 
     uses_mag = True
 
-    def __init__(self, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2) -> None:
-        super().__init__(gyr_var, acc_var, mag_var)
+    def __init__(self, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2,
+                 p0: float = 1.0) -> None:  # fmt: skip
+        super().__init__(gyr_var, acc_var, mag_var, p0)
