@@ -32,10 +32,10 @@ from imubench.data.importers.cip_common import (
     GRAVITY,
     MTW_SENSOR_IDS,
     XSENS_QUAT_SHEET,
-    XSENS_SEGMENTS,
-    XSENS_TO_ERGOWEAR,
-    XSENS_TO_MTW,
 )
+from imubench.data.segments import XSENS23 as XSENS_SEGMENTS
+from imubench.data.segments import XSENS_TO_ERGOWEAR
+from imubench.data.segments import XSENS_TO_MTWAWINDA as XSENS_TO_MTW
 
 Array = NDArray[np.float64]
 MOTION_START_S = 6.0

@@ -92,3 +92,16 @@ def vec_norm(x: float, y: float, z: float) -> float:
 def usable(n: float) -> bool:
     """True when a measured vector's norm is finite and non-zero, i.e. it can be normalised."""
     return n > 0.0 and n < math.inf
+
+
+@njit(cache=True, inline="always")
+def store(q, out, t, n, w, x, y, z):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Write the new state ``(w, x, y, z)`` of filter ``n`` into ``q[n]`` and the output ``out[t, n]``."""
+    q[n, 0] = w
+    q[n, 1] = x
+    q[n, 2] = y
+    q[n, 3] = z
+    out[t, n, 0] = w
+    out[t, n, 1] = x
+    out[t, n, 2] = y
+    out[t, n, 3] = z

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from baselines.filters._base import KernelFilter, as_batch, check_positive
-from baselines.filters._quat import exp_step, qmul, qnormalize, rotate, usable, vec_norm
+from baselines.filters._quat import exp_step, qmul, qnormalize, rotate, store, usable, vec_norm
 from imubench.estimators import register_estimator
 
 
@@ -66,14 +66,7 @@ def complementary_kernel(q, acc, gyr, mag, dt, tau, use_mag, out):  # pragma: no
                 acc[t, n, 0], acc[t, n, 1], acc[t, n, 2], gyr[t, n, 0], gyr[t, n, 1], gyr[t, n, 2],
                 mag[t, n, 0], mag[t, n, 1], mag[t, n, 2], h, tau, use_mag,
             )
-            q[n, 0] = w
-            q[n, 1] = x
-            q[n, 2] = y
-            q[n, 3] = z
-            out[t, n, 0] = w
-            out[t, n, 1] = x
-            out[t, n, 2] = y
-            out[t, n, 3] = z
+            store(q, out, t, n, w, x, y, z)
 
 
 def complementary(

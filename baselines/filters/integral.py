@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from baselines.filters._base import KernelFilter, as_batch
-from baselines.filters._quat import exp_step
+from baselines.filters._quat import exp_step, store
 from imubench.estimators import register_estimator
 
 
@@ -28,14 +28,7 @@ def integral_kernel(q, gyr, dt, out):  # pragma: no cover
             if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
                 gx = gy = gz = 0.0
             w, x, y, z = exp_step(q[n, 0], q[n, 1], q[n, 2], q[n, 3], gx, gy, gz, h)
-            q[n, 0] = w
-            q[n, 1] = x
-            q[n, 2] = y
-            q[n, 3] = z
-            out[t, n, 0] = w
-            out[t, n, 1] = x
-            out[t, n, 2] = y
-            out[t, n, 3] = z
+            store(q, out, t, n, w, x, y, z)
 
 
 def integrate(gyr: np.ndarray, dt: float | np.ndarray, q0: np.ndarray) -> np.ndarray:

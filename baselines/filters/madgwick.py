@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from baselines.filters._base import KernelFilter, as_batch, check_band, check_positive
-from baselines.filters._quat import gyro_derivative, qnormalize, rotate, usable, vec_norm
+from baselines.filters._quat import gyro_derivative, qnormalize, rotate, store, usable, vec_norm
 from imubench.estimators import register_estimator
 
 
@@ -127,14 +127,7 @@ def madgwick_kernel(q, acc, gyr, mag, dt, beta, use_mag, compat, band_lo, band_h
                 mag[t, n, 0], mag[t, n, 1], mag[t, n, 2],
                 h, beta, use_mag, compat, band_lo, band_hi,
             )
-            q[n, 0] = w
-            q[n, 1] = x
-            q[n, 2] = y
-            q[n, 3] = z
-            out[t, n, 0] = w
-            out[t, n, 1] = x
-            out[t, n, 2] = y
-            out[t, n, 3] = z
+            store(q, out, t, n, w, x, y, z)
 
 
 def madgwick(

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from baselines.filters._base import KernelFilter, as_batch, check_positive
-from baselines.filters._quat import gyro_derivative, qnormalize, rotate, rotate_inv, usable, vec_norm
+from baselines.filters._quat import gyro_derivative, qnormalize, rotate, rotate_inv, store, usable, vec_norm
 from imubench.estimators import register_estimator
 
 
@@ -75,14 +75,7 @@ def mahony_kernel(q, bias, acc, gyr, mag, dt, kp, ki, use_mag, out):  # pragma: 
                 gz += bias[n, 2] + kp * ez
             dw, dx, dy, dz = gyro_derivative(w, x, y, z, gx, gy, gz)
             w, x, y, z = qnormalize(w + dw * h, x + dx * h, y + dy * h, z + dz * h)
-            q[n, 0] = w
-            q[n, 1] = x
-            q[n, 2] = y
-            q[n, 3] = z
-            out[t, n, 0] = w
-            out[t, n, 1] = x
-            out[t, n, 2] = y
-            out[t, n, 3] = z
+            store(q, out, t, n, w, x, y, z)
 
 
 def mahony(

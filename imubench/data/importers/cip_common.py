@@ -101,16 +101,6 @@ MTW_ARM_SIGNS = np.array(
     [0, 0, 0, 0, 1, 1, 1, 0, -1, -1, -1, 0, 0, 0, 0, 0, 0], dtype=float
 )
 
-#: The 23 Xsens MVN segments, indices 0–22.
-XSENS_SEGMENTS = (
-    "pelvis", "l5", "l3", "t12", "t8", "neck", "head",
-    "right_shoulder", "right_upper_arm", "right_forearm", "right_hand",
-    "left_shoulder", "left_upper_arm", "left_forearm", "left_hand",
-    "right_upper_leg", "right_lower_leg", "right_foot", "right_toe",
-    "left_upper_leg", "left_lower_leg", "left_foot", "left_toe",
-)  # fmt: skip
-XSENS_TO_ERGOWEAR = (0, 4, 5, 8, 9, 10, 12, 13, 14)
-XSENS_TO_MTW = (0, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 19, 20, 21)
 XSENS_QUAT_SHEET = "Segment Orientation - Quat"
 
 TRIAL_DIR_RE = re.compile(r"^(subject\d{2})_([a-z]+)_([A-Za-z0-9]+)(?:_(.*))?$")

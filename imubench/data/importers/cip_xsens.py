@@ -13,14 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imubench import rotations as rot
-from imubench.data.importers.cip_common import (
-    HEADING_SAMPLES,
-    XSENS_QUAT_SHEET,
-    XSENS_SEGMENTS,
-    XSENS_TO_ERGOWEAR,
-    XSENS_TO_MTW,
-    CIPFormatError,
-)
+from imubench.data.importers.cip_common import HEADING_SAMPLES, XSENS_QUAT_SHEET, CIPFormatError
+from imubench.data.segments import XSENS23 as XSENS_SEGMENTS
+from imubench.data.segments import XSENS_TO_ERGOWEAR
+from imubench.data.segments import XSENS_TO_MTWAWINDA as XSENS_TO_MTW
 
 Array = NDArray[np.float64]
 N_XSENS = len(XSENS_SEGMENTS)
