@@ -56,8 +56,35 @@ def run_baselines(
                    "failures": [f.describe() for f in report.failures]})  # fmt: skip
     else:
         typer.echo(report.format())
+        side = _beside_paper(report)
+        if side:
+            typer.echo("\n" + side)
     if not report.ok:
         raise typer.Exit(1)
+
+
+def _beside_paper(report: object) -> str:
+    """Our classical-filter means beside the paper's table, for the synthetic datasets that were run."""
+    from imubench.reproduce import format_beside_paper
+
+    return format_beside_paper(getattr(report, "results", []))
+
+
+@app.command()
+def reproduce(
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
+    seed: list[int] = typer.Option([0], "--seed", help="dataset seed(s) (repeatable)"),
+    jobs: int = typer.Option(2, "--jobs", "-j", help="parallel worker processes"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
+    from imubench import reproduce as repro
+
+    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table)
+    if fmt is Format.json:
+        emit_json(df.to_dict(orient="records"))
+    else:
+        typer.echo(repro.format_reproduction(df))
 
 
 @app.command()

@@ -11,7 +11,7 @@ from imubench.data.synth.profiles import PROFILES, HardwareProfile
 from imubench.data.synth.simulate import SimContext, simulate_trial
 
 #: Version of the simulator; bump whenever the generated data changes for the same seed and scale.
-GENERATOR_VERSION = "1.0.0"
+GENERATOR_VERSION = "1.1.0"
 
 #: Default duration scale for both datasets. 0.1 keeps 10 % of the paper's samples (about 111k Ergowear and
 #: 74k MTw samples at 60 Hz), so generating both takes well under a minute on 2 cores and a classical

@@ -122,7 +122,8 @@ class HardwareProfile:
 #: Datasheet figures: gyro noise 0.01 °/s/√Hz, ZRO ±5 °/s (turn-on bias, removed by the N-pose mean);
 #: accel noise 300 µg/√Hz, zero-g offset ±60 mg, sensitivity tolerance ±3 %, cross-axis ±2 %;
 #: magnetometer resolution 0.6 µT, range ±4800 µT. Packets over the garment bus arrive at about 100 Hz with
-#: jitter and losses. The fabric lets sensors sit differently each trial and slip during it; the room has
+#: jitter and losses. The fabric lets sensors sit differently each trial (``mount_deg`` 14°, tuned in issue 8
+#: against the paper's classical-filter table) and slip during it; the room has
 #: steel furniture and structures (the paper: "high presence of magnetic perturbations").
 MPU9250_GARMENT = HardwareProfile(
     name="mpu9250-garment",
@@ -142,7 +143,10 @@ MPU9250_GARMENT = HardwareProfile(
     hard_iron_ut=25.0,
     soft_iron=0.06,
     calib_residual=0.15,
-    mount_deg=7.0,
+    # Issue 8: 7 -> 14 deg. The garment re-seats each trial and its sensors twist about the limb; the static
+    # N-pose s2s removes pitch/roll only, so the twist stays (the paper blames its Ergowear errors mostly on
+    # these s2s offsets). 14 deg per axis is a 10-20 deg twist, what a loose sleeve allows.
+    mount_deg=14.0,
     mount_pos_m=0.015,
     mount_per_trial=True,
     slip_rw_deg=0.35,

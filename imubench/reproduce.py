@@ -1,0 +1,256 @@
+"""Reproduce the paper's classical-filter table on the simulated datasets, side by side with the paper.
+
+The paper (Deep Inertial Pose, Table ``tab:table_classicalfilter_results``) reports the QAD (degrees,
+mean ± std pooled over every sample and segment of the test split) and the inference time (ms per
+full-body sample) of six classical filters on the real Ergowear and MTw Awinda data. :data:`PAPER_CLASSICAL`
+holds that table as data; :func:`reproduce` runs the same six filters (registered defaults = the ahrs
+defaults the paper used) on the test split of ``synth-ergowear`` and ``synth-mtwawinda`` and builds the
+side-by-side table; :func:`check_orderings` says whether the filters rank as in the paper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import pandas as pd
+
+#: Relative tolerance on each mean (|ours − paper| / paper) for a row to count as reproduced.
+TOLERANCE = 0.25
+#: Two means closer than this (degrees) are a tie: their order is not checked.
+TIE_DEG = 0.5
+
+#: Our synthetic dataset for each of the paper's datasets.
+DATASET_FOR = {"ergowear": "synth-ergowear", "mtwawinda": "synth-mtwawinda"}
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    """One cell pair of the paper's table: QAD mean and std (degrees), inference time mean and std (ms)."""
+
+    qad_mean: float
+    qad_std: float
+    time_ms: float
+    time_ms_std: float
+
+
+#: The paper's rows in its order: (label, our estimator), then per dataset family the values.
+PAPER_ESTIMATORS: tuple[tuple[str, str], ...] = (
+    ("Mahony (w/o mag)", "mahony-imu"),
+    ("Madgwick (w/o mag)", "madgwick-imu"),
+    ("Madgwick (w/ mag)", "madgwick-marg"),
+    ("Madgwick (w/ mag reject)", "madgwick-marg-reject"),
+    ("EKF (w/ mag)", "ekf-marg"),
+    ("Integral", "integral"),
+)
+
+#: The paper's table as data: ``PAPER_CLASSICAL[family][estimator]`` (family "ergowear" or "mtwawinda").
+PAPER_CLASSICAL: dict[str, dict[str, PaperRow]] = {
+    "ergowear": {
+        "mahony-imu": PaperRow(20.73, 19.39, 0.38, 0.01),
+        "madgwick-imu": PaperRow(20.71, 20.34, 0.35, 0.01),
+        "madgwick-marg": PaperRow(23.23, 17.58, 1.15, 0.03),
+        "madgwick-marg-reject": PaperRow(22.86, 17.50, 1.15, 0.02),
+        "ekf-marg": PaperRow(27.48, 20.56, 1.09, 0.02),
+        "integral": PaperRow(26.74, 27.77, 0.18, 0.00),
+    },
+    "mtwawinda": {
+        "mahony-imu": PaperRow(12.35, 14.00, 0.38, 0.01),
+        "madgwick-imu": PaperRow(11.24, 13.25, 0.36, 0.01),
+        "madgwick-marg": PaperRow(7.87, 6.76, 1.16, 0.02),
+        "madgwick-marg-reject": PaperRow(7.76, 6.75, 1.17, 0.01),
+        "ekf-marg": PaperRow(10.17, 7.11, 1.12, 0.01),
+        "integral": PaperRow(17.03, 17.79, 0.19, 0.00),
+    },
+}
+
+_LABELS = dict((e, label) for label, e in PAPER_ESTIMATORS)
+_MAG = {"madgwick-marg", "madgwick-marg-reject", "ekf-marg"}
+_NO_MAG = {"mahony-imu", "madgwick-imu"}
+
+
+def family_of(dataset_name: str) -> str:
+    """The paper's dataset family ("ergowear"/"mtwawinda") of a dataset name (synth-*, cip-*)."""
+    for fam in PAPER_CLASSICAL:
+        if dataset_name.endswith(fam):
+            return fam
+    raise KeyError(f"dataset {dataset_name!r} has no counterpart in the paper's table "
+                   f"(expected a name ending in {' or '.join(PAPER_CLASSICAL)})")  # fmt: skip
+
+
+def paper_rows_for(dataset_name: str) -> dict[str, tuple[float, float]]:
+    """The paper's ``{estimator: (QAD mean, std)}`` in degrees for ``dataset_name`` (e.g. "synth-mtwawinda")."""
+    return {e: (r.qad_mean, r.qad_std) for e, r in PAPER_CLASSICAL[family_of(dataset_name)].items()}
+
+
+def _pairs_ok(ours: Mapping[str, float], paper: Mapping[str, float], tie: float) -> list[str]:
+    """Pairs whose order differs from the paper's; a pair tied (within ``tie`` degrees) in either is skipped."""
+    bad = []
+    names = [e for e in paper if e in ours]
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            dp, do = paper[a] - paper[b], ours[a] - ours[b]
+            if abs(dp) <= tie or abs(do) <= tie:
+                continue
+            if (dp > 0) != (do > 0):
+                bad.append(f"{a} {'>' if do > 0 else '<'} {b} (paper: {'>' if dp > 0 else '<'})")
+    return bad
+
+
+def check_orderings(means: Mapping[str, float], family: str, tie: float = TIE_DEG) -> dict[str, Any]:
+    """Whether our QAD means (degrees, ``{estimator: mean}``) rank the filters as the paper does.
+
+    Returns ``{"ok": bool, "claims": {claim: bool}, "pairs": [pairs out of order]}``. The claims are the
+    paper's findings: on MTw Awinda the magnetometer helps (a Madgwick with magnetometer is best, Integral
+    worst); on Ergowear it hurts (a no-magnetometer filter is best) and rejection helps over plain
+    Madgwick with magnetometer. A claim between two means within ``tie`` degrees holds (a tie).
+    """
+    paper = {e: r.qad_mean for e, r in PAPER_CLASSICAL[family].items()}
+    m = dict(means)
+    claims: dict[str, bool] = {}
+
+    def best_in(group: Iterable[str]) -> bool:
+        g = [e for e in group if e in m]
+        others = [m[e] for e in m if e not in g]
+        return bool(g) and (not others or min(m[e] for e in g) <= min(others) + tie)
+
+    if family == "mtwawinda":
+        claims["madgwick with mag best"] = best_in({"madgwick-marg", "madgwick-marg-reject"})
+        if "integral" in m:
+            claims["integral worst"] = m["integral"] >= max(m.values()) - tie
+        if _NO_MAG & m.keys() and {"madgwick-marg", "madgwick-marg-reject"} & m.keys():
+            claims["mag helps madgwick"] = (min(m[e] for e in {"madgwick-marg", "madgwick-marg-reject"} & m.keys())
+                                            <= m.get("madgwick-imu", float("inf")) + tie)  # fmt: skip
+    else:
+        claims["no-mag filter best"] = best_in(_NO_MAG)
+        if _NO_MAG & m.keys() and _MAG & m.keys():
+            claims["mag hurts"] = min(m[e] for e in _NO_MAG & m.keys()) <= min(m[e] for e in _MAG & m.keys()) + tie
+        if {"madgwick-marg", "madgwick-marg-reject"} <= m.keys():
+            claims["rejection helps"] = m["madgwick-marg-reject"] <= m["madgwick-marg"] + tie
+    pairs = _pairs_ok(m, paper, tie)
+    return {"ok": all(claims.values()) and not pairs, "claims": claims, "pairs": pairs}
+
+
+def build_table(measured: Sequence[Mapping[str, Any]], tolerance: float = TOLERANCE) -> pd.DataFrame:
+    """Side-by-side table from measured rows ``{dataset, seed, scale, estimator, qad_mean, qad_std[, latency_ms]}``.
+
+    Adds the paper's label, mean, std and time, the relative difference of the means (ours/paper − 1) and
+    ``within`` (|rel| <= ``tolerance``); one row per (dataset, seed, estimator) in the paper's row order.
+    """
+    rows = []
+    order = {e: i for i, (_, e) in enumerate(PAPER_ESTIMATORS)}
+    for r in measured:
+        fam = family_of(str(r["dataset"]))
+        p = PAPER_CLASSICAL[fam].get(str(r["estimator"]))
+        if p is None:
+            continue
+        rel = float(r["qad_mean"]) / p.qad_mean - 1.0
+        rows.append({
+            "dataset": r["dataset"], "seed": r.get("seed"), "scale": r.get("scale"),
+            "filter": _LABELS[str(r["estimator"])], "estimator": r["estimator"],
+            "qad_mean": float(r["qad_mean"]), "qad_std": float(r["qad_std"]),
+            "paper_mean": p.qad_mean, "paper_std": p.qad_std,
+            "rel_diff": rel, "within": abs(rel) <= tolerance,
+            "latency_ms": r.get("latency_ms"), "paper_time_ms": p.time_ms, "_o": order[str(r["estimator"])],
+        })  # fmt: skip
+    cols = ["dataset", "seed", "scale", "filter", "estimator", "qad_mean", "qad_std", "paper_mean", "paper_std",
+            "rel_diff", "within", "latency_ms", "paper_time_ms"]
+    if not rows:
+        return pd.DataFrame(columns=cols)
+    df = pd.DataFrame(rows).sort_values(["dataset", "seed", "_o"], kind="stable").drop(columns="_o")
+    return df.reset_index(drop=True)[cols]
+
+
+def orderings(df: pd.DataFrame) -> dict[tuple[str, Any], dict[str, Any]]:
+    """:func:`check_orderings` for every (dataset, seed) group of a :func:`build_table` frame."""
+    out = {}
+    for (ds, seed), g in df.groupby(["dataset", "seed"], sort=True, dropna=False):
+        out[(str(ds), seed)] = check_orderings(dict(zip(g["estimator"], g["qad_mean"], strict=True)),
+                                               family_of(str(ds)))  # fmt: skip
+    return out
+
+
+def reproduce(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int = 2,
+              progress: bool = True) -> pd.DataFrame:
+    """Run the paper's six filters on the test split of both synthetic datasets; the side-by-side table.
+
+    ``scale``: dataset scale (None = the default); each seed is a separately generated dataset. The frame
+    has one row per (dataset, seed, filter): our QAD mean/std (degrees, pooled over the split), the paper's,
+    ``rel_diff`` and ``within`` (±25 %); ``df.attrs["orderings"]`` holds :func:`orderings`.
+    """
+    from imubench.data import load_dataset
+    from imubench.harness import evaluate
+
+    measured = []
+    for seed in seeds:
+        for name in DATASET_FOR.values():
+            ds = load_dataset(name, scale=scale, seed=int(seed), progress=progress)
+            for _, est in PAPER_ESTIMATORS:
+                res = evaluate(est, ds, split="test", jobs=jobs, progress=progress)
+                s = res.summary
+                measured.append({"dataset": name, "seed": int(seed), "scale": res.dataset.get("scale"),
+                                 "estimator": est, "qad_mean": s["qad_mean_deg"], "qad_std": s["qad_std_deg"],
+                                 "latency_ms": s.get("latency_ms_median")})  # fmt: skip
+    df = build_table(measured)
+    df.attrs["orderings"] = orderings(df)
+    return df
+
+
+def table_from_results(results: Sequence[Any]) -> pd.DataFrame:
+    """The side-by-side table from harness :class:`~imubench.results.Result` objects (e.g. ``run-baselines``).
+
+    Results on datasets other than the CIP-like ones, or of estimators outside the paper's table, are ignored.
+    """
+    measured = []
+    for r in results:
+        ds = r.dataset
+        try:
+            family_of(str(ds["name"]))
+        except KeyError:
+            continue
+        s = r.summary
+        measured.append({"dataset": ds["name"], "seed": ds.get("seed", 0), "scale": ds.get("scale"),
+                         "estimator": r.estimator["name"], "qad_mean": s["qad_mean_deg"],
+                         "qad_std": s["qad_std_deg"], "latency_ms": s.get("latency_ms_median")})  # fmt: skip
+    df = build_table(measured)
+    df.attrs["orderings"] = orderings(df) if len(df) else {}
+    return df
+
+
+def format_beside_paper(results: Sequence[Any]) -> str:
+    """Markdown of our classical-filter means beside the paper's; empty when no result matches."""
+    df = table_from_results(results)
+    return format_reproduction(df) if len(df) else ""
+
+
+def format_reproduction(df: pd.DataFrame) -> str:
+    """The side-by-side table as markdown: one block per (dataset, seed), then the ordering checks."""
+    lines: list[str] = []
+    checks = df.attrs.get("orderings") or orderings(df)
+    for (ds, seed), g in df.groupby(["dataset", "seed"], sort=True, dropna=False):
+        scale = g["scale"].iloc[0]
+        lines += [f"### {ds} (scale {scale}, seed {seed}), test split, QAD in degrees", "",
+                  "| filter | ours | paper | diff | within ±25 % |", "|---|---|---|---|---|"]  # fmt: skip
+        for _, r in g.iterrows():
+            lines.append(f"| {r['filter']} | {r['qad_mean']:.2f} ± {r['qad_std']:.2f} | "
+                         f"{r['paper_mean']:.2f} ± {r['paper_std']:.2f} | {100 * r['rel_diff']:+.0f} % | "
+                         f"{'yes' if r['within'] else 'NO'} |")  # fmt: skip
+        c = checks.get((str(ds), seed)) or check_orderings(dict(zip(g["estimator"], g["qad_mean"], strict=True)),
+                                                           family_of(str(ds)))  # fmt: skip
+        claims = ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in c["claims"].items())
+        lines += ["", f"Ordering as in the paper (ties within {TIE_DEG}° excepted): "
+                      f"{'yes' if c['ok'] else 'NO'} ({claims})"]  # fmt: skip
+        if c["pairs"]:
+            lines.append("Out of order: " + "; ".join(c["pairs"]))
+        lines.append("")
+    n_in = int(df["within"].sum()) if len(df) else 0
+    lines.append(f"{n_in}/{len(df)} means within ±{100 * TOLERANCE:.0f} % of the paper's.")
+    return "\n".join(lines)
+
+
+__all__ = [
+    "DATASET_FOR", "PAPER_CLASSICAL", "PAPER_ESTIMATORS", "TIE_DEG", "TOLERANCE", "PaperRow", "build_table",
+    "check_orderings", "family_of", "format_beside_paper", "format_reproduction", "orderings", "paper_rows_for",
+    "reproduce", "table_from_results",
+]  # fmt: skip
