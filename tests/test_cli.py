@@ -85,3 +85,13 @@ def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Pa
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_stats_tables_name_their_rows() -> None:
+    code, out, _ = run("datasets", "--stats", "synth-mtwawinda", "--scale", "small", "--format", "json")
+    assert code == 0
+    data = json.loads(out)
+    assert [r["sensor"] for r in data["descriptive"]] == ["Acc", "Gyr", "Mag"]
+    assert [r["split"] for r in data["splits"]] == ["train", "val", "test"]
+    code, out, _ = run("datasets", "--stats", "synth-mtwawinda", "--scale", "small")
+    assert code == 0 and "| Gyr " in out and "| test " in out

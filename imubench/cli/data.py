@@ -87,8 +87,8 @@ def _print_stats(name: str, scale: float | str | None, fmt: Format) -> None:
     from imubench.data import stats
 
     ds = load_dataset(name, scale=scale, progress=fmt is Format.table)
-    desc = stats.descriptive_table(ds)
-    splits = stats.split_table(ds)
+    desc = stats.descriptive_table(ds).reset_index()
+    splits = stats.split_table(ds).reset_index()
     if fmt is Format.json:
         emit_json({"dataset": ds.describe(), "descriptive": desc.to_dict(orient="records"),
                    "splits": splits.to_dict(orient="records")})  # fmt: skip
