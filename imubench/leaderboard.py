@@ -423,10 +423,47 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
+def format_overview(rows: list[Row]) -> str:
+    """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
+
+    Estimators are ordered by their mean rank across the groups they appear in; a missing cell is "—".
+    """
+    from tabulate import tabulate
+
+    if not rows:
+        return ""
+    groups: dict[tuple[str, ...], dict[tuple[str, str], Row]] = {}
+    for r in rows:
+        key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
+        groups.setdefault(key, {})[(r.name, r.version)] = r
+    names = sorted({(r.name, r.version) for r in rows},
+                   key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
+                                  / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
+    headers = ["estimator"]
+    for (ds, _, sha, split, _) in groups:
+        headers += [f"{ds} `{sha[:8]}` {split}: QAD (°)", "time (ms)"]
+    table = []
+    for n in names:
+        line = [n[0] + ("" if n[1] in ("", "0") else f" {n[1]}")]
+        for g in groups.values():
+            r = g.get(n)
+            if r is None:
+                line += ["—", "—"]
+                continue
+            line += [f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}" + (" †" if r.flagged else ""),
+                     "—" if r.latency_ms_median is None else _f(r.latency_ms_median, 4)]
+        table.append(line)
+    return tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)
+
+
 def render(rows: list[Row], fmt: str = "md") -> str:
     """Rows as ``md`` (page with header), ``csv`` or ``json``; identical input gives identical text."""
     if fmt == "md":
-        return HEADER + "\n" + format_table(rows) + "\n"
+        overview = format_overview(rows)
+        body = format_table(rows)
+        if overview:
+            body = "## Overview\n\n" + overview + "\n\n" + body
+        return HEADER + "\n" + body + "\n"
     if fmt == "json":
         return json.dumps([jsonable(asdict(r)) for r in rows], indent=2, sort_keys=True) + "\n"
     if fmt == "csv":

@@ -117,3 +117,21 @@ def test_invalid_entry_file_is_named(two: tuple[Dataset, Dataset], tmp_path: Pat
     p.with_name("broken__1.json").write_text('{"schema_version": 1}')
     with pytest.raises(Exception, match="broken__1.json"):
         lb.load_rows(d)
+
+
+def test_overview_has_the_paper_shape() -> None:
+    def row(ds: str, name: str, rank: int, qad: float, lat: float | None) -> lb.Row:
+        return lb.Row(dataset=ds, dataset_version="1", dataset_sha256=ds * 4, scale=1.0, split="test",
+                      split_sha256="x", n_trials=3, rank=rank, name=name, version="1.0", family="classical",
+                      kind="baseline", qad_mean_deg=qad, qad_std_deg=1.0, heading_rmse_deg=None,
+                      inclination_rmse_deg=None, latency_ms_median=lat, latency_ms_std=0.0, flagged=False,
+                      date="", cpu=None, content_sha256="")  # fmt: skip
+
+    rows = [row("ergo", "b", 1, 20.0, 0.01), row("ergo", "a", 2, 23.0, 0.02), row("mtw", "a", 1, 7.0, None)]
+    lines = lb.format_overview(rows).splitlines()
+    assert lines[0].startswith("| estimator") and "ergo" in lines[0] and "mtw" in lines[0]
+    # 'a' (mean rank 1.5) before 'b' (rank 1 in one group only -> 1.0)? b has mean rank 1.0, so b first.
+    assert lines[2].split("|")[1].strip() == "b 1.0" and lines[3].split("|")[1].strip() == "a 1.0"
+    assert "—" in lines[2]  # b has no mtw entry
+    assert "7.00 ± 1.00" in lines[3] and "0.0200" in lines[3]
+    assert "## Overview" in lb.render(rows, "md")
