@@ -332,3 +332,37 @@ def test_imported_fixture_works_with_env_and_a_registered_filter(ergo) -> None:
     est.reset(TrialSpec(segments=tr.segments, fs=tr.fs, dataset="cip-ergowear"))
     q = est.estimate(tr.acc.astype(float), tr.gyr.astype(float), tr.mag.astype(float), 1.0 / tr.fs)
     assert metrics.qad(q, tr.quat, degrees=True).mean() < 5.0
+
+
+@pytest.mark.parametrize("which", ["ergo", "mtw"])
+def test_imported_fixture_runs_through_datasets_baselines_and_submit(which: str, request) -> None:
+    """After import the real-data names work exactly like the synthetic ones: catalog, run-baselines, submit."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from imubench import harness
+    from imubench.cli import app
+    from imubench.data.catalog import dataset_path, load_dataset
+    from imubench.leaderboard import load_rows, submit
+    from imubench.results import write_predictions
+
+    _fx, rep = request.getfixturevalue(which)
+    name = "cip-ergowear" if which == "ergo" else "cip-mtwawinda"
+    dest = dataset_path(name)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(rep.dest, dest)
+    listed = json.loads(CliRunner().invoke(app, ["datasets", "--format", "json"]).stdout)
+    row = next(r for r in listed if r["name"] == name)
+    assert row["present"] and row["sha256"] == Dataset(dest).sha256
+    report = harness.run_baselines(datasets=[name], estimators=["madgwick-marg", "integral"], progress=False)
+    assert report.ok and {r.name for r in report.results} == {"madgwick-marg", "integral"}
+    assert all(r.qad_mean_deg < 10.0 for r in report.results)  # the fixture is clean: filters must track it
+    # A hand-written predictions file (the reference itself) scores zero through submit.
+    ds = load_dataset(name)
+    arrays = {tid: ds.trial(tid).quat for tid in ds.split("test")}
+    path = write_predictions(Path(rep.dest).parent / "oracle.h5", arrays, dataset=ds, split="test",
+                             estimator={"name": "oracle", "version": "1"})  # fmt: skip
+    outcome = submit(path, "oracle")
+    assert outcome.created and outcome.result.qad_mean_deg < 0.01
+    assert {r.name for r in load_rows(datasets=[name])} == {"madgwick-marg", "integral", "oracle"}
