@@ -27,10 +27,12 @@ _load_commands()
 def main() -> None:
     """Console entry point: known errors become one clear line on stderr and exit code 2."""
     from imubench.data.format import DatasetFormatError
+    from imubench.harness import EvaluationError, StreamMismatchError
 
     try:
         app()
-    except (KeyError, ValueError, FileNotFoundError, DatasetFormatError, TypeError) as err:
+    except (KeyError, ValueError, FileNotFoundError, DatasetFormatError, TypeError, EvaluationError,
+            StreamMismatchError) as err:  # fmt: skip
         if os.environ.get("IMUBENCH_DEBUG"):
             raise
         msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
