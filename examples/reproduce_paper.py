@@ -5,7 +5,10 @@ their registered defaults (the paper's ahrs defaults) on the test split of ``syn
 ``synth-mtwawinda`` (generated on first use) and writes a markdown table with our QAD mean ± std
 (degrees), the paper's, the relative difference and the ordering checks, to a file and to stdout.
 
-    python examples/reproduce_paper.py [--scale 0.1] [--seed 0 --seed 1] [--jobs 2] [--out reproduction.md]
+    python examples/reproduce_paper.py [--scale 1.0] [--seed 0 --seed 1] [--jobs 2] [--out reproduction.md]
+
+The default scale is the suite's (1.0: the paper's sample counts and trial durations, which the filters'
+drift depends on); a smaller scale is quicker but shortens every trial and so lowers the drift errors.
 """
 
 from __future__ import annotations

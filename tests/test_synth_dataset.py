@@ -93,3 +93,9 @@ def test_resolve_scale():
             resolve_scale(bad)
     with pytest.raises(ValueError, match="unknown simulated dataset"):
         generate_dataset("synth-foo", "x.h5", scale="small")
+
+
+def test_parallel_generation_gives_the_same_content(mtw_small, tmp_path):
+    # Per-trial random streams: two worker processes write exactly what one process writes.
+    par = generate_dataset("synth-mtwawinda", tmp_path / "par.h5", scale="small", seed=0, progress=False, jobs=2)
+    assert read_meta(par).content_sha256 == read_meta(mtw_small).content_sha256

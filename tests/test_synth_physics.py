@@ -100,3 +100,37 @@ def test_reference_is_identity_in_tpose_and_unit_everywhere(random_trial):
     # Bones keep their length: the forearm origin stays one upper-arm length from the upper arm's.
     i, j = model.segments.index("right_upper_arm"), model.segments.index("right_forearm")
     assert np.allclose(np.linalg.norm(p[:, j] - p[:, i], axis=-1), 0.35 * body.scale)
+
+
+def test_ergowear_calibration_spot_is_cleaner_than_the_room():
+    from imubench.data.synth.field import disturbance_ut, room_field
+    from imubench.data.synth.profiles import MPU9250_GARMENT
+    from imubench.data.synth.simulate import calibration_spot
+
+    fp = MPU9250_GARMENT.field
+    room = room_field(fp, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    spots = [calibration_spot(fp, room, rng) for _ in range(30)]
+    anywhere = rng.uniform(-0.4, 0.4, (200, 2)) * fp.extent_m
+    d_spot = np.median([disturbance_ut(room, s) for s in spots])
+    d_room = np.median([disturbance_ut(room, (x, y)) for x, y in anywhere])
+    # Subjects calibrate in an open area: the field there deviates from Earth's much less than elsewhere.
+    assert d_spot < 0.6 * d_room
+    assert d_room > 1.0  # µT: the rest of the lab is genuinely disturbed
+
+
+def test_walkers_slow_down_and_turn_at_human_rates():
+    from imubench.data.synth.body import ROOT_CHANNELS
+    from imubench.data.synth.motion import KNOT_RATE
+
+    body, motion, _ = _setup("mtwawinda", "circuit", 120.0, seed=5)
+    k = motion.knots
+    h = ROOT_CHANNELS.index("root.heading")
+    win = int(KNOT_RATE * 1.2)  # about one stride: removes the pelvis' gait rotation
+    box = np.ones(win) / win
+    rate = np.convolve(np.gradient(k[:, h]) * KNOT_RATE, box, mode="same")  # deg/s
+    v = np.convolve(np.linalg.norm(np.gradient(k[:, :2], axis=0), axis=1) * KNOT_RATE, box, mode="same")  # m/s
+    turning = np.abs(rate) > 40.0
+    assert turning.sum() > 0 and (np.abs(rate) < 5.0).sum() > 0  # the circuit has turns and straights
+    assert np.abs(rate).max() < 110.0  # peak turn rate of human walking turns
+    assert np.median(v[turning]) < 0.8 < np.median(v[np.abs(rate) < 5.0])  # slow in turns, ~1.2 m/s walking

@@ -28,6 +28,8 @@ class FieldProfile:
     - ``n_near``: objects close to the subject's workspace in each trial (desk, shelf, tools) at
       ``near_distance_m`` in front of the start position, median moment ``near_moment_am2``.
     - ``source_radius_m``: softening radius of every source.
+    - ``start_candidates``: the N-pose/calibration spot of a trial is the magnetically cleanest of this many
+      random candidate spots (experimenters calibrate in an open area, away from furniture); 1 = any spot.
     """
 
     earth_ut: float = 44.0
@@ -41,6 +43,7 @@ class FieldProfile:
     near_moment_am2: float = 0.0
     near_distance_m: tuple[float, float] = (0.35, 0.9)
     source_radius_m: float = 0.08
+    start_candidates: int = 1
 
 
 @dataclass(frozen=True)
@@ -106,3 +109,15 @@ def near_sources(profile: FieldProfile, rng: np.random.Generator, xy: tuple[floa
     dist = rng.uniform(*profile.near_distance_m, n)
     pos = np.column_stack([xy[0] + dist * np.cos(ang), xy[1] + dist * np.sin(ang), rng.uniform(0.6, 1.3, n)])
     return pos.reshape(n, 3), _moments(rng, n, profile.near_moment_am2, profile.moment_spread)
+
+
+def disturbance_ut(fieldm: MagneticField, xy: tuple[float, float]) -> float:
+    """RMS deviation (µT) from the Earth field over a standing subject's sensor volume at ``xy`` (m).
+
+    Sampled on a ring of radius 0.3 m at heights 0.3-1.6 m (legs to head).
+    """
+    ang = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+    ring = np.stack([xy[0] + 0.3 * np.cos(ang), xy[1] + 0.3 * np.sin(ang)], -1)
+    pts = np.concatenate([np.column_stack([ring, np.full(8, h)]) for h in (0.3, 0.9, 1.6)])
+    d = fieldm.at(np.vstack([pts, [[xy[0], xy[1], 1.0]]])) - fieldm.earth
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=-1))))

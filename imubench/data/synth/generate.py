@@ -2,21 +2,27 @@
 
 from __future__ import annotations
 
+import functools
+import os
 from pathlib import Path
 
 from imubench.data.format import DatasetMeta, DatasetWriter
 from imubench.data.splits import SPLITS_V1, SPLITS_VERSION
-from imubench.data.synth.population import trial_plans
+from imubench.data.synth.population import TrialPlan, trial_plans
 from imubench.data.synth.profiles import PROFILES, HardwareProfile
 from imubench.data.synth.simulate import SimContext, simulate_trial
+from imubench.data.trial import Trial
 
 #: Version of the simulator; bump whenever the generated data changes for the same seed and scale.
-GENERATOR_VERSION = "1.1.0"
+GENERATOR_VERSION = "1.2.0"
 
-#: Default duration scale for both datasets. 0.1 keeps 10 % of the paper's samples (about 111k Ergowear and
-#: 74k MTw samples at 60 Hz), so generating both takes well under a minute on 2 cores and a classical
-#: baseline run over both test splits stays quick, while every trial type, subject and split is present.
-DEFAULT_SCALE = 0.1
+#: Default duration scale for both datasets. 1.0 gives the paper's sample counts and trial durations
+#: (about 1.1M Ergowear and 0.74M MTw samples at 60 Hz, ~77 s per trial). Drift errors of the classical
+#: filters grow with trial length, so only the paper's durations can reproduce its table (issue 8);
+#: generating both takes a minute or two on 2 cores (trials are simulated in parallel workers).
+DEFAULT_SCALE = 1.0
+#: Trials simulated in parallel below this scale are not worth a worker pool's start-up (tests, "small").
+PARALLEL_MIN_SCALE = 0.05
 #: Scale of the ``"small"`` preset, for tests: every trial is only a few seconds long.
 SMALL_SCALE = 0.005
 
@@ -43,13 +49,33 @@ def resolve_scale(scale: float | str | None) -> float:
     return value
 
 
+@functools.lru_cache(maxsize=4)
+def _context(family: str, profile: HardwareProfile, seed: int) -> SimContext:
+    """One simulation context per worker process and dataset (subjects are cached inside it)."""
+    return SimContext(family, profile, seed)
+
+
+def _simulate(family: str, profile: HardwareProfile, seed: int, plan: TrialPlan, scale: float) -> Trial:
+    # Every random stream of a trial depends only on (seed, dataset, trial id), so the result is the same
+    # whichever process simulates it and in whatever order.
+    return simulate_trial(_context(family, profile, seed), plan, scale)
+
+
+def _default_jobs(scale: float) -> int:
+    if scale < PARALLEL_MIN_SCALE:
+        return 1
+    return max(1, min(2, os.cpu_count() or 1))
+
+
 def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCALE, seed: int = 0,
-                     progress: bool = True, profile: HardwareProfile | None = None) -> Path:
+                     progress: bool = True, profile: HardwareProfile | None = None,
+                     jobs: int | None = None) -> Path:
     """Simulate ``name`` ("synth-ergowear" or "synth-mtwawinda") and write it to ``path`` (HDF5, atomic).
 
-    Trials are simulated and written one at a time, so memory stays bounded. The same ``seed`` and
-    ``scale`` give identical content and content hash. ``profile`` overrides the dataset's hardware
-    profile (e.g. ``profile.noise_free()`` in tests). Returns ``path``.
+    Trials are simulated by ``jobs`` worker processes (default: 2 where the CPUs allow and the scale is not
+    tiny) in chunks of a few trials and written in plan order as they arrive, so memory stays bounded. The
+    same ``seed`` and ``scale`` give identical content and content hash whatever ``jobs`` is. ``profile``
+    overrides the dataset's hardware profile (e.g. ``profile.noise_free()`` in tests). Returns ``path``.
     """
     if name not in FAMILIES:
         raise ValueError(f"unknown simulated dataset {name!r}; expected one of {sorted(FAMILIES)}")
@@ -59,7 +85,9 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     s = resolve_scale(scale)
     prof = profile or PROFILES[name]
     plans = trial_plans(family, seed)
-    ctx = SimContext(family, prof, seed)
+    n_jobs = _default_jobs(s) if jobs is None else int(jobs)
+    if n_jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     splits: dict[str, list[str]] = {"train": [], "val": [], "test": []}
     for p in plans:
         splits[p.split].append(p.id)
@@ -87,12 +115,27 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(plans, desc=f"generating {name}", unit="trial", disable=not progress)
-        it = bar
+        if n_jobs == 1:
+            bar = tqdm(plans, desc=f"generating {name}", unit="trial")
+            it = bar
+        else:
+            bar = tqdm(total=len(plans), desc=f"generating {name}", unit="trial")
     path = Path(path)
     with DatasetWriter(path, meta) as writer:
-        for plan in it:
-            writer.add(simulate_trial(ctx, plan, s))
+        if n_jobs == 1:
+            for plan in it:
+                writer.add(_simulate(family, prof, seed, plan, s))
+        else:
+            from joblib import Parallel, delayed
+
+            chunk = 2 * n_jobs  # a few trials in flight at a time: bounded memory, streamed in order
+            with Parallel(n_jobs=n_jobs) as par:
+                for i in range(0, len(plans), chunk):
+                    part = plans[i:i + chunk]
+                    for trial in par(delayed(_simulate)(family, prof, seed, p, s) for p in part):
+                        writer.add(trial)
+                    if bar is not None:
+                        bar.update(len(part))
     if bar is not None:
         bar.close()
     return path

@@ -35,6 +35,16 @@ NPOSE_SECONDS = 5.0
 #: Length (s) of the C2 blend from the N-pose into the trial's movement.
 BLEND_SECONDS = 1.0
 
+#: Walking turns (circuit): duration per 90° of heading change (s, before the subject's tempo), walking speed
+#: at the apex of a turn (m/s) and the time to slow down before / speed up after it (s). Gait studies of
+#: 90-180° turns report 2-3 steps per 90°, ~0.5 m/s turning speed and 60-90 °/s peak turn rate.
+TURN_SECONDS_PER_90 = (2.0, 3.0)
+TURN_SPEED = 0.5
+TURN_BRAKE_SECONDS = 1.0
+
+#: Band limit (Hz) of the free "random" movement (wide, fast movement of every joint).
+RANDOM_CUTOFF_HZ = 0.9
+
 SEQUENCE_TYPES = ("calibration", "task", "circuit", "sequence", "random", "validation")
 
 
@@ -228,8 +238,12 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
             speed *= 1 - _ramp(t, tk, tk + 0.8) * (1 - _ramp(t, tk + 0.8 + pause, tk + 1.6 + pause))
             tk += pause + 1.6
         turn = rng.choice([-1, 1]) * rng.choice([90.0, 90.0, 180.0, 45.0])
-        dur = abs(turn) / 90.0 * rng.uniform(1.2, 1.8) / st.tempo
+        # People turn over several steps: about TURN_SECONDS_PER_90 s per 90° (peak rate ~60-90 °/s with the
+        # smoothstep), and slow down to about TURN_SPEED around the turn (gait studies of 90-180° turns).
+        dur = abs(turn) / 90.0 * rng.uniform(*TURN_SECONDS_PER_90) / st.tempo
         heading = heading + turn * _ramp(t, tk, tk + dur)
+        slow = _ramp(t, tk - TURN_BRAKE_SECONDS, tk) * (1 - _ramp(t, tk + dur, tk + dur + TURN_BRAKE_SECONDS))
+        speed *= 1 - slow * max(0.0, 1.0 - TURN_SPEED / st.speed)
         tk += dur + rng.uniform(3.0, 8.0)
     speed = speed * (t > 0)  # still during the N-pose and the blend into walking
     a = np.clip(speed / st.speed, 0, 1)  # gait amplitude follows speed
@@ -243,6 +257,9 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
     out[:, ch.idx["root.z"]] += 0.022 * a * np.cos(2 * phase) - 0.02 * a
     out[:, ch.idx["root.pitch"]] += 3 * a + 2 * a * np.sin(2 * phase)
     out[:, ch.idx["root.roll"]] += 4 * a * np.sin(phase)
+    # Pelvic obliquity (±4°) is compensated by lateral trunk flexion, so the thorax, head and arms stay
+    # about level (thorax roll in gait is only ±1-2°): the spine bends against the pelvis roll.
+    out[:, ch.cols(".lat")[0]] -= 3.5 * a * np.sin(phase)
     spine = ch.cols(".twist")[0]
     out[:, spine] -= 6 * a * np.sin(phase)
     for side, ph in (("right", phase), ("left", phase + np.pi)):
@@ -284,7 +301,7 @@ def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Arr
     n = t.size
     rate = KNOT_RATE
     off = len(ROOT_CHANNELS)
-    cut = 0.9 * st.tempo
+    cut = RANDOM_CUTOFF_HZ * st.tempo
     noise = bspline.lowpass_noise(rng, n, len(ch.names), rate, cut)
     half = np.zeros(len(ch.names))
     centre = np.zeros(len(ch.names))

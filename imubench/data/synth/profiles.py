@@ -3,9 +3,11 @@
 Two profiles mirror the two CIP setups. Each is a frozen dataclass, so a variant is one
 ``dataclasses.replace(profile, knob=value)`` away; every field goes into the dataset provenance.
 Units: rad, rad/s, m/s², µT, s, Hz unless a name says otherwise (``_deg``, ``_dps``, ``_g``).
-The difficulty knobs that issue 8 tunes are: ``field`` (disturbance strength/extent), ``slip_*``
-(loose garment), ``sta_*`` and ``wobble_g`` (soft tissue), ``gyr_bias_rw_dps`` (bias random walk) and the
-noise densities.
+The difficulty knobs that issue 8 tunes are: ``field`` (disturbance strength/extent, and how clean the
+calibration spot is), ``hard_iron_trial_ut`` / ``hard_iron_rw_ut`` (garment-borne magnetometer errors),
+``slip_*`` (loose garment), ``sta_*`` and ``wobble_g`` (soft tissue), ``gyr_bias_dps`` / ``gyr_bias_rw_dps``
+(turn-on bias, bias random walk) and the noise densities. The motion side (walking turns, free-movement
+band limit) lives in :mod:`imubench.data.synth.motion`.
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ class HardwareProfile:
     ``hard_iron_ut`` / ``soft_iron`` magnetometer offsets and matrix errors. ``calib_residual`` is the
     fraction of every deterministic error (acc/gyr bias, scale, misalignment, hard/soft iron) left after
     the offline bias/scale calibration the pipeline applies (1 = no calibration; 0 = perfect).
+    ``hard_iron_rw_ut`` random walk (µT/√s, strength log-normal per sensor and trial) of the hard-iron
+    offset after the N-pose (electronics currents, warming): the calibration's offset no longer holds later.
+    ``hard_iron_trial_ut`` std of a per-trial constant offset left by the offline calibration (garment-borne
+    ferromagnetic parts sit differently each time the garment is put on).
 
     Ranges: ``gyr_range_dps``, ``acc_range_g``, ``mag_range_ut`` saturation limits.
 
@@ -69,6 +75,8 @@ class HardwareProfile:
     misalignment: float = 0.0
     hard_iron_ut: float = 0.0
     soft_iron: float = 0.0
+    hard_iron_rw_ut: float = 0.0
+    hard_iron_trial_ut: float = 0.0
     calib_residual: float = 0.0
     gyr_range_dps: float = 2000.0
     acc_range_g: float = 16.0
@@ -142,6 +150,13 @@ MPU9250_GARMENT = HardwareProfile(
     misalignment=0.02,
     hard_iron_ut=25.0,
     soft_iron=0.06,
+    # Issue 8: garment-borne magnetometer errors that the offline calibration (cip-format.md §2: offsets of
+    # 5-50 µT) cannot remove: a per-trial residual offset of 4 µT (≈0.09 of the field; the garment's battery,
+    # snaps and cables sit differently each time it is put on) and a random walk of 1.8 µT/√s after the
+    # N-pose (≈10-15 µT per axis by the end of a 77 s trial, inside the 5-50 µT range of the offsets
+    # themselves: load-dependent battery/radio currents and the electronics warming against the body).
+    hard_iron_trial_ut=4.0,
+    hard_iron_rw_ut=1.8,
     calib_residual=0.15,
     # Issue 8: 7 -> 14 deg. The garment re-seats each trial and its sensors twist about the limb; the static
     # N-pose s2s removes pitch/roll only, so the twist stays (the paper blames its Ergowear errors mostly on
@@ -159,7 +174,10 @@ MPU9250_GARMENT = HardwareProfile(
     gyro_bias_from_npose=True,
     acc_norm_from_npose=True,
     s2s="trial",
-    field=FieldProfile(n_room=14, room_moment_am2=6.0, extent_m=3.5, n_near=2, near_moment_am2=3.0),
+    # Issue 8: the N-pose is done at the cleanest of 8 candidate spots (subjects calibrate in an open part of
+    # the lab), while the workspace they reach or walk into keeps its desks, shelves and PCs.
+    field=FieldProfile(n_room=14, room_moment_am2=6.0, extent_m=3.5, n_near=2, near_moment_am2=3.0,
+                       start_candidates=8),
 )
 
 #: High-end Xsens MTw Awinda: 17 factory-calibrated sensors at 60 Hz, outdoors, strapped tight.
@@ -175,7 +193,9 @@ MTW_AWINDA = HardwareProfile(
     gyr_noise_dps_rthz=0.01,
     acc_noise_ug_rthz=200.0,
     mag_noise_ut=0.05,
-    gyr_bias_dps=0.2,
+    # Issue 8: 0.2 -> 0.25 °/s turn-on bias (switch-on repeatability of this MEMS gyro class is 0.2-0.5 °/s;
+    # the MTw pipeline removes no gyro bias, so it stays in every trial and drives the pure integration).
+    gyr_bias_dps=0.25,
     gyr_bias_rw_dps=0.0004,
     acc_bias_g=0.005,
     scale=0.003,

@@ -300,3 +300,25 @@ def measure(ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, r
     gr = np.deg2rad(profile.gyr_range_dps)
     return (np.clip(acc, -profile.acc_range_g * G, profile.acc_range_g * G), np.clip(gyr, -gr, gr),
             np.clip(mag, -profile.mag_range_ut, profile.mag_range_ut))
+
+
+def hard_iron_drift(profile: HardwareProfile, rng: np.random.Generator, t: Array, t0: float, S: int) -> Array:
+    """Per-trial hard-iron error ``(len(t), S, 3)`` µT: a constant ``hard_iron_trial_ut`` offset plus a drift.
+
+    The drift is zero until ``t0`` s (the N-pose calibration sees the offset of that moment), then a random
+    walk of ``hard_iron_rw_ut`` µT/√s whose strength varies between sensors and trials (log-normal, spread
+    0.6): the garment's battery and radio currents change with load and its electronics warm up against the
+    body, so the offset the calibration saw no longer holds later in a trial. The offset lives in the sensor
+    frame (it rotates with the sensor, unlike the room's disturbances).
+    """
+    out = np.zeros((t.size, S, 3))
+    if profile.hard_iron_trial_ut > 0:
+        # The re-seated garment puts its cables and battery elsewhere relative to each sensor every trial.
+        out += profile.hard_iron_trial_ut * rng.standard_normal((1, S, 3))
+    if profile.hard_iron_rw_ut <= 0 or t.size < 2:
+        return out
+    dt = np.diff(t, prepend=t[0])
+    dt[t <= t0] = 0.0
+    k = profile.hard_iron_rw_ut * np.exp(0.6 * rng.standard_normal((1, S, 1)))
+    steps = rng.standard_normal((t.size, S, 3)) * np.sqrt(dt)[:, None, None] * k
+    return out + np.cumsum(steps, axis=0)

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from imubench import rotations as rot
 from imubench.data import preprocess as pp
 from imubench.data.synth.body import SKELETONS, Body
-from imubench.data.synth.field import MagneticField, near_sources, room_field
+from imubench.data.synth.field import FieldProfile, MagneticField, disturbance_ut, near_sources, room_field
 from imubench.data.synth.motion import NPOSE_SECONDS, Style, generate_motion
 from imubench.data.synth.population import MIN_DURATION, OUTPUT_FS, TrialPlan, subject_height
 from imubench.data.synth.profiles import HardwareProfile
@@ -26,6 +26,7 @@ from imubench.data.synth.sensors import (
     G,
     SensorMotion,
     draw_sensor_motion,
+    hard_iron_drift,
     ideal_readings,
     measure,
     mount_positions,
@@ -174,6 +175,23 @@ def _subject_s2s(ctx: SimContext, subj: Subject) -> Array:
     return subj.s2s_estimate
 
 
+def calibration_spot(fp: FieldProfile, room: MagneticField, rng: np.random.Generator,
+                     more: np.random.Generator | None = None) -> tuple[float, float]:
+    """Where a trial starts (m, NWU): the magnetically cleanest of ``fp.start_candidates`` random spots.
+
+    Experimenters have subjects stand for the N-pose in an open part of the lab; spots are drawn within
+    ±40 % of the room's extent, the first from ``rng``, the others from ``more`` (default ``rng``) so that
+    a profile without candidates keeps the trial's random stream.
+    """
+    first = rng.uniform(-0.4, 0.4, (1, 2))
+    n_more = max(fp.start_candidates, 1) - 1
+    cands = np.vstack([first, (more or rng).uniform(-0.4, 0.4, (n_more, 2))]) * fp.extent_m
+    best = 0
+    if len(cands) > 1:
+        best = int(np.argmin([disturbance_ut(room, (float(x), float(y))) for x, y in cands]))
+    return float(cands[best, 0]), float(cands[best, 1])
+
+
 def simulate_trial(ctx: SimContext, plan: TrialPlan, scale: float) -> Trial:
     """Simulate and pre-process one trial; returns it at 60 Hz with the N-pose seconds removed."""
     profile = ctx.profile
@@ -182,7 +200,7 @@ def simulate_trial(ctx: SimContext, plan: TrialPlan, scale: float) -> Trial:
     rng = ctx.rng("trial", plan.id)
     duration = max(plan.duration * scale, MIN_DURATION)
     fp = profile.field
-    xy = (float(rng.uniform(-0.4, 0.4) * fp.extent_m), float(rng.uniform(-0.4, 0.4) * fp.extent_m))
+    xy = calibration_spot(fp, ctx.room, rng, ctx.rng("calibration-spot", plan.id))
     heading = float(rng.uniform(-180.0, 180.0))
     motion = generate_motion(body, plan.sequence, duration, rng, subj.style, xy, heading)
     if profile.mount_per_trial:
@@ -194,6 +212,7 @@ def simulate_trial(ctx: SimContext, plan: TrialPlan, scale: float) -> Trial:
     t_true, stamps = _sample_times(profile, motion.duration, rng)
     ideal = ideal_readings(body, motion, sm, fieldm, t_true)
     acc, gyr, mag = measure(ideal, ctx.devices, profile, rng, profile.fs)
+    mag += hard_iron_drift(profile, rng, t_true, NPOSE_SECONDS, mag.shape[1])
     received = _drops(profile, t_true.size, rng)
     segs = body.model.segments
     fixed = None if profile.s2s == "trial" else _subject_s2s(ctx, subj)
