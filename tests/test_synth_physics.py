@@ -134,3 +134,34 @@ def test_walkers_slow_down_and_turn_at_human_rates():
     assert turning.sum() > 0 and (np.abs(rate) < 5.0).sum() > 0  # the circuit has turns and straights
     assert np.abs(rate).max() < 110.0  # peak turn rate of human walking turns
     assert np.median(v[turning]) < 0.8 < np.median(v[np.abs(rate) < 5.0])  # slow in turns, ~1.2 m/s walking
+
+
+def _frontal_tilt_deg(body, q, seg):
+    """Frontal-plane (sideways) tilt of a segment's long axis in the world, about the walking direction."""
+    i = body.model.segments.index(seg)
+    axis = rot.rotate(q[:, i], np.broadcast_to(body.bones[i] / np.linalg.norm(body.bones[i]), q.shape[:1] + (3,)))
+    fwd = rot.rotate(q[:, 0], np.broadcast_to([1.0, 0.0, 0.0], q.shape[:1] + (3,)))[:, :2]
+    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    left = np.stack([-fwd[:, 1], fwd[:, 0]], -1)
+    return np.degrees(np.arcsin(np.clip((axis[:, :2] * left).sum(1), -1.0, 1.0)))
+
+
+def test_walking_legs_stay_plumb_and_give_no_dc_error_along_their_vertical():
+    # Issue 8 follow-up (Mahony IMU heading drift): the hips ab/adduct against the pelvic obliquity, so the legs
+    # do not roll sideways with the pelvis in step with their sagittal swing. That correlation gave each
+    # shank's specific force a DC error along its mean vertical (8.5 mrad here before the fix), which Mahony's
+    # integral term ramps into a heading drift of ki·d·t (°/s growing through the trial).
+    body, motion, sm = _setup("mtwawinda", "circuit", 40.0, seed=3)
+    fieldm = MagneticField(earth_field(FieldProfile()), np.zeros((0, 3)), np.zeros((0, 3)))
+    t = np.arange(8 * 60, 45 * 60) / 60.0
+    r = ideal_readings(body, motion, sm, fieldm, t)
+    box = np.ones(60) / 60
+    for seg in ("right_upper_leg", "left_upper_leg"):
+        tilt = _frontal_tilt_deg(body, r.q_seg, seg)
+        assert np.std(tilt - np.convolve(tilt, box, mode="same")) < 1.0, seg  # 1.6° when the legs rolled along
+    a = r.acc / np.linalg.norm(r.acc, axis=-1, keepdims=True)
+    v = rot.rotate_inverse(r.q_sens, np.broadcast_to([0.0, 0.0, 1.0], a.shape))
+    d = (np.cross(a, v).mean(0) * v.mean(0)).sum(-1)
+    segs = body.model.segments
+    for seg in ("right_lower_leg", "left_lower_leg", "right_foot", "left_foot"):
+        assert abs(d[segs.index(seg)]) < 4e-3, (seg, d[segs.index(seg)])

@@ -256,10 +256,12 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
     out[:, ch.idx["root.heading"]] = heading + 5 * a * np.sin(phase)
     out[:, ch.idx["root.z"]] += 0.022 * a * np.cos(2 * phase) - 0.02 * a
     out[:, ch.idx["root.pitch"]] += 3 * a + 2 * a * np.sin(2 * phase)
-    out[:, ch.idx["root.roll"]] += 4 * a * np.sin(phase)
+    obliquity = np.sin(phase)
+    out[:, ch.idx["root.roll"]] += 4 * a * obliquity
     # Pelvic obliquity (±4°) is compensated by lateral trunk flexion, so the thorax, head and arms stay
-    # about level (thorax roll in gait is only ±1-2°): the spine bends against the pelvis roll.
-    out[:, ch.cols(".lat")[0]] -= 3.5 * a * np.sin(phase)
+    # about level (thorax roll in gait is only ±1-2°): the spine bends against the pelvis roll; and by hip
+    # ab/adduction, so the legs stay about plumb (below).
+    out[:, ch.cols(".lat")[0]] -= 3.5 * a * obliquity
     spine = ch.cols(".twist")[0]
     out[:, spine] -= 6 * a * np.sin(phase)
     for side, ph in (("right", phase), ("left", phase + np.pi)):
@@ -269,6 +271,13 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
             out[:, ch.idx[f"{side}_upper_leg.flex"]] += 8 * a + 24 * a * np.sin(ph)
             out[:, ch.idx[f"{side}_lower_leg.knee"]] += a * (27 * (1 - np.cos(ph + 0.7)) + 4 * (1 - np.cos(2 * ph)))
             out[:, ch.idx[f"{side}_foot.dorsi"]] += 10 * a * np.sin(ph - 0.6)
+        if ch.has(f"{side}_upper_leg.abd"):
+            # Hip ab/adduction mirrors the pelvic obliquity (adduction on the side that is up), so the legs
+            # stay about plumb in the frontal plane while the pelvis rolls over them. Without it the whole
+            # leg rolls with the pelvis about the pelvis centre: the feet swing ±6 cm sideways every stride
+            # and each shank/foot tilts sideways in step with its sagittal swing, a correlation that gives
+            # its specific force a DC part along the segment's vertical axis (issue 8 follow-up: Mahony heading drift).
+            out[:, ch.idx[f"{side}_upper_leg.abd"]] += (1 if side == "right" else -1) * 4 * a * obliquity
         # Heel strike when the hip is most flexed (phase = π/2 mod 2π): a shock through the leg and trunk.
         strikes = np.flatnonzero(np.diff(np.floor((ph - np.pi / 2) / (2 * np.pi))) > 0)
         for k in strikes:
