@@ -42,6 +42,17 @@ TURN_SECONDS_PER_90 = (2.0, 3.0)
 TURN_SPEED = 0.5
 TURN_BRAKE_SECONDS = 1.0
 
+#: Walking (circuit): lateral pelvis (centre of mass) sway towards the stance leg (m at the reference height,
+#: ± about mid-stance), pelvic obliquity (deg, ±) and the fraction of the sway the legs lean into (1: the
+#: feet stay on their line instead of sliding sideways with the pelvis). Gait studies report ±2-3 cm of CoM
+#: sway, but in this kinematic model (no planted foot, shank swing dominated by the knee) any frontal-plane
+#: motion at the stride frequency correlates with the shank's sagittal swing: ±2 cm raises the shank's DC
+#: specific-force error along its vertical to ~5 mrad (test_synth_physics caps it at 4). ±0.5 cm keeps every
+#: segment within ~2-3 mrad.
+GAIT_SWAY = 0.005
+GAIT_OBLIQUITY = 4.0
+GAIT_LEAN = 1.0
+
 #: Band limit (Hz) of the free "random" movement (wide, fast movement of every joint).
 RANDOM_CUTOFF_HZ = 0.9
 
@@ -252,16 +263,32 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
     h = np.deg2rad(heading)
     xy = np.cumsum(speed[:, None] * np.stack([np.cos(h), np.sin(h)], -1), axis=0) * dt
     out = np.repeat(neutral[None], n, axis=0)
-    out[:, 0:2] = neutral[:2] + xy
+    # One gait phase drives every gait channel. ``phase`` = π/2 is the right heel strike (right hip most
+    # flexed); the right leg is in stance over [π/2, 3π/2] with mid-stance at π (right hip passing neutral),
+    # the left leg at mid-stance at 0 (mod 2π). Arms swing in antiphase to the ipsilateral leg (sin(phase)).
+    # The frontal-plane motion follows the stance leg, a quarter cycle away from the arm swing (cos(phase)):
+    # - the pelvis (centre of mass) shifts towards the stance leg, peaking at its mid-stance (GAIT_SWAY m,
+    #   one side-to-side cycle per stride);
+    # - the pelvis drops on the swing side (obliquity, GAIT_OBLIQUITY deg), compensated by lateral trunk
+    #   flexion (the thorax stays about level) and by hip ab/adduction (legs stay about plumb).
+    # With the sway in phase with the sagittal arm swing instead, each arm's specific force gets a DC part
+    # along the segment's vertical axis (Mahony's integral term turns it into heading drift).
+    lateral = np.cos(phase)  # +1 at left mid-stance (pelvis to the left, +y), -1 at right mid-stance
+    sway = GAIT_SWAY * body.scale * a * lateral
+    out[:, 0:2] = neutral[:2] + xy + sway[:, None] * np.stack([-np.sin(h), np.cos(h)], -1)
     out[:, ch.idx["root.heading"]] = heading + 5 * a * np.sin(phase)
     out[:, ch.idx["root.z"]] += 0.022 * a * np.cos(2 * phase) - 0.02 * a
     out[:, ch.idx["root.pitch"]] += 3 * a + 2 * a * np.sin(2 * phase)
-    obliquity = np.sin(phase)
-    out[:, ch.idx["root.roll"]] += 4 * a * obliquity
-    # Pelvic obliquity (±4°) is compensated by lateral trunk flexion, so the thorax, head and arms stay
+    if ch.has("right_upper_leg.abd"):
+        # hip to ankle (m): the legs lean into the sway (hip ab/adduction) so the feet keep their line
+        off = body.offsets
+        leg = float(np.linalg.norm(off[seg_index["right_lower_leg"]]) + np.linalg.norm(off[seg_index["right_foot"]]))
+    obliquity = lateral  # roll > 0 lifts the left side: the right (swing) side drops at left mid-stance
+    out[:, ch.idx["root.roll"]] += GAIT_OBLIQUITY * a * obliquity
+    # Pelvic obliquity is compensated by lateral trunk flexion, so the thorax, head and arms stay
     # about level (thorax roll in gait is only ±1-2°): the spine bends against the pelvis roll; and by hip
     # ab/adduction, so the legs stay about plumb (below).
-    out[:, ch.cols(".lat")[0]] -= 3.5 * a * obliquity
+    out[:, ch.cols(".lat")[0]] -= 0.875 * GAIT_OBLIQUITY * a * obliquity
     spine = ch.cols(".twist")[0]
     out[:, spine] -= 6 * a * np.sin(phase)
     for side, ph in (("right", phase), ("left", phase + np.pi)):
@@ -277,7 +304,9 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
             # leg rolls with the pelvis about the pelvis centre: the feet swing ±6 cm sideways every stride
             # and each shank/foot tilts sideways in step with its sagittal swing, a correlation that gives
             # its specific force a DC part along the segment's vertical axis (issue 8 follow-up: Mahony heading drift).
-            out[:, ch.idx[f"{side}_upper_leg.abd"]] += (1 if side == "right" else -1) * 4 * a * obliquity
+            # On top, the legs lean into the lateral pelvis sway (GAIT_LEAN), so the feet do not slide sideways.
+            out[:, ch.idx[f"{side}_upper_leg.abd"]] += (1 if side == "right" else -1) * (
+                GAIT_OBLIQUITY * a * obliquity + GAIT_LEAN * np.rad2deg(sway / leg))
         # Heel strike when the hip is most flexed (phase = π/2 mod 2π): a shock through the leg and trunk.
         strikes = np.flatnonzero(np.diff(np.floor((ph - np.pi / 2) / (2 * np.pi))) > 0)
         for k in strikes:
