@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -80,11 +81,14 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     tr = ds.trial(trial)
     err = metrics.qad(np.asarray(arrays[trial], np.float64), tr.quat, degrees=True)
     t = np.arange(tr.n_samples) / tr.fs if tr.time is None else tr.time - tr.time[0]
-    fig = Figure(figsize=(9.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(10.5, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
+    # tab20 gives 20 distinct colours, so a 17-segment body never repeats one; the legend sits outside.
+    colors = matplotlib.colormaps["tab20"].colors
     for s, name in enumerate(tr.segments):
-        ax.plot(t, err[:, s], lw=0.9, label=name)
+        ax.plot(t, err[:, s], lw=0.9, label=name, color=colors[s % len(colors)],
+                ls="-" if s < len(colors) else "--")  # fmt: skip
     if tr.mask is not None and not tr.mask.all():
         ax.fill_between(t, 0, 1, where=tr.mask, transform=ax.get_xaxis_transform(), color="0.85", alpha=0.5,
                         step="mid", label="motion mask")  # fmt: skip
@@ -92,7 +96,7 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     ax.set_ylabel("QAD (°)")
     ax.set_ylim(bottom=0)
     ax.set_title(f"{r.name} on {r.dataset['name']}, trial {trial}", fontsize=10)
-    ax.legend(fontsize=7, ncol=max(1, len(tr.segments) // 6), loc="upper right")
+    ax.legend(fontsize=7, ncol=1 + len(tr.segments) // 12, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     return fig
 
