@@ -238,7 +238,10 @@ def _check_array(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]:
     return problems
 
 
-def _segment_rows(err: NDArray[np.float64], names: tuple[str, ...]) -> list[dict[str, Any]]:
+def _segment_rows(err: NDArray[np.float64], names: tuple[str, ...],
+                  split_sq: NDArray[np.float64] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """Per-segment QAD statistics; ``split_sq`` ``(3, S)`` holds summed squared heading and inclination errors
+    and their counts over the motion masks, from which the per-segment heading/inclination RMSE follow."""
     rows = []
     for s, name in enumerate(names):
         v = err[:, s]
@@ -254,6 +257,9 @@ def _segment_rows(err: NDArray[np.float64], names: tuple[str, ...]) -> list[dict
             "qad_q75_deg": float(p75), "qad_p95_deg": float(p95), "qad_max_deg": float(v.max()),
             "qad_rmse_deg": float(np.sqrt(np.mean(v * v))),
         })  # fmt: skip
+        if split_sq is not None and split_sq[2, s] > 0:
+            rows[-1]["heading_rmse_deg"] = float(np.sqrt(split_sq[0, s] / split_sq[2, s]))
+            rows[-1]["inclination_rmse_deg"] = float(np.sqrt(split_sq[1, s] / split_sq[2, s]))
     return rows
 
 
@@ -299,6 +305,7 @@ def score_predictions(
     pooled = metrics.PooledStats(n_segments=len(segments))
     errors: list[NDArray[np.float64]] = []
     per_trial: list[dict[str, Any]] = []
+    split_sq = np.zeros((3, len(segments)))  # Σ heading², Σ inclination², count, over motion masks
     n_samples = 0
     for tid in expected:
         if tid not in arrays:
@@ -315,6 +322,9 @@ def score_predictions(
         pooled.add(err)
         errors.append(err)
         s = metrics.summarize(q, ref, mask=trial.mask, segments=segments)
+        _, head, incl = metrics.heading_inclination(q, ref, degrees=True)
+        use = np.isfinite(head) & (True if trial.mask is None else np.asarray(trial.mask, bool)[:, None])
+        split_sq += [np.where(use, head * head, 0.0).sum(0), np.where(use, incl * incl, 0.0).sum(0), use.sum(0)]
         n_samples += trial.n_samples
         seg_n = np.isfinite(err).sum(axis=0)
         with np.errstate(invalid="ignore"):
@@ -347,7 +357,7 @@ def score_predictions(
         "inclination_rmse_deg": trial_mean("rmse_inclination_deg"),
         "n_trials": len(per_trial), "n_samples": n_samples, "n_values": pooled.count, "n_nan": pooled.n_nan,
     }  # fmt: skip
-    return {"summary": summary, "per_trial": per_trial, "per_segment": _segment_rows(allerr, segments)}
+    return {"summary": summary, "per_trial": per_trial, "per_segment": _segment_rows(allerr, segments, split_sq)}
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -499,7 +509,9 @@ def format_result(result: Result) -> str:
         f"(full body), throughput {_fmt(s.get('throughput_samples_per_s'), 0)} segment-samples/s"
     )
     rows = [[r["segment"], _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_std_deg")), _fmt(r.get("qad_median_deg")),
-             _fmt(r.get("qad_p95_deg"))] for r in result.per_segment]  # fmt: skip
-    table = tabulate(rows, headers=["segment", "mean", "std", "median", "p95"], tablefmt="github")
+             _fmt(r.get("qad_p95_deg")), _fmt(r.get("heading_rmse_deg")), _fmt(r.get("inclination_rmse_deg"))]
+            for r in result.per_segment]  # fmt: skip
+    table = tabulate(rows, headers=["segment", "mean", "std", "median", "p95", "heading RMSE", "inclination RMSE"],
+                     tablefmt="github")  # fmt: skip
     files = "".join(f"\n{kind}: {path}" for kind, path in sorted(result.files.items()) if path)
     return head + "\n\n" + table + ("\n" + files if files else "")

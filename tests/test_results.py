@@ -253,3 +253,16 @@ def test_per_trial_segment_means_match_metrics(toy: Dataset) -> None:
     expected = metrics.qad(preds[ids[1]].astype(np.float32), ref, degrees=True).mean(axis=0)
     np.testing.assert_allclose(row["per_segment_qad_mean_deg"], expected, rtol=1e-9)
     assert row["per_segment_n"] == [ref.shape[0]] * len(SEGMENTS)
+
+
+def test_per_segment_heading_and_inclination(toy: Dataset) -> None:
+    """A heading offset on every segment and an extra tilt on one show up in the right per-segment columns."""
+    tilt = rot.from_axis_angle(np.array([1.0, 0.0, 0.0]), np.radians(6.0))
+    preds = offset_predictions(toy, "test", 10.0)
+    for tid in preds:
+        preds[tid][:, 1] = rot.multiply(tilt, toy.trial(tid).quat[:, 1].astype(np.float64))
+    rows = score_predictions(preds, toy, "test")["per_segment"]
+    assert rows[0]["heading_rmse_deg"] == pytest.approx(10.0, abs=2e-2)
+    assert rows[0]["inclination_rmse_deg"] < 2e-2
+    assert rows[1]["inclination_rmse_deg"] == pytest.approx(6.0, abs=2e-2)
+    assert rows[1]["heading_rmse_deg"] < 2e-2
