@@ -11,6 +11,7 @@ from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, table
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset
 from imubench.data.dataset import Dataset
+from imubench.io import file_lock
 from imubench.paths import datasets_dir
 
 
@@ -105,6 +106,7 @@ def generate(
     scale: str | None = typer.Option(None, help="multiplies trial durations; 1.0 = the paper's sample counts"),
     seed: int = typer.Option(0, help="generator seed; the same seed gives identical data and hash"),
     force: bool = typer.Option(False, help="regenerate even if the file exists"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help="worker processes (default: 2; same bytes for any)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Generate a simulated CIP-like dataset (deterministic in the seed)."""
@@ -117,9 +119,14 @@ def generate(
     path = dataset_path(name, s, seed)
     if path.exists() and force:
         path.unlink()
+    if jobs is not None and jobs < 1:
+        fail(f"--jobs must be at least 1, got {jobs}")
     if not path.exists():
-        info(f"generating {name} (scale {synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s):g}, "
-             f"seed {seed}) -> {path}")  # fmt: skip
+        resolved = synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s)
+        info(f"generating {name} (scale {resolved:g}, seed {seed}) -> {path}")
+        with file_lock(path.with_suffix(".lock")):
+            if not path.exists():
+                synth.generate_dataset(name, path, scale=resolved, seed=seed, progress=True, jobs=jobs)
     ds = load_dataset(name, scale=s, seed=seed, progress=True)
     if fmt is Format.json:
         emit_json({**ds.describe(), "path": str(ds.path), "splits": ds.split_summary()})
