@@ -323,6 +323,16 @@ def _run_checks(est: Any, recs: list[_Recording], atol: float, report: CheckRepo
                     raise _Failed(f"a second estimate() after reset() differs by {d.max():.3g} on {rec.name}")
         return "identical after reset()"
 
+    def no_magnetometer() -> str:
+        # The magnetometer ablation (env use_magnetometer=False): zeros in mag and the spec says so.
+        for rec in recs:
+            blind = dataclasses.replace(rec, spec=dataclasses.replace(rec.spec, use_magnetometer=False),
+                                        mag=np.zeros_like(rec.mag))  # fmt: skip
+            _validate_output(_stream(est, blind), f"step() without magnetometer on {rec.name}:")
+            if has_estimate:
+                _validate_output(_batch(est, blind), f"estimate() without magnetometer on {rec.name}:")
+        return "unit quaternions with use_magnetometer=False and zero mag readings"
+
     def no_reference() -> str:
         extra = {f.name for f in dataclasses.fields(TrialSpec)} - ALLOWED_SPEC_FIELDS
         if extra:
@@ -342,6 +352,7 @@ def _run_checks(est: Any, recs: list[_Recording], atol: float, report: CheckRepo
     check("causality_estimate", causality(_batch, batched, "estimate()"),
           no_est or ("" if est_ok else "needs estimate_output to pass"))  # fmt: skip
     check("reset_determinism", determinism, "" if ran else "needs step_output to pass")
+    check("no_magnetometer", no_magnetometer, "" if ran else "needs step_output to pass")
     check("no_reference", no_reference, "" if ok else "no usable interface")
 
 

@@ -16,18 +16,20 @@ from imubench.data import Dataset
 from imubench.estimators import TrialSpec, register_estimator, unregister_estimator
 
 CHECKS = ["interface", "step_output", "estimate_output", "estimate_matches_step", "causality_step",
-          "causality_estimate", "reset_determinism", "no_reference"]  # fmt: skip
+          "causality_estimate", "reset_determinism", "no_magnetometer", "no_reference"]  # fmt: skip
 
 
 class GyroIntegrator:
-    """Conforming: TRIAD start, then gyro integration; ``estimate`` is the same loop."""
+    """Conforming: TRIAD start (tilt only without magnetometer), then gyro integration; ``estimate`` is the
+    same loop."""
 
     def reset(self, spec: TrialSpec) -> None:
         self.q: np.ndarray | None = None
+        self.use_mag = spec.use_magnetometer
 
     def step(self, acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray, dt: float) -> np.ndarray:
         if self.q is None:
-            self.q = rot.from_acc_mag(acc, mag)
+            self.q = rot.from_acc_mag(acc, mag) if self.use_mag else rot.from_acc(acc)
         else:
             self.q = rot.normalize(rot.multiply(self.q, rot.from_rotvec(gyr * dt)))
         return self.q
@@ -64,8 +66,17 @@ class StateSurvivesReset(GyroIntegrator):
     """``reset`` forgets to clear the orientation after the first trial."""
 
     def reset(self, spec: TrialSpec) -> None:
+        self.use_mag = spec.use_magnetometer
         if not hasattr(self, "q"):
             self.q = None
+
+
+class NeedsMagnetometer(GyroIntegrator):
+    """Ignores ``spec.use_magnetometer`` and always starts from TRIAD, so zero mag readings break it."""
+
+    def reset(self, spec: TrialSpec) -> None:
+        super().reset(spec)
+        self.use_mag = True
 
 
 class EstimateDisagrees(GyroIntegrator):
@@ -182,3 +193,9 @@ def test_bad_arguments() -> None:
         check_estimator(GyroIntegrator(), max_samples=2)
     with pytest.raises(ValueError, match="trials"):
         check_estimator(GyroIntegrator(), trials=0)
+
+
+def test_an_estimator_that_needs_the_magnetometer_is_caught_alone() -> None:
+    report = check_estimator(NeedsMagnetometer(), raise_on_failure=False)
+    assert {r.name for r in report.failures} == {"no_magnetometer"}
+    assert "TRIAD" in report["no_magnetometer"].detail
