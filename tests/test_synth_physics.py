@@ -165,3 +165,28 @@ def test_walking_legs_stay_plumb_and_give_no_dc_error_along_their_vertical():
     segs = body.model.segments
     for seg in ("right_lower_leg", "left_lower_leg", "right_foot", "left_foot"):
         assert abs(d[segs.index(seg)]) < 4e-3, (seg, d[segs.index(seg)])
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_random_trial_subject_stands_in_place_with_a_foot_on_the_floor(seed):
+    # Random trials are free movement while standing in place: the pelvis sways over the feet and at least one
+    # foot is planted at any time (flat, at floor height, not sliding). Before generator 1.5.0 the pelvis glided
+    # ±0.4 m and both legs swung freely at standing height (both ankles > 5 cm up ~60 % of the time, the lower
+    # ankle sliding ~46 cm std, feet tilted ~26°); the free leg swing gave the shanks a chance DC specific-force
+    # error along their vertical of up to ±9 mrad (Mahony heading drift).
+    body, motion, sm = _setup("mtwawinda", "random", 60.0, seed=seed)
+    t = np.arange(7.0, motion.duration, 0.05)
+    q, p = forward_kinematics(body, motion.channels(t))
+    q0, p0 = forward_kinematics(body, motion.channels(np.array([0.0])))
+    segs = body.model.segments
+    ia, ib = segs.index("right_foot"), segs.index("left_foot")
+    za, zb = p[:, ia, 2] - p0[0, ia, 2], p[:, ib, 2] - p0[0, ib, 2]
+    low = np.minimum(za, zb)
+    assert np.mean(low > 0.05) < 0.01 and np.percentile(np.abs(low), 95) < 0.05  # a foot stays on the floor
+    assert max(za.max(), zb.max()) > 0.2  # ... while the other leg is lifted now and then
+    lower = np.where((za < zb)[:, None], p[:, ia, :2], p[:, ib, :2])
+    assert lower.std(0).max() < 0.15  # the stance ankle does not slide around (0.46 m before)
+    assert p[:, 0, :2].std(0).max() < 0.10  # the pelvis sways over the feet (0.41 m before)
+    up = rot.rotate(q[:, [ia, ib]], np.broadcast_to([0.0, 0.0, 1.0], (t.size, 2, 3)))[..., 2]
+    tilt = np.degrees(np.arccos(np.clip(np.where(za < zb, up[:, 0], up[:, 1]), -1.0, 1.0)))
+    assert np.median(tilt) < 10.0  # the stance foot is about flat (26° before)

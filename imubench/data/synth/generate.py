@@ -14,7 +14,7 @@ from imubench.data.synth.simulate import SimContext, simulate_trial
 from imubench.data.trial import Trial
 
 #: Version of the simulator; bump whenever the generated data changes for the same seed and scale.
-GENERATOR_VERSION = "1.4.0"
+GENERATOR_VERSION = "1.5.0"
 
 #: Default duration scale for both datasets. 1.0 gives the paper's sample counts and trial durations
 #: (about 1.1M Ergowear and 0.74M MTw samples at 60 Hz, ~77 s per trial). Drift errors of the classical

@@ -9,7 +9,8 @@ slight postural sway, then blends (C2) into the trial type's movement:
 - ``task``: daily-activity episodes (reaching, lifting from the floor, bending, turning);
 - ``circuit``: walking along a path with turns and pauses (the pelvis translates and changes heading);
 - ``sequence``: a fixed series of single-joint movements through each joint's range;
-- ``random``: free wide-range motion of every joint;
+- ``random``: free wide-range motion of every joint while standing in place (a foot always planted, one
+  leg lifted now and then);
 - ``validation``: short task-like recordings (Ergowear only).
 
 Joint angles are kept inside anatomical ranges by a smooth (C2) soft clip. Subjects differ in
@@ -55,6 +56,13 @@ GAIT_LEAN = 1.0
 
 #: Band limit (Hz) of the free "random" movement (wide, fast movement of every joint).
 RANDOM_CUTOFF_HZ = 0.9
+#: Random trials: the subject stands in place. Pelvis sway over the feet (m at the reference height, std of
+#: each horizontal axis), the lifted-leg episodes (s, one leg at a time) and the double-support time between
+#: them (s), and the weight shift over the stance foot while a leg is lifted (fraction of the hip half-width).
+RANDOM_SWAY = 0.04
+RANDOM_LIFT_SECONDS = (2.0, 5.0)
+RANDOM_STANCE_SECONDS = (2.0, 6.0)
+RANDOM_WEIGHT_SHIFT = 1.0
 
 SEQUENCE_TYPES = ("calibration", "task", "circuit", "sequence", "random", "validation")
 
@@ -335,7 +343,8 @@ def _sequence(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: A
     return out
 
 
-def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array) -> Array:
+def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body,
+            seg_index: dict[str, int]) -> Array:
     n = t.size
     rate = KNOT_RATE
     off = len(ROOT_CHANNELS)
@@ -353,10 +362,85 @@ def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Arr
         out[:, c] = neutral[c] + 0.3 * half[c] * (noise[:, c] + 1.0).clip(0, None)
     slow = bspline.lowpass_noise(rng, n, 3, rate, 0.15)
     out[:, ch.idx["root.heading"]] = neutral[ch.idx["root.heading"]] + 70 * slow[:, 0]
-    out[:, 0:2] = neutral[:2] + 0.4 * slow[:, 1:3]
+    h = np.deg2rad(out[:, ch.idx["root.heading"]])
+    fwd, left = np.stack([np.cos(h), np.sin(h)], -1), np.stack([-np.sin(h), np.cos(h)], -1)
+    # The subject stands in place: the pelvis only sways over the feet (RANDOM_SWAY m) instead of gliding
+    # around while the legs hang free. Heading changes are turns on the spot (the planted feet pivot).
+    dx = RANDOM_SWAY * body.scale * slow[:, 1]
+    dy = RANDOM_SWAY * body.scale * slow[:, 2]
     out[:, ch.idx["root.pitch"]] += 5 * noise[:, ch.idx["root.pitch"]]
     out[:, ch.idx["root.roll"]] += 4 * noise[:, ch.idx["root.roll"]]
+    if ch.has("right_lower_leg.knee"):
+        dy = _random_legs(ch, t, rng, st, neutral, body, seg_index, out, noise, half, dx, dy)
+    out[:, 0:2] = neutral[:2] + dx[:, None] * fwd + dy[:, None] * left
     return out
+
+
+def _random_legs(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body,
+                 seg_index: dict[str, int], out: Array, noise: Array, half: Array, dx: Array, dy: Array) -> Array:
+    """Legs of a standing subject in a "random" trial (in place, on ``out``); returns the pelvis's lateral offset.
+
+    ``dx``/``dy`` are the pelvis sway (m) forward / to the left in its heading frame; the returned lateral
+    offset adds the weight shifts over the stance foot.
+
+    Most of the time both feet are planted: the legs bend together (a shallow squat, the pelvis drops by the
+    leg geometry) and lean under the pelvis sway and tilt so the ankles stay over their floor spots and the
+    feet stay flat. Now and then one leg is lifted for a few seconds and moves freely over a wide range
+    while the pelvis shifts its weight over the stance foot. Both legs swinging freely at once with the
+    pelvis held at standing height (feet floating in the air) would not be a standing subject.
+    """
+    off = body.offsets
+    L1 = float(np.linalg.norm(off[seg_index["right_lower_leg"]]))
+    L2 = float(np.linalg.norm(off[seg_index["right_foot"]]))
+    hip_w = float(abs(off[seg_index["right_upper_leg"], 1]))
+    n = t.size
+    # Lift episodes: one leg at a time, RANDOM_LIFT_SECONDS long, separated by double-support periods.
+    free = {"right": np.zeros(n), "left": np.zeros(n)}
+    tk = rng.uniform(1.0, 4.0)
+    while tk < t[-1]:
+        side = "right" if rng.random() < 0.5 else "left"
+        dur = rng.uniform(*RANDOM_LIFT_SECONDS) / st.tempo
+        ramp = 0.6 / st.tempo
+        free[side] = np.maximum(free[side], _ramp(t, tk, tk + ramp) * (1 - _ramp(t, tk + dur, tk + dur + ramp)))
+        tk += dur + 2 * ramp + rng.uniform(*RANDOM_STANCE_SECONDS)
+    lifted = np.maximum(free["right"], free["left"])
+    # Weight shift over the stance foot (pelvis-frame lateral, +y = left) while a leg is lifted.
+    shift = RANDOM_WEIGHT_SHIFT * hip_w * (free["right"] - free["left"])
+    dy = dy + shift
+    # Shared squat (knee bend, deg) while both feet are down: hip over ankle, feet flat.
+    kc = ch.idx["right_lower_leg.knee"]
+    squat = 0.3 * half[kc] * (noise[:, kc] + 1.0).clip(0, None) * (1 - lifted)
+    kap = np.deg2rad(squat)
+    # two-link leg, ankle under the hip: L1 sin(phi) = L2 sin(kap - phi)
+    phi = np.arctan2(L2 * np.sin(kap), L1 + L2 * np.cos(kap))
+    drop = (L1 + L2) - (L1 * np.cos(phi) + L2 * np.cos(kap - phi))
+    out[:, ch.idx["root.z"]] = neutral[ch.idx["root.z"]] - drop
+    pitch = out[:, ch.idx["root.pitch"]] - neutral[ch.idx["root.pitch"]]
+    roll = out[:, ch.idx["root.roll"]] - neutral[ch.idx["root.roll"]]
+    height = L1 * np.cos(phi) + L2 * np.cos(kap - phi)
+    for side, sgn in (("right", 1.0), ("left", -1.0)):
+        w = free[side]
+        fl, ab, ro = (ch.idx[f"{side}_upper_leg.{k}"] for k in ("flex", "abd", "rot"))
+        kn, do, iv = ch.idx[f"{side}_lower_leg.knee"], ch.idx[f"{side}_foot.dorsi"], ch.idx[f"{side}_foot.inv"]
+        # planted: the thigh's global tilt is phi forward minus the lean under the pelvis offset; the hip
+        # angles take out the pelvis pitch / roll so the leg keeps that tilt.
+        lean_x = np.rad2deg(np.arctan2(dx, height))
+        lean_y = np.rad2deg(np.arctan2(dy, height))
+        st_flex = neutral[fl] + np.rad2deg(phi) + pitch - lean_x
+        st_abd = neutral[ab] + sgn * (roll + lean_y)
+        st_knee = neutral[kn] + squat
+        st_dorsi = neutral[do] + np.rad2deg(kap - phi) + lean_x
+        st_inv = neutral[iv] + sgn * lean_y
+        st_rot = neutral[ro] + 0.0 * t
+        # lifted: free wide-range motion (hip flexed, knee bent) on top of the planted pose
+        fr = out[:, [fl, ab, ro, kn, do, iv]]  # the free wide-range channels drawn in _random
+        fr_flex = st_flex + 0.25 * half[fl] * (noise[:, fl] + 1.2).clip(0, None)
+        fr_knee = st_knee + 0.35 * half[kn] * (noise[:, kn] + 1.2).clip(0, None)
+        planted = np.stack([st_flex, st_abd, st_rot, st_knee, st_dorsi, st_inv], -1)
+        lifted_pose = np.stack([fr_flex, st_abd + 0.5 * (fr[:, 1] - neutral[ab]), fr[:, 2], fr_knee, fr[:, 4],
+                                fr[:, 5]], -1)
+        out[:, [fl, ab, ro, kn, do, iv]] = planted + w[:, None] * (lifted_pose - planted)
+    return dy
 
 
 def generate_motion(body: Body, sequence: str, duration: float, rng: np.random.Generator, style: Style,
@@ -393,7 +477,7 @@ def generate_motion(body: Body, sequence: str, duration: float, rng: np.random.G
     elif sequence == "sequence":
         moving = _sequence(ch, tm_pos, rng, style, npose)
     else:
-        moving = _random(ch, tm_pos, rng, style, npose)
+        moving = _random(ch, tm_pos, rng, style, npose, body, seg_index)
     # Low-amplitude postural sway and tremor-free "liveliness" on every angle.
     sway = bspline.lowpass_noise(rng, n, neutral.size, KNOT_RATE, 0.5)
     sway[:, :3] *= 0.003
