@@ -152,9 +152,9 @@ def _recordings(dataset: Any, split: str | None, trials: int, max_samples: int) 
         yield _from_trial(dataset, "trial", max_samples)
         return
     if not isinstance(dataset, Dataset):
-        from imubench.envs.trial_env import _open_dataset
+        from imubench.data.catalog import open_dataset
 
-        dataset = _open_dataset(dataset, None, 0)
+        dataset = open_dataset(dataset)
     if split is None:
         split = "test" if "test" in dataset.splits else sorted(dataset.splits)[0]
     for tid in dataset.split(split)[:trials]:

@@ -403,17 +403,9 @@ def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, ca
 
 
 def _resolve_dataset(dataset: Any, scale: Any = None) -> Any:
-    if isinstance(dataset, str):
-        from imubench.data import load_dataset
+    from imubench.data.catalog import open_dataset
 
-        return load_dataset(dataset, scale=scale)
-    if isinstance(dataset, os.PathLike):
-        from imubench.data import Dataset
-
-        return Dataset(dataset)
-    if not (hasattr(dataset, "split") and hasattr(dataset, "sha256")):
-        raise TypeError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
-    return dataset
+    return open_dataset(dataset, scale=scale)
 
 
 def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
@@ -587,8 +579,7 @@ def run_baselines(
     from imubench import leaderboard
 
     t0 = time.perf_counter()
-    dsets = [_resolve_dataset(d, scale) if isinstance(d, str) else _resolve_dataset(d)
-             for d in (datasets or DEFAULT_DATASETS)]  # fmt: skip
+    dsets = [_resolve_dataset(d, scale) for d in (datasets or DEFAULT_DATASETS)]
     names = list(estimators) if estimators is not None else baseline_names()
     if not names:
         raise RuntimeError("no baseline estimators are registered (is the 'baselines' package installed?)")

@@ -84,11 +84,9 @@ def parse_grid(specs: str | Sequence[str]) -> dict[str, list[float]]:
 
 
 def _dataset(dataset: Any) -> Any:
-    if isinstance(dataset, str):
-        from imubench.data.catalog import load_dataset
+    from imubench.data.catalog import open_dataset
 
-        return load_dataset(dataset)
-    return dataset
+    return open_dataset(dataset)
 
 
 def trial_errors(q_est: Any, q_ref: Any, mask: Any | None) -> dict[str, float]:

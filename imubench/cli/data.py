@@ -11,7 +11,6 @@ from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, table
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset
 from imubench.data.dataset import Dataset
-from imubench.io import file_lock
 from imubench.paths import datasets_dir
 
 
@@ -122,12 +121,9 @@ def generate(
     if jobs is not None and jobs < 1:
         fail(f"--jobs must be at least 1, got {jobs}")
     if not path.exists():
-        resolved = synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s)
-        info(f"generating {name} (scale {resolved:g}, seed {seed}) -> {path}")
-        with file_lock(path.with_suffix(".lock")):
-            if not path.exists():
-                synth.generate_dataset(name, path, scale=resolved, seed=seed, progress=True, jobs=jobs)
-    ds = load_dataset(name, scale=s, seed=seed, progress=True)
+        info(f"generating {name} (scale {synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s):g}, "
+             f"seed {seed}) -> {path}")  # fmt: skip
+    ds = load_dataset(name, scale=s, seed=seed, progress=True, jobs=jobs)
     if fmt is Format.json:
         emit_json({**ds.describe(), "path": str(ds.path), "splits": ds.split_summary()})
     else:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import difflib
+import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from imubench.data.dataset import Dataset
 from imubench.io import file_lock
@@ -92,11 +94,13 @@ def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bo
 
 
 def load_dataset(
-    name: str, scale: float | str | None = None, seed: int = 0, generate: bool = True, progress: bool = False
+    name: str, scale: float | str | None = None, seed: int = 0, generate: bool = True, progress: bool = False,
+    jobs: int | None = None,
 ) -> Dataset:
     """Open dataset ``name``; synthetic datasets are generated on first use (deterministic in ``seed``).
 
-    ``scale`` multiplies the synthetic trial durations (``None``: the default scale; ``"small"`` for tests).
+    ``scale`` multiplies the synthetic trial durations (``None``: the default scale; ``"small"`` for tests);
+    ``jobs`` is the number of generator worker processes (the bytes do not depend on it).
     Imported datasets that are absent raise :class:`DatasetNotFoundError` saying how to import them.
     """
     row = info(name)
@@ -109,5 +113,23 @@ def load_dataset(
         # A lock, so two processes asking for the same dataset generate it once.
         with file_lock(path.with_suffix(".lock")):
             if not path.exists():
-                synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress)
+                synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress,
+                                       jobs=jobs)  # fmt: skip
     return Dataset(path, scale=resolve_scale(name, scale), seed=seed if row.kind == "synthetic" else None)
+
+
+def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0) -> Dataset:
+    """A Dataset from an instance, a catalog name (generated on first use) or a canonical file path."""
+    if hasattr(dataset, "split") and hasattr(dataset, "sha256"):
+        return dataset  # type: ignore[no-any-return]
+    if isinstance(dataset, str) and dataset in DATASETS:
+        return load_dataset(dataset, scale=scale, seed=seed)
+    if not isinstance(dataset, str | os.PathLike):
+        raise TypeError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
+    path = Path(dataset)
+    if path.suffix in (".h5", ".hdf5") or path.exists():
+        return Dataset(path)
+    close = difflib.get_close_matches(str(dataset), DATASETS, n=3)
+    hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+    raise KeyError(f"unknown dataset {str(dataset)!r}: neither a known dataset name ({', '.join(DATASETS)}) nor a "
+                   f"file; pass a name, a path to a canonical .h5 file, or an imubench Dataset.{hint}")  # fmt: skip

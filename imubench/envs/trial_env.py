@@ -10,7 +10,6 @@ from __future__ import annotations
 import difflib
 import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -19,7 +18,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
-from imubench.data.catalog import DATASETS, DatasetNotFoundError, load_dataset
+from imubench.data.catalog import DATASETS, DatasetNotFoundError, open_dataset
 from imubench.data.dataset import Dataset
 from imubench.envs._score import NON_FINITE, OK, ZERO_NORM, normalize_rows, score_step
 from imubench.estimators import TrialSpec
@@ -245,20 +244,11 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
 
 
 def _open_dataset(dataset: Dataset | str | os.PathLike[str], scale: float | str | None, seed: int) -> Dataset:
-    """A Dataset from an instance, a catalog name or a canonical file path."""
-    if isinstance(dataset, Dataset):
-        return dataset
-    if isinstance(dataset, str) and dataset in DATASETS:
-        try:
-            return load_dataset(dataset, scale=scale, seed=seed)
-        except DatasetNotFoundError as err:
-            row = DATASETS[dataset]
-            raise DatasetNotFoundError(f"env {row.env_id}: {err}") from err
-    path = Path(dataset)
-    if path.suffix in (".h5", ".hdf5") or path.exists():
-        return Dataset(path)
-    raise KeyError(f"dataset {dataset!r} is neither a known dataset name ({', '.join(DATASETS)}) nor a file; "
-                   "pass a name, a path to a canonical .h5 file, or an imubench Dataset")  # fmt: skip
+    """:func:`imubench.data.catalog.open_dataset`, naming the env id when a catalog dataset is absent."""
+    try:
+        return open_dataset(dataset, scale=scale, seed=seed)
+    except DatasetNotFoundError as err:
+        raise DatasetNotFoundError(f"env {DATASETS[str(dataset)].env_id}: {err}") from err
 
 
 def _select_trials(dataset: Dataset, split: str, trials: Sequence[str] | int | None) -> list[str]:

@@ -7,7 +7,7 @@ Outputs follow the suite conventions: quaternions (w, x, y, z) segment→NWU wor
 arrays ``(T, S, C)``, acc in g, gyr rad/s, mag normalised.
 """
 
-from imubench.data.synth.generate import DEFAULT_SCALE, GENERATOR_VERSION, default_path, generate_dataset, resolve_scale
+from imubench.data.synth.generate import DEFAULT_SCALE, GENERATOR_VERSION, generate_dataset, resolve_scale
 from imubench.data.synth.profiles import MPU9250_GARMENT, MTW_AWINDA, PROFILES, HardwareProfile
 
 __all__ = [
@@ -17,7 +17,6 @@ __all__ = [
     "MTW_AWINDA",
     "PROFILES",
     "HardwareProfile",
-    "default_path",
     "generate_dataset",
     "resolve_scale",
 ]

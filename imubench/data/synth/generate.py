@@ -141,12 +141,5 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     return path
 
 
-def default_path(name: str, scale: float | str = DEFAULT_SCALE, seed: int = 0) -> Path:
-    """Where the catalog keeps a generated dataset: ``<datasets_dir>/<name>-s<scale>-seed<seed>.h5``."""
-    from imubench.paths import datasets_dir
-
-    return datasets_dir() / f"{name}-s{resolve_scale(scale):g}-seed{seed}.h5"
-
-
-__all__ = ["DEFAULT_SCALE", "GENERATOR_VERSION", "SMALL_SCALE", "default_path", "generate_dataset",
+__all__ = ["DEFAULT_SCALE", "GENERATOR_VERSION", "SMALL_SCALE", "generate_dataset",
            "resolve_scale"]
