@@ -31,7 +31,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 ENTRY_POINT_GROUP = "imubench.estimators"
-FAMILIES = ("classical", "nn", "hybrid", "peer", "user")
+# The approaches of the Deep Inertial Pose study, plus peers (other libraries) and users.
+FAMILIES = ("classical", "peer", "model-free", "hybrid-complementary", "hybrid-cff", "user")
+LEARNED_FAMILIES = ("model-free", "hybrid-complementary", "hybrid-cff")
 
 
 @dataclass(frozen=True)
