@@ -5,6 +5,6 @@ numba filters in :mod:`baselines.filters` and, when the optional ``vqf`` package
 adapters in :mod:`baselines.peers`.
 """
 
-from baselines import filters, peers
+from baselines import filters, nn, peers
 
-__all__ = ["filters", "peers"]
+__all__ = ["filters", "nn", "peers"]

@@ -28,6 +28,9 @@ __all__ = [
     "conjugate",
     "error_quaternion",
     "from_6d",
+    "from_acc",
+    "from_acc_mag",
+    "from_euler_xyz",
     "from_matrix",
     "from_rotvec",
     "heading",
@@ -255,6 +258,50 @@ def to_6d(q: Tensor) -> Tensor:
 def from_6d(d6: Tensor, eps: float = _EPS) -> Tensor:
     """Unit quaternions ``(..., 4)`` (``w >= 0``) from 6D vectors ``(..., 6)`` via :func:`matrix_from_6d`."""
     return from_matrix(matrix_from_6d(d6, eps=eps))
+
+
+def from_euler_xyz(angles: Tensor) -> Tensor:
+    """Quaternions ``(..., 4)`` from intrinsic X-Y-Z Euler angles ``(..., 3)`` in rad (``R = Rx·Ry·Rz``)."""
+    a = _vec(angles)
+    zero = torch.zeros_like(a[..., :1])
+    half = 0.5 * a
+    qx = torch.cat([torch.cos(half[..., :1]), torch.sin(half[..., :1]), zero, zero], dim=-1)
+    qy = torch.cat([torch.cos(half[..., 1:2]), zero, torch.sin(half[..., 1:2]), zero], dim=-1)
+    qz = torch.cat([torch.cos(half[..., 2:]), zero, zero, torch.sin(half[..., 2:])], dim=-1)
+    return multiply(multiply(qx, qy), qz)
+
+
+def from_acc(acc: Tensor, eps: float = _EPS) -> Tensor:
+    """Tilt-only orientation ``(..., 4)`` (zero heading) from specific force ``(..., 3)`` in the segment frame.
+
+    Twin of :func:`imubench.rotations.from_acc` (``q = Ry(pitch)·Rx(roll)``); a zero reading gives identity
+    instead of raising, so a dropped sensor inside a batch does not stop training.
+    """
+    a = _vec(acc)
+    roll = torch.atan2(a[..., 1], a[..., 2])
+    pitch = torch.atan2(-a[..., 0], _safe_norm(a[..., 1:], eps))
+    zero = torch.zeros_like(roll)
+    return multiply(
+        from_euler_xyz(torch.stack([zero, pitch, zero], -1)), from_euler_xyz(torch.stack([roll, zero, zero], -1))
+    )
+
+
+def from_acc_mag(acc: Tensor, mag: Tensor, eps: float = 1e-9) -> Tensor:
+    """TRIAD / e-compass orientation ``(..., 4)`` in NWU from specific force and field ``(..., 3)``, segment frame.
+
+    Twin of :func:`imubench.rotations.from_acc_mag`: up is the measured specific force, west ``up × mag``,
+    north completes the frame. Where the field is zero or parallel to gravity (no heading information, e.g. a
+    zeroed magnetometer) it falls back to :func:`from_acc` instead of raising.
+    """
+    a, m = torch.broadcast_tensors(_vec(acc), _vec(mag))
+    up = a / _safe_norm(a, eps, keepdim=True)
+    west = torch.linalg.cross(up, m, dim=-1)
+    nw = torch.linalg.vector_norm(west, dim=-1, keepdim=True)
+    ok = nw > eps
+    west = west / torch.where(ok, nw, torch.ones_like(nw))
+    north = torch.linalg.cross(west, up, dim=-1)
+    q = from_matrix(torch.stack([north, west, up], dim=-2))
+    return torch.where(ok, q, from_acc(a))
 
 
 def heading(q: Tensor) -> Tensor:

@@ -1,0 +1,113 @@
+"""The networks of the Deep Inertial Pose study, as torch modules with the training pipeline's contract.
+
+``forward(inputs, state=None) -> (quat (B, T, S, 4), state)``: ``inputs`` holds ``acc``, ``gyr``, ``mag``
+``(B, T, S, 3)`` (g, rad/s, normalised field; segment frames), ``dt`` ``(B, T)`` s and ``valid`` ``(B, T)``;
+quaternions are ``(w, x, y, z)``, segment→NWU world. Every hidden layer is followed by batch norm, ReLU and
+dropout (:mod:`imubench.training.layers`).
+
+- :class:`ModelFreeNet`: all segments' readings in, all segments' orientations out (LSTM or GRU).
+- :class:`TGCNNet`: two graph convolutions over the skeleton per time step, then a GRU per segment with weights
+  shared across segments (T-GCN, Zhao et al. 2019: spatial graph convolution followed by a gated recurrent unit).
+- :class:`ComplementaryNet`: the gyroscope integrated from the previous output, blended with a backbone's
+  global orientation by a learned per-segment importance factor (the paper's Hybrid-Complementary-NN). The
+  backbone's output is a correction of the sample's own TRIAD (accelerometer + magnetometer) orientation, so an
+  untrained network makes the model a classical complementary filter and training only has to learn what the
+  TRIAD gets wrong (magnetic disturbances, accelerations); predicting the world orientation from scratch instead
+  starts ~88° off on the simulated MTw data and does not recover within the recipe's ~75 optimizer steps.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from imubench import rotations_torch as rt
+from imubench.training.layers import (
+    OUTPUT_WIDTH,
+    Dense,
+    GraphConv,
+    Recurrent,
+    decode,
+    initial_orientation,
+    normalized_adjacency,
+    output_head,
+)  # fmt: skip
+
+CHANNELS = 9  # acc, gyr, mag
+
+
+def sensor_features(inputs: dict[str, Tensor]) -> Tensor:
+    """``(B, T, S, 9)``: accelerometer, gyroscope and magnetometer side by side."""
+    return torch.cat([inputs["acc"], inputs["gyr"], inputs["mag"]], dim=-1)
+
+
+class ModelFreeNet(nn.Module):
+    """Dense input layer, ``layers`` recurrent layers of ``hidden`` units, linear output per segment."""
+
+    def __init__(self, n_segments: int, cell: str, hidden: int, layers: int, dropout: float, output: str):
+        super().__init__()
+        self.n_segments, self.output = n_segments, output
+        self.input = Dense(n_segments * CHANNELS, hidden, dropout)
+        self.rnn = Recurrent(cell, hidden, hidden, layers, dropout)
+        self.head = output_head(hidden, n_segments, output)
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        x = sensor_features(inputs)
+        b, t, s, _ = x.shape
+        valid = inputs["valid"]
+        h, state = self.rnn(self.input(x.reshape(b, t, s * CHANNELS), valid), valid, state)
+        raw = self.head(h).reshape(b, t, s, OUTPUT_WIDTH[self.output])
+        return decode(raw, self.output), state
+
+
+class TGCNNet(nn.Module):
+    """Graph convolutions over the kinematic tree ``parents``, then a per-segment GRU with shared weights."""
+
+    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float, output: str):
+        super().__init__()
+        self.output = output
+        adjacency = normalized_adjacency(parents)
+        self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
+        self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
+        self.rnn = Recurrent("gru", graph_hidden, hidden, 1, dropout)
+        self.head = output_head(hidden, 1, output)
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        valid = inputs["valid"]
+        g = self.gc2(self.gc1(sensor_features(inputs), valid), valid)  # (B, T, S, G)
+        b, t, s, f = g.shape
+        nodes = g.permute(0, 2, 1, 3).reshape(b * s, t, f)  # one sequence per (trial, segment)
+        h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
+        h = h.reshape(b, s, t, -1).permute(0, 2, 1, 3)
+        return decode(self.head(h), self.output), state
+
+
+class ComplementaryNet(nn.Module):
+    """``q_t = nlerp(q_{t-1} ⊗ exp(ω_t·dt_t/2), TRIAD_t ⊗ q_net_t; α_s)``, starting from the TRIAD orientation.
+
+    ``α_s = sigmoid(logit_s)`` is the importance of the network's global orientation for segment ``s``; it
+    is initialised to ``alpha`` and learned with the network.
+    """
+
+    def __init__(self, backbone: nn.Module, n_segments: int, alpha: float):
+        super().__init__()
+        self.backbone = backbone
+        self.alpha_logit = nn.Parameter(torch.full((n_segments,), math.log(alpha / (1.0 - alpha))))
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        q_net, backbone_state = self.backbone(inputs, None if state is None else state["backbone"])
+        delta = rt.from_rotvec(inputs["gyr"] * inputs["dt"][..., None, None])  # (B, T, S, 4)
+        q_global = rt.multiply(initial_orientation(inputs["acc"], inputs["mag"]), q_net)
+        q = initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]) if state is None else state["q"]
+        alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
+        out = []
+        for k in range(q_net.shape[1]):
+            q_gyro = rt.multiply(q, delta[:, k])
+            q_glob = q_global[:, k]
+            q_glob = torch.where((q_gyro * q_glob).sum(-1, keepdim=True) < 0, -q_glob, q_glob)
+            q = rt.normalize((1.0 - alpha) * q_gyro + alpha * q_glob)
+            out.append(q)
+        return torch.stack(out, dim=1), {"backbone": backbone_state, "q": q}

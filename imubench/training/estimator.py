@@ -1,0 +1,181 @@
+"""The base of learned estimators: a torch module behind the suite's estimator contract.
+
+A subclass names itself (``name``, the registry name its shipped weights are filed under), says where shipped
+weights live (``weights_root / name / <dataset>.pt``) and builds its network in :meth:`build_module`. The
+network's contract is one method::
+
+    forward(inputs: dict[str, Tensor], state=None) -> (quat (B, T, S, 4), state)
+
+with ``inputs`` holding ``acc``, ``gyr``, ``mag`` ``(B, T, S, 3)`` (g, rad/s, normalised field, segment frames),
+``dt`` ``(B, T)`` seconds, ``valid`` ``(B, T)`` and any extra inputs from :meth:`prepare`; ``state`` carries
+the recurrent state between calls, so one call over a whole trial equals calls over its samples one at a time.
+Output quaternions are ``(w, x, y, z)``, segment→NWU world. The training pipeline (:func:`imubench.training.train`)
+trains the same module; ``estimate`` runs it over a whole trial, ``step`` one sample, both in float64.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from imubench.data.segments import SEGMENT_SETS, SegmentSet
+from imubench.errors import InputError
+from imubench.estimators import BaseEstimator, TrialSpec
+from imubench.training.config import TrainConfig
+from imubench.training.weights import load_weights, read_provenance
+
+# Parameters of the estimator that choose the weights, not the network.
+_LOADING_PARAMS = ("weights", "allow_other_dataset")
+
+
+def segment_set(segments: tuple[str, ...]) -> SegmentSet:
+    """The known segment set with exactly these ``segments`` (for its kinematic tree)."""
+    for s in SEGMENT_SETS.values():
+        if s.segments == tuple(segments):
+            return s
+    raise InputError(f"no known segment set has the segments {list(segments)}; known sets: {sorted(SEGMENT_SETS)}")
+
+
+class TorchEstimator(BaseEstimator):
+    """Base class of learned estimators (see the module docstring).
+
+    Constructor parameters of subclasses are their hyperparameters plus ``weights`` (a ``.pt`` path, or None
+    for the shipped weights of the dataset the estimator is reset on) and ``allow_other_dataset`` (run weights
+    trained on another dataset with the same segments, e.g. simulated → real; refused by default).
+    """
+
+    name: ClassVar[str] = ""
+    weights_root: ClassVar[Path | None] = None
+    weights: str | None = None
+    allow_other_dataset: bool = False
+
+    # --- to override -------------------------------------------------------------------------------
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        """A fresh network for ``segments`` under training recipe ``config`` (output representation, dropout)."""
+        raise NotImplementedError
+
+    def prepare(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """Extra causal inputs ``{name: (T, S, C)}`` computed from a whole trial (none by default)."""
+        return {}
+
+    def prepare_step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                     dt: float) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """Streaming twin of :meth:`prepare`: ``{name: (S, C)}`` for one sample (state kept by the subclass)."""
+        return {}
+
+    # --- parameters and weights --------------------------------------------------------------------
+    def hyperparameters(self) -> dict[str, Any]:
+        """Constructor parameters that shape the network (everything but how weights are chosen)."""
+        return {k: v for k, v in self.get_params().items() if k not in _LOADING_PARAMS}
+
+    @property
+    def weights_sha256(self) -> str | None:
+        """SHA-256 of the ``weights`` file given by the user (None for shipped weights); part of cache keys."""
+        if self.weights is None:
+            return None
+        try:
+            return hashlib.sha256(Path(self.weights).read_bytes()).hexdigest()
+        except OSError:
+            return None
+
+    def weights_for(self, dataset: str) -> Path:
+        """The weights file used on ``dataset``: ``weights`` when given, else the shipped file for it."""
+        if self.weights is not None:
+            return Path(os.fspath(self.weights)).expanduser()
+        path = None if self.weights_root is None else self.weights_root / self.name / f"{dataset}.pt"
+        if path is None or not path.is_file():
+            shipped = sorted(p.stem for p in (self.weights_root / self.name).glob("*.pt")) if self.weights_root else []
+            raise InputError(
+                f"{self.name}: no shipped weights for dataset {dataset!r} (shipped: {shipped or 'none'}); train "
+                f"them with `imubench train {self.name} --dataset {dataset}` and pass weights=PATH"
+            )
+        return path
+
+    def _check_compatible(self, prov: dict[str, Any], spec: TrialSpec, path: Path) -> None:
+        trained = prov.get("dataset", {}) if isinstance(prov.get("dataset"), dict) else {}
+        segments = tuple(prov.get("segments", ()))
+        how = f"train weights for it with `imubench train {self.name} --dataset {spec.dataset or 'DATASET'}`"
+        if prov.get("model", {}).get("name") not in (None, self.name):
+            raise InputError(f"weights {path} belong to estimator {prov['model']['name']!r}, not {self.name!r}")
+        if segments != tuple(spec.segments):
+            raise InputError(
+                f"{self.name}: weights {path} were trained on segments {list(segments)} of "
+                f"{trained.get('name')!r}, but this trial has {list(spec.segments)}; {how}"
+            )
+        if spec.dataset and trained.get("name") != spec.dataset and not self.allow_other_dataset:
+            raise InputError(
+                f"{self.name}: weights {path} were trained on {trained.get('name')!r} (release "
+                f"{trained.get('release', trained.get('sha256', '?'))}), not {spec.dataset!r}; {how}, or pass "
+                "allow_other_dataset=True to run them anyway (e.g. simulated -> real transfer)"
+            )
+        fs = float(prov.get("fs", spec.fs))
+        if abs(fs - spec.fs) > 1e-6 * fs:
+            raise InputError(f"{self.name}: weights {path} were trained at {fs} Hz, this trial runs at {spec.fs} Hz")
+
+    def module_from_weights(self, path: str | os.PathLike[str]) -> tuple[nn.Module, dict[str, Any]]:
+        """The network stored in ``path`` (float64, eval mode) and its provenance."""
+        state, prov = load_weights(path)
+        hyper = prov.get("model", {}).get("hyperparameters", {})
+        rebuilt = type(self)(**{**self.get_params(), **hyper})
+        module = rebuilt.build_module(tuple(prov["segments"]), TrainConfig.from_dict(prov["recipe"]))
+        try:
+            module.load_state_dict(state)
+        except RuntimeError as err:
+            raise InputError(f"weights {path} do not fit {self.name} with {hyper}: {str(err).splitlines()[0]}") from None
+        return module.double().eval(), prov
+
+    # --- the estimator contract --------------------------------------------------------------------
+    def reset(self, spec: TrialSpec) -> None:
+        super().reset(spec)
+        # One sample of a recurrent network is far too little work to split across threads; extra threads only
+        # spin-wait (and oversubscribe the harness's worker processes).
+        torch.set_num_threads(1)
+        path = self.weights_for(spec.dataset)
+        key = (type(self), str(path.resolve()), path.stat().st_mtime_ns)
+        if getattr(self, "_loaded_key", None) != key:
+            self._check_compatible(read_provenance(path), spec, path)
+            self._module, self._provenance = self.module_from_weights(path)
+            self._loaded_key = key
+        else:
+            self._check_compatible(self._provenance, spec, path)
+        self._use_mag = bool(spec.use_magnetometer and self._provenance["recipe"].get("use_magnetometer", True))
+        self._state: Any = None
+
+    def _inputs(self, acc: Any, gyr: Any, mag: Any, dt: Any, extra: dict[str, Any]) -> dict[str, torch.Tensor]:
+        def f64(x: Any) -> torch.Tensor:
+            return torch.from_numpy(np.array(x, dtype=np.float64))  # a copy: inputs may be read-only views
+
+        a = f64(acc)
+        lead = a.shape[:-2]  # (T,) for a trial, () for one sample
+        m = f64(mag) if self._use_mag else torch.zeros_like(a)
+        d = torch.broadcast_to(f64(dt), lead)
+        out = {"acc": a, "gyr": f64(gyr), "mag": m, "dt": d, "valid": torch.ones(lead, dtype=torch.bool)}
+        out.update({k: f64(v) for k, v in extra.items()})
+        if not lead:  # one sample: add the time axis
+            out = {k: v.unsqueeze(0) for k, v in out.items()}
+        return {k: v.unsqueeze(0) for k, v in out.items()}  # batch axis
+
+    def estimate(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: Any) -> NDArray[np.float64]:
+        """Whole trial ``(T, S, 3)`` → ``(T, S, 4)``; equals :meth:`step` over the samples (float64)."""
+        dt_arr = np.broadcast_to(np.asarray(dt, dtype=np.float64), (np.shape(acc)[0],))
+        mag_in = mag if self._use_mag else np.zeros_like(acc)
+        inputs = self._inputs(acc, gyr, mag, dt_arr, self.prepare(acc, gyr, mag_in, dt_arr))
+        with torch.inference_mode():
+            quat, _ = self._module(inputs, None)
+        return quat[0].numpy()
+
+    def step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: float) -> NDArray[np.float64]:
+        """One sample ``(S, 3)`` → ``(S, 4)``, carrying the network's state."""
+        mag_in = mag if self._use_mag else np.zeros_like(acc)
+        inputs = self._inputs(acc, gyr, mag, dt, self.prepare_step(acc, gyr, mag_in, dt))
+        with torch.inference_mode():
+            quat, self._state = self._module(inputs, self._state)
+        return quat[0, 0].numpy()

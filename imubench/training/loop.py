@@ -1,0 +1,292 @@
+"""The training loop every learned estimator uses: small, explicit, resumable and deterministic on CPU.
+
+One epoch: raise the augmentation strength, augment every training trial with a generator seeded by
+``(seed, epoch)``, compute the estimator's extra inputs, cut windows (or keep full trajectories), shuffle into
+batches, and for each batch run forward, the masked loss, backward (through time), gradient value clipping
+and one AdamW step at the scheduled learning rate. Then score the validation split (full trajectories, no
+augmentation) and checkpoint. The best epoch by validation loss is kept; the test split is never read.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from imubench.errors import InputError
+from imubench.estimators import TrialSpec, estimator_info, make_estimator
+from imubench.io import atomic_write_bytes
+from imubench.paths import data_home
+from imubench.training.augment import augment, strength
+from imubench.training.config import TrainConfig
+from imubench.training.data import TrialTensors, batches, cut_windows, load_split
+from imubench.training.estimator import TorchEstimator
+from imubench.training.losses import get_loss, qad_loss
+from imubench.training.schedule import cosine_warmup_lr
+from imubench.training.weights import save_weights
+
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class TrainOutcome:
+    """What a training run produced: the best weights, their provenance file and its content."""
+
+    weights_path: Path
+    provenance_path: Path
+    provenance: dict[str, Any]
+
+
+def default_out_dir(model: str, dataset_name: str, config: TrainConfig, release: str) -> Path:
+    """``<data home>/training/<model>/<dataset>-<release hash>-<recipe hash>``: one folder per run recipe."""
+    return data_home() / "training" / model / f"{dataset_name}-{release[:12]}-{config.key()}"
+
+
+# Splits already read in this process: a scheduler that trains several models in turn reads each dataset once.
+_SPLITS: dict[tuple[str, str, bool], list[TrialTensors]] = {}
+
+
+def _split(ds: Any, split: str, use_magnetometer: bool) -> list[TrialTensors]:
+    key = (f"{ds.path}:{ds.sha256}", split, use_magnetometer)
+    if key not in _SPLITS:
+        _SPLITS[key] = load_split(ds, split, use_magnetometer)
+    return _SPLITS[key]
+
+
+def _with_extra(est: TorchEstimator, trial: TrialTensors) -> TrialTensors:
+    extra = est.prepare(trial.acc.double().numpy(), trial.gyr.double().numpy(), trial.mag.double().numpy(),
+                        trial.dt.double().numpy())  # fmt: skip
+    return replace(trial, extra={k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in extra.items()})
+
+
+def _loss_terms(module: torch.nn.Module, batch: Any, loss_fn: Callable[..., torch.Tensor]
+                ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    pred, _ = module(batch.inputs, None)
+    return loss_fn(pred, batch.target, batch.target_valid), qad_loss(pred.detach(), batch.target, batch.target_valid)
+
+
+def evaluate_split(module: torch.nn.Module, items: list[TrialTensors], config: TrainConfig
+                   ) -> tuple[float, float]:  # fmt: skip
+    """``(loss, QAD in degrees)`` of ``module`` over ``items`` (eval mode, full trajectories), sample-weighted."""
+    loss_fn = get_loss(config.loss)
+    module.eval()
+    total_loss = total_qad = weight = 0.0
+    with torch.no_grad():
+        for batch in batches(items, config.batch_size):
+            loss, qad = _loss_terms(module, batch, loss_fn)
+            n = batch.n_valid
+            total_loss += float(loss) * n
+            total_qad += float(qad) * n
+            weight += n
+    return total_loss / max(weight, 1), math.degrees(total_qad / max(weight, 1))
+
+
+def make_optimizer(module: torch.nn.Module, config: TrainConfig) -> torch.optim.AdamW:
+    """AdamW at the recipe's peak learning rate and weight decay (decoupled, Loshchilov & Hutter)."""
+    return torch.optim.AdamW(module.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+
+
+def apply_gradients(module: torch.nn.Module, optimizer: torch.optim.Optimizer, loss: torch.Tensor, lr: float,
+                    clip_value: float) -> None:  # fmt: skip
+    """Back-propagate ``loss``, clip every gradient value to ``[-clip_value, clip_value]``, step at ``lr``."""
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_value_(module.parameters(), clip_value)
+    optimizer.step()
+
+
+def _dataset_identity(ds: Any) -> dict[str, Any]:
+    rec = dict(ds.describe())
+    rec["seed"] = getattr(ds, "seed", None)
+    rec["hardware"] = getattr(ds, "hardware", None)
+    release = getattr(ds, "release_id", None)
+    rec["release"] = release() if callable(release) else release
+    return rec
+
+
+def _split_record(ds: Any, split: str) -> dict[str, Any]:
+    import hashlib
+    import json
+
+    ids = ds.split(split)
+    return {"name": split, "trials_sha256": hashlib.sha256(json.dumps(sorted(ids)).encode()).hexdigest(),
+            "n_trials": len(ids)}  # fmt: skip
+
+
+def _save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def train(
+    model: str,
+    dataset: Any,
+    config: TrainConfig | None = None,
+    *,
+    out_dir: str | os.PathLike[str] | None = None,
+    resume: bool = False,
+    scale: float | str | None = None,
+    seed_data: int = 0,
+    model_params: dict[str, Any] | None = None,
+    log: Callable[[str], None] | None = print,
+    max_epochs: int | None = None,
+    threads: int | None = 1,
+) -> TrainOutcome:
+    """Train the registered learned estimator ``model`` on ``dataset``'s train split, selecting on val.
+
+    ``dataset`` is a catalog name (``scale``/``seed_data`` pick the synthetic release), a path or a Dataset.
+    ``config`` is the recipe (default: the paper's). ``model_params`` are the estimator's hyperparameters.
+    Writes ``<out_dir>/<model>__<dataset>.pt`` (best ``state_dict``) and ``.json`` (provenance), and a
+    checkpoint every epoch; ``resume=True`` continues from that checkpoint and gives the same result as an
+    uninterrupted run. ``max_epochs`` stops early (after that many epochs in total) for interruption tests.
+    ``threads`` sets torch's intra-op threads (None leaves it): one thread is the fastest for recurrent networks
+    on small CPUs, since each time step is too small to split and extra threads spin-wait on a busy machine
+    (measured 15x slower with 2 threads on a loaded 2-core machine). Returns a :class:`TrainOutcome`.
+    """
+    from imubench.data.catalog import open_dataset
+
+    config = config or TrainConfig()
+    say = log or (lambda _msg: None)
+    if threads is not None:
+        torch.set_num_threads(threads)
+    info = estimator_info(model)
+    est = make_estimator(model, **(model_params or {}))
+    if not isinstance(est, TorchEstimator):
+        raise InputError(f"estimator {model!r} is not a learned (torch) estimator; trainable ones derive from "
+                         "imubench.training.TorchEstimator (see `imubench estimators`)")  # fmt: skip
+    ds = open_dataset(dataset, scale=scale, seed=seed_data)
+    for split in ("train", "val"):
+        if split not in ds.splits or not ds.splits[split]:
+            raise InputError(f"dataset {ds.name!r} has no {split!r} split to train with; splits: {sorted(ds.splits)}")
+    identity = _dataset_identity(ds)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(model, ds.name, config, str(ds.sha256))
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / CHECKPOINT
+
+    torch.manual_seed(config.seed)
+    module = est.build_module(tuple(ds.segments), config)
+    loss_fn = get_loss(config.loss)
+    optimizer = make_optimizer(module, config)
+
+    t_load = time.perf_counter()
+    train_trials = _split(ds, "train", config.use_magnetometer)
+    val_items = [_with_extra(est, t) for t in _split(ds, "val", config.use_magnetometer)]
+    say(f"loaded {len(train_trials)} train / {len(val_items)} val trials of {ds.name} in "
+        f"{time.perf_counter() - t_load:.1f} s")  # fmt: skip
+    n_windows = len(cut_windows(train_trials, config.window))
+    steps_per_epoch = math.ceil(n_windows / config.batch_size)
+    total_steps = steps_per_epoch * config.epochs
+    warmup_steps = max(1, round(config.warmup_epochs * steps_per_epoch)) if config.warmup_epochs > 0 else 0
+
+    start_epoch, step, history = 0, 0, []
+    best: dict[str, Any] = {"loss": math.inf, "qad_deg": math.nan, "epoch": -1, "state": None}
+    wall_before = 0.0
+    if resume and ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        if ckpt.get("recipe") != config.to_dict() or ckpt.get("dataset_sha256") != ds.sha256:
+            raise InputError(f"checkpoint {ckpt_path} was written for another recipe or dataset; use a new --out "
+                             "or drop --resume")  # fmt: skip
+        module.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        start_epoch, step, history = int(ckpt["epoch"]) + 1, int(ckpt["step"]), list(ckpt["history"])
+        best = {"loss": float(ckpt["best_loss"]), "qad_deg": float(ckpt["best_qad_deg"]),
+                "epoch": int(ckpt["best_epoch"]), "state": ckpt["best_state"]}  # fmt: skip
+        wall_before = float(ckpt["wall_s"])
+        say(f"resuming {model} from epoch {start_epoch + 1}/{config.epochs} ({ckpt_path})")
+
+    n_params = sum(p.numel() for p in module.parameters())
+    say(f"training {model} ({n_params} parameters) on {ds.name} [{ds.sha256[:12]}]: {config.epochs} epochs x "
+        f"{steps_per_epoch} steps, batch {config.batch_size}, window {config.window or 'full'}, loss {config.loss}, "
+        f"output {config.output}, magnetometer {'on' if config.use_magnetometer else 'off'}, "
+        f"augment {'on' if config.augment else 'off'}")  # fmt: skip
+    t0 = time.perf_counter()
+    last_epoch = config.epochs if max_epochs is None else min(config.epochs, max_epochs)
+    for epoch in range(start_epoch, last_epoch):
+        t_epoch = time.perf_counter()
+        # Every random draw of an epoch derives from (seed, epoch): a resumed run repeats it exactly.
+        torch.manual_seed(config.seed * 100_003 + epoch)
+        gen = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
+        level = strength(epoch, config.epochs) if config.augment else 0.0
+        items = cut_windows([_with_extra(est, augment(t, config, level, gen)) for t in train_trials], config.window)
+        module.train()
+        train_loss = train_weight = 0.0
+        for batch in batches(items, config.batch_size, generator=gen):
+            lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
+            loss, _ = _loss_terms(module, batch, loss_fn)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch + 1}, step {step + 1}")
+            apply_gradients(module, optimizer, loss, lr, config.clip_value)
+            step += 1
+            train_loss += loss.item() * batch.n_valid
+            train_weight += batch.n_valid
+        val_loss, val_qad = evaluate_split(module, val_items, config)
+        seconds = time.perf_counter() - t_epoch
+        history.append({"epoch": epoch + 1, "train_loss": train_loss / max(train_weight, 1), "val_loss": val_loss,
+                        "val_qad_deg": val_qad, "lr": lr, "seconds": seconds, "augment_strength": level})  # fmt: skip
+        improved = val_loss < best["loss"]
+        if improved:
+            best = {"loss": val_loss, "qad_deg": val_qad, "epoch": epoch + 1,
+                    "state": copy.deepcopy(module.state_dict())}  # fmt: skip
+        say(f"epoch {epoch + 1:>3}/{config.epochs}  train {history[-1]['train_loss']:.4f}  val {val_loss:.4f} "
+            f"({val_qad:.2f} deg){' *' if improved else '  '}  lr {lr:.2e}  {seconds:.1f} s")  # fmt: skip
+        _save_checkpoint(ckpt_path, {
+            "model": module.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch, "step": step,
+            "history": history, "best_loss": best["loss"], "best_qad_deg": best["qad_deg"],
+            "best_epoch": best["epoch"], "best_state": best["state"], "recipe": config.to_dict(),
+            "dataset_sha256": ds.sha256, "wall_s": wall_before + time.perf_counter() - t0,
+        })  # fmt: skip
+
+    from imubench import sysinfo
+
+    wall = wall_before + time.perf_counter() - t0
+    epochs_run = len(history)
+    provenance = {
+        "model": {"name": model, "version": info.version, "family": info.family,
+                  "class": f"{type(est).__module__}:{type(est).__qualname__}",
+                  "hyperparameters": est.hyperparameters(), "n_parameters": n_params},  # fmt: skip
+        "dataset": identity,
+        "splits": {"train": _split_record(ds, "train"), "val": _split_record(ds, "val")},
+        "trained_on": [f"{ds.name}:train"],
+        "selected_on": [f"{ds.name}:val"],
+        "segments": list(ds.segments),
+        "fs": float(ds.fs),
+        "recipe": config.to_dict(),
+        "training": {
+            "epochs_run": epochs_run, "complete": epochs_run == config.epochs, "optimizer_steps": step,
+            "steps_per_epoch": steps_per_epoch, "best_epoch": best["epoch"], "best_val_loss": best["loss"],
+            "best_val_qad_deg": best["qad_deg"], "wall_s": wall,
+            "minutes_per_epoch": wall / 60 / max(epochs_run - 0, 1) if epochs_run else None, "history": history,
+        },  # fmt: skip
+        "environment": {**sysinfo.environment(), "machine": platform.node() and platform.machine(),
+                        "torch_threads": torch.get_num_threads()},  # fmt: skip
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "command": f"imubench train {model} --dataset {ds.name}" + (f" --scale {scale}" if scale is not None else ""),
+    }
+    weights_path = out / f"{model}__{ds.name}.pt"
+    if best["state"] is None:
+        raise InputError(f"no epoch finished for {model}; nothing to save")
+    save_weights(weights_path, best["state"], provenance)
+    from imubench.training.weights import read_provenance
+
+    say(f"best epoch {best['epoch']}/{config.epochs}: val loss {best['loss']:.4f}, val QAD {best['qad_deg']:.2f} deg; "
+        f"{wall / 60:.1f} min -> {weights_path}")  # fmt: skip
+    return TrainOutcome(weights_path, weights_path.with_suffix(".json"), read_provenance(weights_path))
+
+
+def spec_for(dataset: Any, config: TrainConfig) -> TrialSpec:
+    """The :class:`TrialSpec` a dataset's trials are run with under ``config``."""
+    return TrialSpec(tuple(dataset.segments), float(dataset.fs), dataset.name, config.use_magnetometer)

@@ -1,0 +1,369 @@
+"""The training pipeline: recipe, schedule, optimizer step, augmentations, losses, loop, resume, weights files.
+
+Everything runs on the small synthetic MTw dataset with tiny networks (a few seconds each); no full training.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+import imubench
+from imubench import metrics
+from imubench import rotations_torch as rt
+from imubench.errors import ImubenchError, InputError, ProblemsError
+from imubench.estimators import TrialSpec
+from imubench.training import TrainConfig, load_weights, save_weights, train
+from imubench.training.augment import (
+    augment,
+    rotation_offset,
+    sensor_dropout,
+    sensor_noise,
+    strength,
+    timestep_dropout,
+)  # fmt: skip
+from imubench.training.data import TrialTensors, collate, cut_windows
+from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent
+from imubench.training.loop import apply_gradients, make_optimizer
+from imubench.training.losses import LOSSES, qad_loss
+from imubench.training.schedule import cosine_warmup_lr
+
+TINY = {"lstm": {"hidden": 8}, "gru": {"hidden": 8}, "tgcn": {"graph_hidden": 4, "hidden": 6},
+        "comp-lstm": {"hidden": 8}, "comp-gru": {"hidden": 8}, "comp-tgcn": {"graph_hidden": 4, "hidden": 6}}
+
+
+@pytest.fixture(scope="module")
+def small():
+    return imubench.load_dataset("synth-mtwawinda", scale="small")
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(small, tmp_path_factory):
+    """One epoch of every learned baseline, tiny, on the small dataset: real weights files to load."""
+    out = {}
+    for name, params in TINY.items():
+        d = tmp_path_factory.mktemp(name)
+        cfg = TrainConfig(epochs=1, batch_size=64)
+        out[name] = train(name, small, cfg, out_dir=d, model_params=params, log=None).weights_path
+    return out
+
+
+def _random_trial(t: int = 200, s: int = 3, seed: int = 0) -> TrialTensors:
+    g = torch.Generator().manual_seed(seed)
+    q = rt.normalize(torch.randn((t, s, 4), generator=g))
+    return TrialTensors(id="x", acc=torch.randn((t, s, 3), generator=g), gyr=torch.randn((t, s, 3), generator=g),
+                        mag=torch.randn((t, s, 3), generator=g), quat=q, dt=torch.full((t,), 1 / 60))  # fmt: skip
+
+
+# --- the recipe ---------------------------------------------------------------------------------------------
+def test_default_recipe_is_the_papers():
+    c = TrainConfig()
+    assert (c.epochs, c.batch_size, c.window, c.loss, c.output) == (25, 64, None, "qad", "quat")
+    assert (c.lr, c.lr_min, c.weight_decay, c.clip_value, c.dropout) == (2e-3, 1e-5, 1e-5, 0.2, 0.2)
+    assert c.augment and c.use_magnetometer
+
+
+def test_recipe_rejects_every_bad_field_at_once():
+    with pytest.raises(ProblemsError) as err:
+        TrainConfig(epochs=0, loss="l1", output="axis", window=-2, dropout=1.5)
+    assert len(err.value.problems) == 5
+    assert "loss must be one of" in str(err.value)
+    with pytest.raises(ProblemsError, match="unknown recipe key 'epoch'"):
+        TrainConfig.from_dict({"epoch": 3})
+
+
+def test_cosine_schedule_warms_up_then_anneals_to_the_floor():
+    total, warm = 75, 3
+    lrs = [cosine_warmup_lr(k, total, warm, 2e-3, 1e-5) for k in range(total)]
+    assert lrs[:warm] == pytest.approx([2e-3 / 3, 4e-3 / 3, 2e-3])
+    assert lrs[warm] == pytest.approx(2e-3)
+    assert lrs[-1] == pytest.approx(1e-5)
+    assert all(a >= b for a, b in zip(lrs[warm:], lrs[warm + 1 :], strict=False))
+    mid = warm + (total - 1 - warm) // 2
+    p = (mid - warm) / (total - 1 - warm)
+    assert lrs[mid] == pytest.approx(1e-5 + (2e-3 - 1e-5) * 0.5 * (1 + math.cos(math.pi * p)))
+
+
+def test_optimizer_is_adamw_with_decay_and_gradients_are_value_clipped():
+    module = torch.nn.Linear(3, 2)
+    opt = make_optimizer(module, TrainConfig())
+    assert isinstance(opt, torch.optim.AdamW) and opt.param_groups[0]["weight_decay"] == 1e-5
+    loss = 1e4 * module(torch.ones(5, 3)).sum()  # gradients far beyond the clip range
+    apply_gradients(module, opt, loss, lr=1e-3, clip_value=0.2)
+    grads = torch.cat([p.grad.flatten() for p in module.parameters()])
+    assert grads.abs().max() == pytest.approx(0.2)
+    assert opt.param_groups[0]["lr"] == 1e-3
+
+
+# --- layers: every hidden layer is followed by batch norm, ReLU and dropout ------------------------------------
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_hidden_layers_are_followed_by_batchnorm_relu_dropout(name, small):
+    module = imubench.make_estimator(name, **TINY[name]).build_module(small.segments, TrainConfig(dropout=0.2))
+    blocks = [m for m in module.modules() if isinstance(m, Dense | GraphConv | Recurrent)]
+    assert blocks, "no hidden layers found"
+    posts = []
+    for block in blocks:
+        posts += list(block.posts) if isinstance(block, Recurrent) else [block.post]
+    for post in posts:
+        assert isinstance(post, NormAct)
+        assert isinstance(post.norm.bn, torch.nn.BatchNorm1d) and isinstance(post.act, torch.nn.ReLU)
+        assert post.drop.p == 0.2
+    # Every linear map is a hidden layer's (inside a block) except exactly the output head.
+    inside = {id(m) for b in blocks for m in b.modules()}
+    outputs = [m for m in module.modules() if isinstance(m, torch.nn.Linear) and id(m) not in inside]
+    assert len(outputs) == 1 and outputs[0] is module.head if hasattr(module, "head") else module.backbone.head
+
+
+def test_masked_batchnorm_ignores_padding():
+    block = NormAct(4, dropout=0.0)
+    x = torch.randn(2, 10, 4)
+    valid = torch.ones(2, 10, dtype=torch.bool)
+    valid[1, 6:] = False
+    padded = x.clone()
+    padded[1, 6:] = 1e6  # huge padding values would wreck unmasked statistics
+    assert torch.allclose(block(x, valid)[valid], block(padded, valid)[valid])
+
+
+# --- augmentations ---------------------------------------------------------------------------------------------
+def test_strength_rises_every_epoch_to_one():
+    s = [strength(e, 25) for e in range(25)]
+    assert s[0] == pytest.approx(0.04) and s[-1] == 1.0 and all(a < b for a, b in zip(s, s[1:], strict=False))
+
+
+def test_rotation_offset_is_consistent_between_readings_and_references():
+    tr = _random_trial()
+    out = rotation_offset(tr, 5.0, torch.Generator().manual_seed(1))
+    # World-frame readings are unchanged: q' ⊗ v' ⊗ q'* == q ⊗ v ⊗ q*.
+    for key in ("acc", "gyr", "mag"):
+        assert torch.allclose(rt.rotate(out.quat, getattr(out, key)), rt.rotate(tr.quat, getattr(tr, key)), atol=1e-5)
+    offset = torch.rad2deg(rt.qad(out.quat, tr.quat))
+    assert float(offset.max()) <= 5.0 + 1e-3 and float(offset.max()) > 0.5
+    assert torch.allclose(offset, offset[:1].expand_as(offset), atol=1e-3)  # one constant offset per segment
+
+
+@pytest.mark.parametrize("gaussian_seed", [0, 1, 2, 3])
+def test_sensor_noise_has_the_configured_standard_deviation(gaussian_seed):
+    tr = _random_trial(t=20000)
+    cfg = TrainConfig(noise_acc=0.05, noise_gyr=0.1, noise_mag=0.02)
+    out = sensor_noise(tr, cfg, 1.0, torch.Generator().manual_seed(gaussian_seed))
+    for key, std in (("acc", 0.05), ("gyr", 0.1), ("mag", 0.02)):
+        d = getattr(out, key) - getattr(tr, key)
+        assert float(d.std()) == pytest.approx(std, rel=0.03) and abs(float(d.mean())) < std / 20
+    half = sensor_noise(tr, cfg, 0.5, torch.Generator().manual_seed(gaussian_seed))
+    assert float((half.acc - tr.acc).std()) == pytest.approx(0.025, rel=0.03)
+
+
+def test_sensor_dropout_zeroes_whole_sensors_at_the_given_rate():
+    gen = torch.Generator().manual_seed(0)
+    dropped = 0
+    for k in range(400):
+        out = sensor_dropout(_random_trial(t=20, s=5, seed=k), 0.3, gen)
+        zero = (out.acc == 0).all(-1).all(0) & (out.gyr == 0).all(-1).all(0) & (out.mag == 0).all(-1).all(0)
+        partial = (out.acc == 0).all(-1).any(0) & ~zero
+        assert not partial.any()
+        dropped += int(zero.sum())
+    assert dropped / 2000 == pytest.approx(0.3, abs=0.03)
+
+
+def test_timestep_dropout_removes_samples_and_keeps_the_clock():
+    tr = _random_trial(t=1000)
+    out = timestep_dropout(tr, 0.2, torch.Generator().manual_seed(0))
+    assert 700 < out.n_samples < 900
+    # Which samples were kept: the readings are random, so each kept row identifies its source index.
+    index = {float(v): k for k, v in enumerate(tr.acc[:, 0, 0])}
+    kept = torch.tensor([index[float(v)] for v in out.acc[:, 0, 0]])
+    assert kept[0] == 0 and bool((torch.diff(kept) > 0).all())
+    assert torch.equal(out.acc, tr.acc[kept]) and torch.equal(out.quat, tr.quat[kept])
+    t_in = torch.cumsum(tr.dt.double(), 0)
+    assert torch.allclose(torch.cumsum(out.dt.double(), 0), t_in[kept], atol=1e-5)  # same clock, gaps spanned
+
+
+def test_augment_at_level_zero_is_the_identity_and_is_seeded():
+    tr = _random_trial()
+    assert augment(tr, TrainConfig(), 0.0, torch.Generator()) is tr
+    a = augment(tr, TrainConfig(), 1.0, torch.Generator().manual_seed(5))
+    b = augment(tr, TrainConfig(), 1.0, torch.Generator().manual_seed(5))
+    assert torch.equal(a.acc, b.acc) and torch.equal(a.quat, b.quat)
+
+
+# --- data and losses ---------------------------------------------------------------------------------------------
+def test_collate_pads_and_masks_missing_references():
+    a, b = _random_trial(t=50), _random_trial(t=30, seed=1)
+    quat = b.quat.clone()
+    quat[5, 1] = float("nan")
+    batch = collate([a, TrialTensors(**{**b.__dict__, "quat": quat})])
+    assert batch.inputs["acc"].shape == (2, 50, 3, 3)
+    assert batch.inputs["valid"][1].sum() == 30 and not batch.target_valid[1, 5, 1] and batch.target_valid[1, 5, 0]
+    assert torch.isfinite(batch.target).all()
+    assert len(cut_windows([a], 20)) == 3 and [w.n_samples for w in cut_windows([a], 20)] == [20, 20, 10]
+
+
+def test_qad_loss_equals_the_metric_and_has_finite_gradients_at_zero_error():
+    q = rt.normalize(torch.randn(4, 5, 3, 4, dtype=torch.float64))
+    ref = rt.normalize(torch.randn(4, 5, 3, 4, dtype=torch.float64))
+    mask = torch.ones(4, 5, 3, dtype=torch.bool)
+    assert float(qad_loss(q, ref, mask)) == pytest.approx(float(np.mean(metrics.qad(q.numpy(), ref.numpy()))))
+    same = q.clone().requires_grad_(True)
+    qad_loss(same, q, mask).backward()
+    assert torch.isfinite(same.grad).all()
+    for name, fn in LOSSES.items():
+        x = q.clone().requires_grad_(True)
+        loss = fn(x, ref, mask)
+        loss.backward()
+        assert torch.isfinite(loss) and torch.isfinite(x.grad).all(), name
+        assert float(fn(q, q, mask)) < 1e-6, name
+
+
+# --- the loop ------------------------------------------------------------------------------------------------
+def test_training_loss_decreases_on_small_data(small, tmp_path):
+    cfg = TrainConfig(epochs=6, batch_size=16, augment=False, lr=5e-3)
+    outcome = train("lstm", small, cfg, out_dir=tmp_path, model_params={"hidden": 16}, log=None)
+    hist = outcome.provenance["training"]["history"]
+    assert len(hist) == 6 and hist[-1]["train_loss"] < 0.8 * hist[0]["train_loss"]
+    t = outcome.provenance["training"]
+    assert t["best_val_loss"] == min(h["val_loss"] for h in hist)
+    assert t["optimizer_steps"] == 6 * math.ceil(len(small.split("train")) / 16)
+
+
+def test_resume_reproduces_an_uninterrupted_run(small, tmp_path):
+    cfg = TrainConfig(epochs=3, batch_size=32)
+    full = train("comp-gru", small, cfg, out_dir=tmp_path / "a", model_params={"hidden": 8}, log=None)
+    train("comp-gru", small, cfg, out_dir=tmp_path / "b", model_params={"hidden": 8}, log=None, max_epochs=2)
+    resumed = train("comp-gru", small, cfg, out_dir=tmp_path / "b", model_params={"hidden": 8}, log=None,
+                    resume=True)  # fmt: skip
+    a, _ = load_weights(full.weights_path)
+    b, _ = load_weights(resumed.weights_path)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    strip = [{k: v for k, v in h.items() if k != "seconds"} for h in full.provenance["training"]["history"]]
+    assert strip == [{k: v for k, v in h.items() if k != "seconds"} for h in resumed.provenance["training"]["history"]]
+
+
+def test_resume_refuses_a_checkpoint_of_another_recipe(small, tmp_path):
+    train("lstm", small, TrainConfig(epochs=2), out_dir=tmp_path, model_params={"hidden": 4}, log=None, max_epochs=1)
+    with pytest.raises(InputError, match="another recipe"):
+        train("lstm", small, TrainConfig(epochs=2, loss="mse"), out_dir=tmp_path, model_params={"hidden": 4},
+              log=None, resume=True)  # fmt: skip
+
+
+def test_training_never_reads_the_test_split(small, tmp_path, monkeypatch):
+    seen = []
+    original = type(small).trial
+
+    def spy(self, tid):
+        seen.append(tid)
+        return original(self, tid)
+
+    monkeypatch.setattr(type(small), "trial", spy)
+    monkeypatch.setattr("imubench.training.loop._SPLITS", {})  # read the file, not this process's cache
+    train("gru", small, TrainConfig(epochs=1), out_dir=tmp_path, model_params={"hidden": 4}, log=None)
+    assert seen and not set(seen) & set(small.split("test"))
+    assert set(seen) == set(small.split("train")) | set(small.split("val"))
+
+
+def test_provenance_records_release_recipe_and_splits(tiny_weights, small):
+    _, prov = load_weights(tiny_weights["lstm"])
+    assert prov["dataset"]["name"] == small.name and prov["dataset"]["sha256"] == small.sha256
+    assert prov["splits"]["train"]["n_trials"] == len(small.split("train"))
+    assert prov["recipe"] == TrainConfig(epochs=1).to_dict()
+    assert prov["trained_on"] == [f"{small.name}:train"] and prov["model"]["hyperparameters"] == {"hidden": 8,
+                                                                                                  "layers": 2}
+    for key in ("epochs_run", "optimizer_steps", "best_val_loss", "best_val_qad_deg", "wall_s"):
+        assert key in prov["training"]
+    assert "git_commit" in prov["environment"]
+
+
+# --- estimators -----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_step_equals_estimate_and_check_estimator_passes(name, tiny_weights, small):
+    est = imubench.make_estimator(name, weights=str(tiny_weights[name]))
+    report = imubench.check_estimator(est, dataset=small, max_samples=80)
+    assert report.passed, report
+    tr = small.trial(small.split("test")[0])
+    spec = TrialSpec(small.segments, small.fs, small.name)
+    est.reset(spec)
+    whole = est.estimate(tr.acc, tr.gyr, tr.mag, tr.dt())
+    est.reset(spec)
+    stepped = np.stack([est.step(tr.acc[k], tr.gyr[k], tr.mag[k], float(tr.dt()[k])) for k in range(tr.n_samples)])
+    assert np.abs(whole - stepped).max() < 1e-10
+
+
+def test_weights_round_trip_with_weights_only(tmp_path):
+    state = {"w": torch.randn(3, 4), "b": torch.arange(5)}
+    path = save_weights(tmp_path / "m.pt", state, {"model": {"name": "x"}})
+    loaded, prov = load_weights(path)
+    assert all(torch.equal(loaded[k], state[k]) for k in state) and prov["model"] == {"name": "x"}
+
+
+class _Payload:
+    def __reduce__(self):
+        return (print, ("this must never run",))
+
+
+def test_weights_loader_refuses_pickled_objects_and_damaged_files(tmp_path, capsys):
+    path = save_weights(tmp_path / "m.pt", {"w": torch.ones(2)}, {})
+    raw = path.read_bytes()
+    path.write_bytes(raw[:-9] + bytes(9))
+    with pytest.raises(InputError, match="damaged or was replaced"):
+        load_weights(path)
+    # A file that would execute code when unpickled, with a provenance that vouches for it: still refused.
+    evil = tmp_path / "evil.pt"
+    torch.save({"w": _Payload()}, evil)
+    import hashlib
+    import json
+
+    (tmp_path / "evil.json").write_text(json.dumps({"schema": "imubench.weights/1",
+                                                   "weights_sha256": hashlib.sha256(evil.read_bytes()).hexdigest()}))
+    with pytest.raises(InputError, match="not a plain state_dict"):
+        load_weights(evil)
+    assert "must never run" not in capsys.readouterr().out
+    with pytest.raises(InputError, match="provenance file .* is missing"):
+        load_weights(tmp_path / "nothing.pt")
+    assert pickle  # the module is imported only to make the intent explicit
+
+
+def test_mismatched_weights_are_refused_with_how_to_train(tiny_weights, small):
+    ergo_spec = TrialSpec(tuple(f"s{i}" for i in range(9)), small.fs, "synth-ergowear")
+    est = imubench.make_estimator("lstm", weights=str(tiny_weights["lstm"]))
+    with pytest.raises(InputError, match=r"imubench train lstm --dataset synth-ergowear"):
+        est.reset(ergo_spec)
+    other = TrialSpec(small.segments, small.fs, "cip-mtwawinda")
+    with pytest.raises(InputError, match="allow_other_dataset=True"):
+        est.reset(other)
+    imubench.make_estimator("lstm", weights=str(tiny_weights["lstm"]), allow_other_dataset=True).reset(other)
+    with pytest.raises(InputError, match="belong to estimator 'lstm'"):
+        imubench.make_estimator("gru", weights=str(tiny_weights["lstm"])).reset(TrialSpec(small.segments, small.fs,
+                                                                                          small.name))
+    with pytest.raises(ImubenchError, match="no shipped weights for dataset 'cip-mtwawinda'"):
+        imubench.make_estimator("lstm").reset(other)
+
+
+def test_an_untrained_complementary_network_is_the_complementary_filter(small, tiny_weights):
+    """With the network's correction at its identity start, comp-* blends gyro integration with TRIAD."""
+    from imubench import rotations as rot
+
+    est = imubench.make_estimator("comp-lstm", hidden=8)
+    module = est.build_module(small.segments, TrainConfig()).double().eval()
+    with torch.no_grad():
+        module.backbone.head.weight.zero_()
+    tr = small.trial(small.split("test")[0])
+    inputs = {k: torch.as_tensor(np.asarray(v, dtype=np.float64))[None] for k, v in
+              (("acc", tr.acc), ("gyr", tr.gyr), ("mag", tr.mag), ("dt", tr.dt()))}  # fmt: skip
+    inputs["valid"] = torch.ones(1, tr.n_samples, dtype=torch.bool)
+    with torch.no_grad():
+        q, _ = module(inputs)
+    alpha = float(torch.sigmoid(module.alpha_logit[0]))  # the default 0.02, as stored (float32 logit)
+    assert alpha == pytest.approx(0.02)
+    expect = np.empty((tr.n_samples, tr.n_segments, 4))
+    prev = rot.from_acc_mag(tr.acc[0].astype(float), tr.mag[0].astype(float))
+    dt = tr.dt()
+    for k in range(tr.n_samples):
+        g = rot.multiply(prev, rot.from_rotvec(tr.gyr[k].astype(float) * dt[k]))
+        m = rot.from_acc_mag(tr.acc[k].astype(float), tr.mag[k].astype(float))
+        m = np.where(np.sum(g * m, -1, keepdims=True) < 0, -m, m)
+        prev = rot.normalize((1 - alpha) * g + alpha * m)
+        expect[k] = prev
+    assert np.abs(q[0].numpy() - expect).max() < 1e-9
