@@ -64,9 +64,10 @@ def _dataset_for(r: Result, dataset: Any) -> Any:
     return ds
 
 
-def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
-                    predictions: Any = None) -> Figure:  # fmt: skip
-    """QAD (degrees) over time (s) for ``trial`` (default: the first of the split), one line per segment."""
+def trial_estimate(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
+                   predictions: Any = None) -> tuple[Result, Any, np.ndarray]:  # fmt: skip
+    """The result, the :class:`~imubench.data.Trial` and its estimate ``(T, S, 4)`` (w, x, y, z, segment→NWU
+    world, float64) for ``trial`` (default: the first of the predictions), from the result's predictions file."""
     r = _as_result(result)
     if predictions is None:
         path = r.files.get("predictions")
@@ -77,9 +78,16 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     trial = trial or sorted(arrays)[0]
     if trial not in arrays:
         raise KeyError(f"trial {trial!r} is not in the predictions; available: {sorted(arrays)[:5]} ...")
-    ds = _dataset_for(r, dataset)
-    tr = ds.trial(trial)
-    err = metrics.qad(np.asarray(arrays[trial], np.float64), tr.quat, degrees=True)
+    tr = _dataset_for(r, dataset).trial(trial)
+    return r, tr, np.asarray(arrays[trial], np.float64)
+
+
+def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
+                    predictions: Any = None) -> Figure:  # fmt: skip
+    """QAD (degrees) over time (s) for ``trial`` (default: the first of the split), one line per segment."""
+    r, tr, q = trial_estimate(result, trial, dataset, predictions)
+    trial = tr.id
+    err = metrics.qad(q, tr.quat, degrees=True)
     t = np.arange(tr.n_samples) / tr.fs if tr.time is None else tr.time - tr.time[0]
     fig = Figure(figsize=(10.5, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
@@ -101,27 +109,46 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     return fig
 
 
-def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None,
-                trial: str | None = None, dataset: Any = None, dpi: int = 120) -> list[Path]:  # fmt: skip
-    """Write the boxplot PNG and, when predictions are available, the QAD-over-time PNG; returns the paths.
+def result_stem(r: Result) -> str:
+    """File-name stem shared by every picture of one result: estimator, version, dataset and its hash, split."""
+    return f"{r.name}__{r.estimator['version']}__{r.dataset['name']}-{r.dataset['sha256'][:12]}__{r.split['name']}"
 
-    ``out_dir`` defaults to the folder of the result file (or ``results_dir()/plots``).
-    """
-    from imubench.io import atomic_path
+
+def default_dir(result: Result | str | os.PathLike[str]) -> Path:
+    """Where a result's pictures go by default: beside the result file, else ``results_dir()/plots``."""
     from imubench.paths import results_dir
 
     r = _as_result(result)
-    if out_dir is None:
-        res = r.files.get("result") or (str(result) if not isinstance(result, Result) else None)
-        out_dir = Path(res).parent if res else results_dir() / "plots"
-    out = Path(out_dir)
-    stem = f"{r.name}__{r.estimator['version']}__{r.dataset['name']}-{r.dataset['sha256'][:12]}__{r.split['name']}"
+    res = r.files.get("result") or (str(result) if not isinstance(result, Result) else None)
+    return Path(res).parent if res else results_dir() / "plots"
+
+
+def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None,
+                trial: str | None = None, dataset: Any = None, dpi: int = 120,
+                skeleton: bool = False, skeleton_time: float | None = None) -> list[Path]:  # fmt: skip
+    """Write the boxplot PNG and, when predictions are available, the QAD-over-time PNG; returns the paths.
+
+    ``skeleton`` adds the skeleton picture of ``trial`` at ``skeleton_time`` seconds (default: mid-trial;
+    :func:`imubench.plots_skeleton.skeleton_figure`). ``out_dir`` defaults to the folder of the result file
+    (or ``results_dir()/plots``).
+    """
+    from imubench.io import atomic_path
+
+    r = _as_result(result)
+    out = Path(out_dir) if out_dir is not None else default_dir(result)
+    stem = result_stem(r)
     figs = [(out / f"{stem}__qad_box.png", boxplot_figure(r))]
     if r.files.get("predictions") or trial is not None:
         trial = trial or r.per_trial[0]["trial"]
         fig = qad_time_figure(r, trial=trial, dataset=dataset)
         name = trial.replace("/", "_")
         figs.append((out / f"{stem}__qad_time__{name}.png", fig))
+        if skeleton:
+            from imubench.plots_skeleton import skeleton_figure
+
+            sfig = skeleton_figure(r, trial=trial, time_s=skeleton_time, dataset=dataset)
+            at = sfig.get_label()  # the instant drawn, e.g. "t12.5s"
+            figs.append((out / f"{stem}__skeleton__{name}__{at}.png", sfig))
     paths = []
     for path, fig in figs:
         with atomic_path(path, suffix=".png") as tmp:

@@ -75,12 +75,16 @@ def plot(
     result: Path = typer.Argument(..., help="result JSON file"),
     out: Path | None = typer.Option(None, "--out", "-o", help="output folder (default: beside the result)"),
     trial: str | None = typer.Option(None, help="trial for the QAD-over-time figure (default: the first)"),
+    skeleton: bool = typer.Option(False, "--skeleton", help="also draw the estimated vs reference skeleton"),
+    time: float | None = typer.Option(None, "--time", help="instant (s) of the skeleton (default: mid-trial)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
-    """Write PNGs: QAD boxplot per segment, and QAD over time for one trial."""
+    """Write PNGs: QAD boxplot per segment, QAD over time for one trial, and with --skeleton its pose."""
     from imubench.plots import plot_result
 
-    paths = plot_result(result, out_dir=out, trial=trial)
+    if time is not None and not skeleton:
+        raise ValueError("--time sets the instant of the skeleton picture; add --skeleton")
+    paths = plot_result(result, out_dir=out, trial=trial, skeleton=skeleton, skeleton_time=time)
     if fmt is Format.json:
         emit_json([str(p) for p in paths])
     else:

@@ -47,12 +47,20 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
     ``T`` samples is ``T`` steps; the last returns ``truncated=True, terminated=False``, repeats the
     last observation and carries ``info["summary"]`` (pooled mean/std/RMSE QAD in degrees).
 
+    Render modes: ``"ansi"`` (one text line) and ``"rgb_array"``: an ``(H, W, 3)`` uint8 picture of the
+    skeleton (:mod:`imubench.plots_skeleton`, front and side views) of the last action over the reference
+    of that same, already scored sample, bones coloured by their QAD; blank panels before the first
+    action. It shows references the estimator has been scored on, so it is for people (gymnasium's
+    ``RecordVideo``/``HumanRendering``), never for an estimator; the harness does not render.
+
     ``dataset`` is a :class:`~imubench.data.Dataset`, a catalog name (``"synth-mtwawinda"``) or a
     path to a canonical file. ``trials`` restricts the episodes: a list of trial ids of the split or a
     count (the first ``n`` ids). ``scale``/``data_seed`` select a synthetic dataset's variant.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["ansi"], "render_fps": 60}
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 60}
+    #: Size of an ``rgb_array`` frame (pixels, even for video codecs).
+    render_size: tuple[int, int] = (640, 360)
 
     def __init__(
         self,
@@ -71,6 +79,11 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
+        self._canvas: Any = None
+        if render_mode == "rgb_array":
+            from imubench.kinematics import skeleton_for
+
+            skeleton_for(self.dataset.segments)  # refuse a dataset without a kinematic model now, not mid-episode
         self.metadata = {**type(self).metadata, "render_fps": float(self.dataset.fs)}
         s = len(self.dataset.segments)
         vec = spaces.Box(-np.inf, np.inf, shape=(s, 3), dtype=np.float32)
@@ -83,6 +96,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         self._loaded: str | None = None
         self._k: int | None = None  # index of the sample whose action is awaited; None before reset
         self._last_reward = float("nan")
+        self._last_action: NDArray[np.float64] | None = None  # kept only when rendering rgb_array
 
     # ------------------------------------------------------------------------------------------------
     @property
@@ -118,6 +132,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         self._load(tid)
         self._k = 0
         self._last_reward = float("nan")
+        self._last_action = None
         return self._obs(0), self._reset_info()
 
     def step(self, action: NDArray[Any]) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -140,6 +155,8 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         self._k = k + 1
         truncated = self._k >= self._t
         self._last_reward = -mean
+        if self.render_mode == "rgb_array":
+            self._last_action = a
         # NaN would make equal infos compare unequal (gymnasium's checker), so unscored segments read 0.0
         # and ``scored`` says which were scored.
         valid = self._valid[k]
@@ -170,8 +187,11 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
             "qad_mean_deg_per_segment": dict(zip(self.dataset.segments, per_segment.tolist(), strict=True)),
         }
 
-    def render(self) -> str | None:
-        """``"ansi"``: one line with the trial, the position and the last reward."""
+    def render(self) -> str | NDArray[np.uint8] | None:
+        """``"ansi"``: one line with the trial, the position and the last reward; ``"rgb_array"``: the
+        skeleton picture ``(H, W, 3)`` uint8 of the last action over its (scored) reference sample."""
+        if self.render_mode == "rgb_array":
+            return self._render_rgb()
         if self.render_mode != "ansi":
             return None
         if self._k is None:
@@ -179,10 +199,34 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         qad = np.degrees(-self._last_reward)
         return f"trial {self._loaded} sample {self._k}/{self._t} mean QAD {qad:.2f} deg\n"
 
+    def _render_rgb(self) -> NDArray[np.uint8]:
+        from imubench import kinematics as kin
+        from imubench.plots_skeleton import SkeletonCanvas, facing
+
+        sk = kin.skeleton_for(self.dataset.segments)
+        if self._canvas is None:
+            w, h = self.render_size
+            self._canvas = SkeletonCanvas(sk, views=("front", "side"), figsize=(w / 80, h / 80), dpi=80,
+                                          animated=True)  # fmt: skip
+        a = self._last_action
+        if self._k is None or a is None:
+            empty = np.full((sk.n_keypoints, 3), np.nan)
+            where = "not reset" if self._k is None else f"trial {self._loaded}: waiting for the first action"
+            self._canvas.draw(empty, empty, np.zeros(len(sk.segments)), where)
+        else:
+            k = self._k - 1  # the sample the last action was scored on
+            ref = np.where(self._valid[k][:, None], self._ref[k], np.nan)
+            p_est, p_ref = facing(a, ref, sk)
+            title = (f"{self.dataset.name}, trial {self._loaded}, sample {k} (t = {k / self._fs:.2f} s): "
+                     f"mean QAD {np.degrees(-self._last_reward):.1f}°")  # fmt: skip
+            self._canvas.draw(p_est, p_ref, np.degrees(self._err[k]), title)
+        return self._canvas.rgb()
+
     def close(self) -> None:
-        """Drop the loaded trial (safe to call twice)."""
+        """Drop the loaded trial and the render figure (safe to call twice)."""
         self._loaded = None
         self._k = None
+        self._canvas = None
 
     # ------------------------------------------------------------------------------------------------
     def _resolve_trial(self, choice: Any) -> str:

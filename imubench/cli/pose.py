@@ -1,0 +1,51 @@
+"""The pose side: ``animate`` (a trial's skeleton over time) and ``kinematics-floor`` (the model's own error)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from imubench.cli import app
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, table
+
+
+@app.command()
+def animate(
+    result: Path = typer.Argument(..., help="result JSON file (its predictions file is read)"),
+    trial: str | None = typer.Option(None, help="trial to animate (default: the first)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="FILE.gif (pillow) or FILE.mp4 (needs ffmpeg)"),
+    fps: float = typer.Option(15.0, help="frames per second of the animation (the trial is subsampled)"),
+    start: float | None = typer.Option(None, help="first instant (s; default: the start of the trial)"),
+    end: float | None = typer.Option(None, help="last instant (s; default: the end of the trial)"),
+    dpi: int = typer.Option(80, help="resolution (80 gives about 860 x 460 pixels)"),
+) -> None:
+    """Animate the estimated vs reference skeleton of one trial, with a QAD/position strip under it."""
+    from imubench.plots_skeleton import animate as do_animate
+
+    typer.echo(str(do_animate(result, trial=trial, out=out, fps=fps, start=start, end=end, dpi=dpi)))
+
+
+@app.command("kinematics-floor")
+def kinematics_floor(
+    dataset: str = typer.Argument(..., help="a synthetic dataset (its true keypoint positions are known)"),
+    split: str = typer.Option("test", help="split to measure"),
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
+    subject_lengths: bool = typer.Option(False, help="scale the default bone lengths by each subject's height"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """Position error (cm, root-relative) of the kinematic model fed the reference orientations, against the
+    simulator's true keypoints: the floor under any estimator's position error."""
+    from imubench.data import load_dataset
+    from imubench.data.synth.truth import model_floor
+
+    ds = load_dataset(dataset, scale=scale, generate=False)
+    floor = model_floor(ds, split, subject_lengths=subject_lengths)
+    if fmt is Format.json:
+        emit_json(floor)
+        return
+    s = floor["summary"]
+    typer.echo(f"{s['dataset']} {s['split']}: kinematic model vs true keypoints "
+               f"({'subject-scaled' if subject_lengths else 'default'} lengths): "
+               f"{s['pos_mean_cm']:.2f} ± {s['pos_std_cm']:.2f} cm (RMS {s['pos_rmse_cm']:.2f})")  # fmt: skip
+    typer.echo(table(floor["per_keypoint"]))
