@@ -21,13 +21,11 @@ import numpy as np
 import pandas as pd
 
 from imubench import rotations as rot
+from imubench.errors import InputError
+from imubench.paper import AHRS_PEERS, BENCH_FILTERS, VQF_PAIRS
 
-#: The baselines timed, and the ahrs / VQF peer each one is compared with.
-BASELINES = (
-    "integral", "madgwick-imu", "madgwick-marg", "madgwick-marg-reject", "mahony-imu", "mahony-marg",
-    "ekf-imu", "ekf-marg", "complementary",
-)  # fmt: skip
-AHRS_PEERS = {"madgwick-marg": "Madgwick", "mahony-marg": "Mahony", "ekf-marg": "EKF"}
+#: The baselines timed, and the ahrs / VQF peer each one is compared with (declared in imubench.paper).
+BASELINES = BENCH_FILTERS
 COLUMNS = ["filter", "impl", "mode", "segments", "samples", "us_per_sample_segment", "ms_per_sample"]
 
 
@@ -159,7 +157,7 @@ def run_bench(
     load_plugins()  # the baselines register through the imubench.estimators entry point
 
     if segments < 1 or seconds <= 0 or fs <= 0 or repeats < 1:
-        raise ValueError("segments, seconds, fs and repeats must be positive")
+        raise InputError("segments, seconds, fs and repeats must be positive")
     n = max(2, int(round(seconds * fs)))
     counts = sorted({segments, *full_body})
     sig_all = bench_signal(n, max(counts), fs, seed)
@@ -199,9 +197,8 @@ def ratios(df: pd.DataFrame, segments: int = 17) -> pd.DataFrame:
     for ours, peer in AHRS_PEERS.items():
         for mode in ("batch", "stream"):
             add(ours, mode, ours, "ahrs", "batch", f"ahrs {peer}")
-    add("madgwick-marg", "batch", "vqf-9d", "vqf", "batch", "vqf-9d updateBatch")
-    add("madgwick-imu", "batch", "vqf-6d", "vqf", "batch", "vqf-6d updateBatch")
-    add("madgwick-marg", "stream", "vqf-9d", "vqf", "stream", "vqf-9d update() per sample")
+    for pair in VQF_PAIRS:
+        add(*pair)
     out = pd.DataFrame(rows, columns=["ours", "peer", "speedup"])
     return out[np.isfinite(out["speedup"])].reset_index(drop=True)
 

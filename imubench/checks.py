@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench.errors import ImubenchError, InputError, UnknownNameError
 from imubench.estimators import TrialSpec, make_estimator
 
 #: The only fields an estimator may be told before a trial.
@@ -58,7 +59,7 @@ class CheckReport:
         for r in self.results:
             if r.name == name:
                 return r
-        raise KeyError(f"no check named {name!r}; checks: {[r.name for r in self.results]}")
+        raise UnknownNameError(f"no check named {name!r}; checks: {[r.name for r in self.results]}")
 
     def as_dict(self) -> dict[str, Any]:
         return {"estimator": self.estimator, "recordings": self.recordings, "passed": self.passed,
@@ -72,7 +73,7 @@ class CheckReport:
         return "\n".join(lines)
 
 
-class EstimatorCheckError(AssertionError):
+class EstimatorCheckError(ImubenchError, AssertionError):
     """An estimator failed one or more conformance checks; ``.report`` holds every result."""
 
     def __init__(self, report: CheckReport):
@@ -122,9 +123,9 @@ def check_estimator(
     unless ``raise_on_failure=False``; returns the :class:`CheckReport`.
     """
     if max_samples < 4:
-        raise ValueError(f"max_samples must be at least 4 to test causality, got {max_samples}")
+        raise InputError(f"max_samples must be at least 4 to test causality, got {max_samples}")
     if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
+        raise InputError(f"trials must be >= 1, got {trials}")
     est = make_estimator(estimator) if isinstance(estimator, str) else estimator
     label = estimator if isinstance(estimator, str) else getattr(est, "registry_name", type(est).__name__)
     recs = list(_recordings(dataset, split, trials, max_samples))
@@ -164,7 +165,7 @@ def _recordings(dataset: Any, split: str | None, trials: int, max_samples: int) 
 def _from_trial(trial: Any, dataset_name: str, max_samples: int) -> _Recording:
     n = min(trial.n_samples, max_samples)
     if n < 4:
-        raise ValueError(f"trial {trial.id!r} has {trial.n_samples} samples; check_estimator needs at least 4")
+        raise InputError(f"trial {trial.id!r} has {trial.n_samples} samples; check_estimator needs at least 4")
     spec = TrialSpec(segments=tuple(trial.segments), fs=float(trial.fs), dataset=dataset_name)
     return _Recording(
         name=f"{dataset_name}:{trial.id}[:{n}]", spec=spec,

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench.errors import InputError, UnknownNameError
 from imubench.results import Result, jsonable, validate_result
 
 N_BOOT = 10_000
@@ -88,7 +89,7 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None,
     for x, c in ((a, ca), (b, cb)):
         if not c:
             where = f" on {dataset}" if dataset else ""
-            raise LookupError(f"no result or leaderboard entry for {x!r}{where}; run `imubench evaluate {x} "
+            raise UnknownNameError(f"no result or leaderboard entry for {x!r}{where}; run `imubench evaluate {x} "
                               f"--dataset ...` first or pass a result JSON file")  # fmt: skip
 
     def key(d: dict[str, Any]) -> tuple[str, str]:
@@ -96,10 +97,10 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None,
 
     common = sorted({key(d) for d in ca} & {key(d) for d in cb})
     if not common:
-        raise ValueError(f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
+        raise InputError(f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
                          f"{sorted({k[0][:12] for k in map(key, ca)})} vs {sorted({k[0][:12] for k in map(key, cb)})}")
     if len(common) > 1:
-        raise ValueError(f"{a!r} and {b!r} share several dataset versions/scales ({[c[0][:12] for c in common]}); "
+        raise InputError(f"{a!r} and {b!r} share several dataset versions/scales ({[c[0][:12] for c in common]}); "
                          "pass result JSON files to choose one")  # fmt: skip
 
     def latest(c: list[dict[str, Any]]) -> dict[str, Any]:
@@ -130,11 +131,11 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
     if ta != tb:
-        raise ValueError(f"{a!r} and {b!r} cover different trials ({len(ta)} vs {len(tb)})")
+        raise InputError(f"{a!r} and {b!r} cover different trials ({len(ta)} vs {len(tb)})")
     ma, na = _matrix(ra, ta)
     mb, nb = _matrix(rb, ta)
     if not np.array_equal(na, nb):
-        raise ValueError("valid-sample counts differ between the two results; they were not scored on the same data")
+        raise InputError("valid-sample counts differ between the two results; they were not scored on the same data")
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, len(ta), size=(n_boot, len(ta)))
     segments = [r["segment"] for r in ra["per_segment"]]

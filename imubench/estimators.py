@@ -18,7 +18,6 @@ or asked for a name it does not know (or explicitly with :func:`load_plugins`), 
 from __future__ import annotations
 
 import contextlib
-import difflib
 import importlib
 import inspect
 import warnings
@@ -29,6 +28,8 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from imubench.errors import InputError, ParameterError, UnknownNameError
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 FAMILIES = ("classical", "nn", "hybrid", "peer", "user")
@@ -82,7 +83,7 @@ class BaseEstimator:
         valid = set(self._param_names())
         for key, value in params.items():
             if key not in valid:
-                raise TypeError(f"{type(self).__name__} has no parameter {key!r}; parameters: {sorted(valid)}")
+                raise ParameterError(f"{type(self).__name__} has no parameter {key!r}; parameters: {sorted(valid)}")
             setattr(self, key, value)
         return self
 
@@ -125,14 +126,14 @@ def run_trial(estimator: Any, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray
         for k in range(t):
             q = np.asarray(estimator.step(acc[k], gyr[k], mag[k], float(dt_arr[k])))
             if q.shape != out.shape[1:]:
-                raise ValueError(
+                raise InputError(
                     f"estimator {type(estimator).__name__}.step returned shape {q.shape} at sample {k}, "
                     f"expected {out.shape[1:]}"
                 )
             out[k] = q
     expected = (t, spec.n_segments, 4)
     if out.shape != expected:
-        raise ValueError(f"estimator {type(estimator).__name__} returned shape {out.shape}, expected {expected}")
+        raise InputError(f"estimator {type(estimator).__name__} returned shape {out.shape}, expected {expected}")
     return out
 
 
@@ -160,7 +161,7 @@ class EstimatorInfo:
             return self.target
         module_name, _, attr = self.target.partition(":")
         if not attr:
-            raise ValueError(f"estimator {self.name!r}: lazy target must be 'module:attr', got {self.target!r}")
+            raise InputError(f"estimator {self.name!r}: lazy target must be 'module:attr', got {self.target!r}")
         obj: Any = importlib.import_module(module_name)
         for part in attr.split("."):
             obj = getattr(obj, part)
@@ -222,9 +223,9 @@ def register_estimator(
     registering the same target again (a module imported twice) is a no-op.
     """
     if family not in FAMILIES:
-        raise ValueError(f"estimator {name!r}: family must be one of {FAMILIES}, got {family!r}")
+        raise InputError(f"estimator {name!r}: family must be one of {FAMILIES}, got {family!r}")
     if not name or any(c.isspace() for c in name) or "/" in name:
-        raise ValueError(f"estimator name must be non-empty without spaces or '/', got {name!r}")
+        raise InputError(f"estimator name must be non-empty without spaces or '/', got {name!r}")
 
     def _register(obj: T) -> T:
         summary = description
@@ -238,7 +239,7 @@ def register_estimator(
         if old is not None and not overwrite:
             if _same_target(old.target, obj) and old.params == info.params and old.version == info.version:
                 return obj
-            raise ValueError(
+            raise InputError(
                 f"estimator {name!r} is already registered (target {old.as_dict()['target']}, version "
                 f"{old.version}); choose another name or pass overwrite=True"
             )
@@ -283,9 +284,7 @@ def estimator_info(name: str) -> EstimatorInfo:
     if name not in _REGISTRY:
         load_plugins()
     if name not in _REGISTRY:
-        close = difflib.get_close_matches(name, list(_REGISTRY), n=3, cutoff=0.5)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise KeyError(f"unknown estimator {name!r}.{hint} Run `imubench estimators` to list them.")
+        raise UnknownNameError.of("estimator", name, _REGISTRY, hint="Run `imubench estimators` to list them.")
     return _REGISTRY[name]
 
 
@@ -302,7 +301,7 @@ def make_estimator(name: str, **params: Any) -> Any:
     known = [p for p in sig.parameters if p != "self"]
     unknown = [k for k in merged if k not in known]
     if unknown and not accepts_kwargs:
-        raise TypeError(f"estimator {name!r} has no parameter(s) {unknown}; parameters: {known}")
+        raise ParameterError(f"estimator {name!r} has no parameter(s) {unknown}; parameters: {known}")
     est = factory(**merged)
     # Tag the instance so results can name it without guessing.
     with contextlib.suppress(AttributeError):

@@ -8,7 +8,7 @@ Dataset (it pickles as its path) and the estimator's factory and parameters, nev
 
 Before the jobs, the main process checks on a prefix of the first trial that ``estimate`` equals stepping
 (refusing to report otherwise) and measures the per-sample full-body streaming latency. With ``cache=True``
-(the default of :func:`run_baselines`) each finished job is stored under ``cache_dir()/jobs`` keyed by
+(the default of :func:`imubench.suite.run_baselines`) each finished job is stored under ``cache_dir()/jobs`` keyed by
 dataset SHA-256, estimator name/version/parameters and trial id, so an interrupted run resumes without
 recomputing; stored jobs are reused only for an identical key.
 """
@@ -25,8 +25,8 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -35,34 +35,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imubench._version import __version__
-from imubench.estimators import TrialSpec, estimator_info, get_params, list_estimators, make_estimator, run_trial
+from imubench.errors import ImubenchError, InputError, ParameterError
+from imubench.estimators import TrialSpec, estimator_info, get_params, make_estimator, run_trial
 from imubench.io import atomic_path, atomic_write_json
 from imubench.paths import cache_dir, results_dir
-from imubench.results import (
-    PREDICTIONS_DTYPE,
-    ZERO_NORM,
-    PredictionsError,
-    Result,
-    dataset_record,
-    predictions_sha256,
-    score_predictions,
-    split_record,
-    write_predictions,
-)
+from imubench.results import Result, dataset_record, predictions_sha256, split_record, write_predictions
+from imubench.scoring import PREDICTIONS_DTYPE, PredictionsError, quaternion_problems, score_predictions
 from imubench.sysinfo import environment
 
-DEFAULT_DATASETS = ("synth-ergowear", "synth-mtwawinda")
 STREAM_CHECK_SAMPLES = 300
 STREAM_CHECK_ATOL = 1e-6
 LATENCY_WARMUP = 20
 LATENCY_STEPS = 200
 
 
-class StreamMismatchError(RuntimeError):
+class StreamMismatchError(ImubenchError, RuntimeError):
     """An estimator's ``estimate`` fast path differs from stepping it sample by sample."""
 
 
-class EvaluationError(RuntimeError):
+class EvaluationError(ImubenchError, RuntimeError):
     """One or more jobs of an evaluation failed; ``failures`` lists them."""
 
     def __init__(self, failures: list[JobFailure]):
@@ -117,7 +108,7 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
     params = dict(params or {})
     if isinstance(estimator_or_name, EstimatorSpec):
         if params:
-            raise ValueError("params cannot be combined with an EstimatorSpec")
+            raise InputError("params cannot be combined with an EstimatorSpec")
         return estimator_or_name
     if isinstance(estimator_or_name, str):
         info = estimator_info(estimator_or_name)
@@ -134,10 +125,10 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
             factory=factory if _accepts(factory, full) else None, instance=None if _accepts(factory, full) else est,
         )  # fmt: skip
     if params:
-        raise ValueError("params can only be given with a registered estimator name, not with an instance")
+        raise InputError("params can only be given with a registered estimator name, not with an instance")
     est = estimator_or_name
     if not (hasattr(est, "reset") and hasattr(est, "step")):
-        raise TypeError(f"expected a registered estimator name or an object with reset() and step(), got {est!r}")
+        raise ParameterError(f"expected a registered estimator name or an object with reset() and step(), got {est!r}")
     name = getattr(est, "registry_name", None) or type(est).__name__
     version, family, trained, ref = str(getattr(est, "version", "0")), "user", (), ""
     try:
@@ -217,11 +208,9 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str) -> JobOutput:
         t0 = time.perf_counter()
         q = run_trial(est, acc, gyr, mag, dt, _trial_spec(dataset, trial))
         compute = time.perf_counter() - t0
-        bad = ~np.isfinite(q).all(axis=-1)
-        if bad.any():
-            raise ValueError(f"estimator returned {int(bad.sum())} non-finite quaternion(s)")
-        if (np.linalg.norm(q, axis=-1) < ZERO_NORM).any():
-            raise ValueError("estimator returned zero-norm quaternion(s)")
+        problems = quaternion_problems(trial_id, q, (trial.n_samples, trial.n_segments, 4))
+        if problems:
+            raise InputError("estimator returned " + "; ".join(problems))
         return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute)
     except Exception as err:  # noqa: BLE001 - a failing job is reported, the others go on
         return JobOutput(spec.key, dataset.sha256, trial_id, None, 0.0, f"{type(err).__name__}: {err}",
@@ -264,7 +253,7 @@ def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str]], scheduler: Any) -> I
     except ImportError as err:
         raise ImportError("backend='dask' needs the optional extra: pip install 'imubench[dask]'") from err
     if scheduler is None:
-        raise ValueError("backend='dask' needs scheduler=ADDRESS (e.g. 'tcp://host:8786') of a running cluster")
+        raise InputError("backend='dask' needs scheduler=ADDRESS (e.g. 'tcp://host:8786') of a running cluster")
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     try:
@@ -305,7 +294,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     elif backend == "dask":
         it = _iter_dask(todo, scheduler)
     else:
-        raise ValueError(f"backend must be 'local' or 'dask', got {backend!r}")
+        raise InputError(f"backend must be 'local' or 'dask', got {backend!r}")
     with tqdm(total=len(calls), initial=len(calls) - len(todo), disable=not progress, file=sys.stderr,
               desc="jobs (estimator x trial)", unit="job", leave=False) as bar:  # fmt: skip
         for out in it:
@@ -433,7 +422,7 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
                     "weights_sha256": spec.weights_sha256, "stream_check": probe["stream"],
-                    "predictions_sha256": pred_sha, "scored_by": "imubench.results.score_predictions"},
+                    "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions"},
         timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
                 "n_cached": sum(o.cached for o in outputs.values())},
     )  # fmt: skip
@@ -447,9 +436,11 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
-def _run(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
-         scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
-         strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
+              scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
+              strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+    """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
+    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``."""
     t0 = time.perf_counter()
     failures: list[JobFailure] = []
     probes: dict[tuple[str, str], dict[str, Any]] = {}
@@ -512,85 +503,6 @@ def evaluate(
     ds = _resolve_dataset(dataset, scale)
     ds.split(split)  # unknown split: clear KeyError before any work
     spec = resolve_estimator(estimator_or_name, params)
-    results, _, _ = _run([(spec, ds)], split, jobs, backend, scheduler, stream_check, progress, cache,
+    results, _, _ = run_pairs([(spec, ds)], split, jobs, backend, scheduler, stream_check, progress, cache,
                          Path(out_dir) if out_dir is not None else None, strict=True)  # fmt: skip
     return results[0]
-
-
-# ----------------------------------------------------------------------------------------------------
-# Baselines
-# ----------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class RunReport:
-    """Outcome of :func:`run_baselines`: results, failures, job counts and the files written."""
-
-    results: list[Result]
-    failures: list[JobFailure]
-    n_jobs: int
-    n_computed: int
-    n_cached: int
-    wall_s: float
-    entries: list[Path] = field(default_factory=list)
-    leaderboard_md: Path | None = None
-    table: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return not self.failures
-
-    def format(self) -> str:
-        """The printed report: the leaderboard table, job counts, and every failure."""
-        lines = [self.table, "",
-                 f"{len(self.results)} result(s); jobs: {self.n_jobs} total, {self.n_computed} computed, "
-                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s"]  # fmt: skip
-        if self.leaderboard_md:
-            lines.append(f"rendered {self.leaderboard_md}")
-        if self.failures:
-            lines.append(f"{len(self.failures)} FAILURE(S):")
-            lines += [f"  - {f.describe()}" for f in self.failures]
-        return "\n".join(lines)
-
-
-def baseline_names(families: Sequence[str] = ("classical",)) -> list[str]:
-    """Registered estimators of ``families`` (sorted): the baseline suite."""
-    return [i.name for i in list_estimators() if i.family in families]
-
-
-def run_baselines(
-    datasets: Sequence[Any] | None = None,
-    scale: Any = None,
-    estimators: Sequence[str] | None = None,
-    jobs: int = 1,
-    progress: bool = True,
-    backend: str = "local",
-    scheduler: Any = None,
-    split: str = "test",
-    leaderboard_dir: str | os.PathLike[str] | None = None,
-    cache: bool = True,
-) -> RunReport:
-    """Every baseline (family ``classical``) on ``split`` of each dataset; entries written, table rendered.
-
-    ``datasets``: names (generated on first use at ``scale``) or Dataset objects; default both synthetic
-    datasets. Jobs are cached (see module docs), so an interrupted run resumes. Failures are collected in
-    the report (``report.ok`` is False), never raised, so the other jobs go on.
-    """
-    from imubench import leaderboard
-
-    t0 = time.perf_counter()
-    dsets = [_resolve_dataset(d, scale) for d in (datasets or DEFAULT_DATASETS)]
-    names = list(estimators) if estimators is not None else baseline_names()
-    if not names:
-        raise RuntimeError("no baseline estimators are registered (is the 'baselines' package installed?)")
-    specs = [resolve_estimator(n) for n in names]
-    pairs = [(s, d) for d in dsets for s in specs]
-    results, failures, stats = _run(pairs, split, jobs, backend, scheduler, True, progress, cache, None,
-                                    strict=False)  # fmt: skip
-    lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
-    entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
-    md = leaderboard.write_markdown(directory=lb_dir)
-    table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
-                                                           datasets=sorted({d.name for d in dsets})))  # fmt: skip
-    return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
-                     time.perf_counter() - t0, entries, md, table)  # fmt: skip

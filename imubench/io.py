@@ -10,6 +10,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import ImubenchError, storage_error
+
+#: Every temporary file of an atomic write ends with this (``.gitignore`` ignores it; :func:`clean_stale_tmp`
+#: removes the ones an interrupted process left behind).
+TMP_SUFFIX = ".tmp"
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
@@ -19,8 +25,12 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
     On any exception the temporary file is removed and ``path`` is left untouched.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        # The temporary name is short (a long target name would make it exceed NAME_MAX before the target does).
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name[:40]}.", suffix=suffix + TMP_SUFFIX, dir=target.parent)
+    except OSError as err:
+        raise storage_error(err, "write", target) from err
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -30,9 +40,11 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as err:
+        with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(err, OSError) and not isinstance(err, ImubenchError):
+            raise storage_error(err, "write", target) from err
         raise
 
 
@@ -68,3 +80,20 @@ def file_lock(path: str | os.PathLike[str]) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def clean_stale_tmp(folder: str | os.PathLike[str], older_than_s: float = 3600.0) -> int:
+    """Remove temporary files of interrupted atomic writes under ``folder`` (older than ``older_than_s``, so
+    a write in progress in another process is left alone); returns how many were removed."""
+    import time
+
+    root = Path(folder)
+    if not root.is_dir():
+        return 0
+    now, n = time.time(), 0
+    for p in root.rglob(f".*{TMP_SUFFIX}"):
+        with contextlib.suppress(OSError):
+            if p.is_file() and now - p.stat().st_mtime > older_than_s:
+                p.unlink()
+                n += 1
+    return n

@@ -10,7 +10,7 @@ estimator × version × dataset version × dataset content hash::
 
     <leaderboard>/entries/<dataset>/<dataset version>-<sha256[:12]>/<estimator>__<version>.json
 
-Scores in entries are always computed by the suite (:func:`imubench.results.score_predictions`); a
+Scores in entries are always computed by the suite (:func:`imubench.scoring.score_predictions`); a
 submitter's numbers are never read. Writes are atomic and serialised by a file lock, so concurrent
 submissions lose nothing.
 
@@ -35,6 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import InputError, ProblemsError
 from imubench.io import atomic_write_json, atomic_write_text, file_lock
 from imubench.paths import data_home
 from imubench.results import (
@@ -55,13 +56,15 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}$")
 FORMATS = ("md", "csv", "json")
 
 
-class SubmissionError(ValueError):
+class SubmissionError(ProblemsError):
     """A submission was rejected; ``problems`` lists every problem. The leaderboard was not changed."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        super().__init__(problems, source="submission")
+
+    def format(self) -> str:
         lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"submission rejected, {len(self.problems)} problem(s) (leaderboard unchanged):\n{lines}")
+        return f"submission rejected, {len(self.problems)} problem(s) (leaderboard unchanged):\n{lines}"
 
 
 def leaderboard_dir(directory: str | os.PathLike[str] | None = None) -> Path:
@@ -263,7 +266,7 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,
-                    "scored_by": "imubench.results.score_predictions", "submitted_estimator": preds.estimator},
+                    "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator},
     )  # fmt: skip
     d = _entry_dict(result, "submission", m)
     path = entry_path(lb, d["dataset"], name, version)
@@ -474,7 +477,7 @@ def render(rows: list[Row], fmt: str = "md") -> str:
         for r in rows:
             w.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
         return buf.getvalue()
-    raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
+    raise InputError(f"format must be one of {FORMATS}, got {fmt!r}")
 
 
 def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",

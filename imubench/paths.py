@@ -11,6 +11,8 @@ from pathlib import Path
 
 import platformdirs
 
+from imubench.errors import StorageError
+
 ENV_VAR = "IMUBENCH_HOME"
 
 
@@ -18,14 +20,23 @@ def data_home() -> Path:
     """The root directory for datasets, results and caches (created on demand)."""
     root = os.environ.get(ENV_VAR)
     path = Path(root).expanduser() if root else Path(platformdirs.user_data_dir("imubench", appauthor=False))
-    path.mkdir(parents=True, exist_ok=True)
+    return _mkdir(path, f"the data home (${ENV_VAR})")
+
+
+def _mkdir(path: Path, what: str) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise StorageError(f"{what} {path} is a file, expected a folder") from None
+    except OSError as err:
+        raise StorageError(f"cannot create {what} {path}: {err.strerror or err}") from err
+    if not path.is_dir():
+        raise StorageError(f"{what} {path} is not a folder")
     return path
 
 
 def _sub(name: str) -> Path:
-    path = data_home() / name
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return _mkdir(data_home() / name, "folder")
 
 
 def datasets_dir() -> Path:

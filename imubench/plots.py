@@ -18,6 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from imubench import metrics
+from imubench.errors import InputError, UnknownNameError
 from imubench.results import Result, read_predictions
 
 
@@ -32,7 +33,7 @@ def boxplot_figure(result: Result | str | os.PathLike[str]) -> Figure:
               "whislo": s["qad_p05_deg"], "whishi": s["qad_p95_deg"], "mean": s["qad_mean_deg"], "fliers": []}
              for s in r.per_segment if s.get("qad_median_deg") is not None]  # fmt: skip
     if not stats:
-        raise ValueError("result has no per-segment percentiles to plot (was it scored by this imubench?)")
+        raise InputError("result has no per-segment percentiles to plot (was it scored by this imubench?)")
     fig = Figure(figsize=(max(6.0, 0.55 * len(stats) + 2), 4.2), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -59,7 +60,7 @@ def _dataset_for(r: Result, dataset: Any) -> Any:
         ds = load_dataset(r.dataset["name"], scale=r.dataset.get("scale"), seed=r.seeds.get("dataset") or 0,
                           generate=False)  # fmt: skip
     if ds.sha256 != r.dataset["sha256"]:
-        raise ValueError(f"dataset {ds.name} at {ds.path} has sha256 {ds.sha256[:12]}, the result was scored on "
+        raise InputError(f"dataset {ds.name} at {ds.path} has sha256 {ds.sha256[:12]}, the result was scored on "
                          f"{r.dataset['sha256'][:12]}")  # fmt: skip
     return ds
 
@@ -71,12 +72,12 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     if predictions is None:
         path = r.files.get("predictions")
         if not path:
-            raise ValueError("the result names no predictions file; pass predictions= or re-run evaluate")
+            raise InputError("the result names no predictions file; pass predictions= or re-run evaluate")
         predictions = read_predictions(path)
     arrays = predictions.arrays if hasattr(predictions, "arrays") else predictions
     trial = trial or sorted(arrays)[0]
     if trial not in arrays:
-        raise KeyError(f"trial {trial!r} is not in the predictions; available: {sorted(arrays)[:5]} ...")
+        raise UnknownNameError(f"trial {trial!r} is not in the predictions; available: {sorted(arrays)[:5]} ...")
     ds = _dataset_for(r, dataset)
     tr = ds.trial(trial)
     err = metrics.qad(np.asarray(arrays[trial], np.float64), tr.quat, degrees=True)

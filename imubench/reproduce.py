@@ -2,8 +2,9 @@
 
 The paper (Deep Inertial Pose, Table ``tab:table_classicalfilter_results``) reports the QAD (degrees,
 mean ± std pooled over every sample and segment of the test split) and the inference time (ms per
-full-body sample) of six classical filters on the real Ergowear and MTw Awinda data. :data:`PAPER_CLASSICAL`
-holds that table as data; :func:`reproduce` runs the same six filters (registered defaults = the ahrs
+full-body sample) of six classical filters on the real Ergowear and MTw Awinda data.
+:data:`imubench.paper.PAPER_CLASSICAL` holds that table as data (every name the suite uses for the paper lives in
+:mod:`imubench.paper`); :func:`reproduce` runs the same six filters (registered defaults = the ahrs
 defaults the paper used; its Mahony is ahrs 0.3's, ``mahony-imu-ahrs03``) on the test split of
 ``synth-ergowear`` and ``synth-mtwawinda`` and builds the side-by-side table; :func:`check_orderings` says
 whether the filters rank as in the paper.
@@ -14,69 +15,34 @@ off: the part of each filter's error that the motion alone causes (a floor no ha
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
+
+from imubench.errors import UnknownNameError
+from imubench.paper import (
+    DATASET_FOR,
+    INTEGRAL,
+    MADGWICK_NO_MAG,
+    MADGWICK_REJECT,
+    MADGWICK_WITH_MAG,
+    MAGNETOMETER_FILTERS,
+    MAHONY_AHRS03,
+    MAHONY_NOTE,
+    NO_MAGNETOMETER_FILTERS,
+    PAPER_CLASSICAL,
+    PAPER_ESTIMATORS,
+    PaperRow,
+)
 
 #: Relative tolerance on each mean (|ours − paper| / paper) for a row to count as reproduced.
 TOLERANCE = 0.25
 #: Two means closer than this (degrees) are a tie: their order is not checked.
 TIE_DEG = 0.5
 
-#: Our synthetic dataset for each of the paper's datasets.
-DATASET_FOR = {"ergowear": "synth-ergowear", "mtwawinda": "synth-mtwawinda"}
-
-
-@dataclass(frozen=True)
-class PaperRow:
-    """One cell pair of the paper's table: QAD mean and std (degrees), inference time mean and std (ms)."""
-
-    qad_mean: float
-    qad_std: float
-    time_ms: float
-    time_ms_std: float
-
-
-#: The paper's rows in its order: (label, our estimator), then per dataset family the values.
-PAPER_ESTIMATORS: tuple[tuple[str, str], ...] = (
-    # ahrs 0.3's Mahony, the one the paper ran: its integral term is not accumulated (ahrs issue #36).
-    ("Mahony (w/o mag)", "mahony-imu-ahrs03"),
-    ("Madgwick (w/o mag)", "madgwick-imu"),
-    ("Madgwick (w/ mag)", "madgwick-marg"),
-    ("Madgwick (w/ mag reject)", "madgwick-marg-reject"),
-    ("EKF (w/ mag)", "ekf-marg"),
-    ("Integral", "integral"),
-)
-
-#: The paper's table as data: ``PAPER_CLASSICAL[family][estimator]`` (family "ergowear" or "mtwawinda").
-PAPER_CLASSICAL: dict[str, dict[str, PaperRow]] = {
-    "ergowear": {
-        "mahony-imu-ahrs03": PaperRow(20.73, 19.39, 0.38, 0.01),
-        "madgwick-imu": PaperRow(20.71, 20.34, 0.35, 0.01),
-        "madgwick-marg": PaperRow(23.23, 17.58, 1.15, 0.03),
-        "madgwick-marg-reject": PaperRow(22.86, 17.50, 1.15, 0.02),
-        "ekf-marg": PaperRow(27.48, 20.56, 1.09, 0.02),
-        "integral": PaperRow(26.74, 27.77, 0.18, 0.00),
-    },
-    "mtwawinda": {
-        "mahony-imu-ahrs03": PaperRow(12.35, 14.00, 0.38, 0.01),
-        "madgwick-imu": PaperRow(11.24, 13.25, 0.36, 0.01),
-        "madgwick-marg": PaperRow(7.87, 6.76, 1.16, 0.02),
-        "madgwick-marg-reject": PaperRow(7.76, 6.75, 1.17, 0.01),
-        "ekf-marg": PaperRow(10.17, 7.11, 1.12, 0.01),
-        "integral": PaperRow(17.03, 17.79, 0.19, 0.00),
-    },
-}
-
-#: Printed under the table: which Mahony the paper's row is.
-MAHONY_NOTE = ("Mahony (w/o mag) is `mahony-imu-ahrs03`: the Mahony of ahrs 0.3.x, which the paper's pipeline "
-               "installed, adds k_I·e of the current sample instead of the accumulated integral (ahrs issue #36). "
-               "Mahony's filter with its integral term is `mahony-imu` (see docs/calibration.md).")
-
 _LABELS = dict((e, label) for label, e in PAPER_ESTIMATORS)
-_MAG = {"madgwick-marg", "madgwick-marg-reject", "ekf-marg"}
-_NO_MAG = {"mahony-imu-ahrs03", "madgwick-imu"}
+_MAG = MAGNETOMETER_FILTERS
+_NO_MAG = NO_MAGNETOMETER_FILTERS
 
 
 def family_of(dataset_name: str) -> str:
@@ -84,7 +50,7 @@ def family_of(dataset_name: str) -> str:
     for fam in PAPER_CLASSICAL:
         if dataset_name.endswith(fam):
             return fam
-    raise KeyError(f"dataset {dataset_name!r} has no counterpart in the paper's table "
+    raise UnknownNameError(f"dataset {dataset_name!r} has no counterpart in the paper's table "
                    f"(expected a name ending in {' or '.join(PAPER_CLASSICAL)})")  # fmt: skip
 
 
@@ -125,18 +91,19 @@ def check_orderings(means: Mapping[str, float], family: str, tie: float = TIE_DE
         return bool(g) and (not others or min(m[e] for e in g) <= min(others) + tie)
 
     if family == "mtwawinda":
-        claims["madgwick with mag best"] = best_in({"madgwick-marg", "madgwick-marg-reject"})
-        if "integral" in m:
-            claims["integral worst"] = m["integral"] >= max(m.values()) - tie
-        if _NO_MAG & m.keys() and {"madgwick-marg", "madgwick-marg-reject"} & m.keys():
-            claims["mag helps madgwick"] = (min(m[e] for e in {"madgwick-marg", "madgwick-marg-reject"} & m.keys())
-                                            <= m.get("madgwick-imu", float("inf")) + tie)  # fmt: skip
+        claims["madgwick with mag best"] = best_in(MADGWICK_WITH_MAG)
+        if INTEGRAL in m:
+            claims["integral worst"] = m[INTEGRAL] >= max(m.values()) - tie
+        if _NO_MAG & m.keys() and MADGWICK_WITH_MAG & m.keys():
+            claims["mag helps madgwick"] = (min(m[e] for e in MADGWICK_WITH_MAG & m.keys())
+                                            <= m.get(MADGWICK_NO_MAG, float("inf")) + tie)  # fmt: skip
     else:
         claims["no-mag filter best"] = best_in(_NO_MAG)
         if _NO_MAG & m.keys() and _MAG & m.keys():
             claims["mag hurts"] = min(m[e] for e in _NO_MAG & m.keys()) <= min(m[e] for e in _MAG & m.keys()) + tie
-        if {"madgwick-marg", "madgwick-marg-reject"} <= m.keys():
-            claims["rejection helps"] = m["madgwick-marg-reject"] <= m["madgwick-marg"] + tie
+        if m.keys() >= MADGWICK_WITH_MAG:
+            plain = next(iter(MADGWICK_WITH_MAG - {MADGWICK_REJECT}))
+            claims["rejection helps"] = m[MADGWICK_REJECT] <= m[plain] + tie
     pairs = _pairs_ok(m, paper, tie)
     return {"ok": all(claims.values()) and not pairs, "claims": claims, "pairs": pairs}
 
@@ -266,7 +233,7 @@ def format_reproduction(df: pd.DataFrame) -> str:
         lines.append("")
     n_in = int(df["within"].sum()) if len(df) else 0
     lines.append(f"{n_in}/{len(df)} means within ±{100 * TOLERANCE:.0f} % of the paper's.")
-    if "mahony-imu-ahrs03" in set(df["estimator"]):
+    if MAHONY_AHRS03 in set(df["estimator"]):
         lines += ["", MAHONY_NOTE]
     return "\n".join(lines)
 

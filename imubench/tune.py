@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from imubench.errors import InputError
+
 METRICS = ("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg")
 TEST_LABEL = "tuned on test: the dataset has no other split (BROAD TAGP); not an unbiased test score"
 
@@ -59,26 +61,26 @@ def parse_grid(specs: str | Sequence[str]) -> dict[str, list[float]]:
         name, sep, values = spec.partition("=")
         name = name.strip()
         if not sep or not name.isidentifier():
-            raise ValueError(f"grid entry {spec!r} must look like name=start:stop:n or name=v1,v2")
+            raise InputError(f"grid entry {spec!r} must look like name=start:stop:n or name=v1,v2")
         if name in grid:
-            raise ValueError(f"grid parameter {name!r} is given twice")
+            raise InputError(f"grid parameter {name!r} is given twice")
         try:
             if ":" in values:
                 parts = values.split(":")
                 if len(parts) != 3:
-                    raise ValueError
+                    raise InputError
                 start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
                 if n < 1 or (n == 1 and start != stop):
-                    raise ValueError
+                    raise InputError
                 vals = np.linspace(start, stop, n)
             else:
                 vals = np.array([float(v) for v in values.split(",") if v.strip()])
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"grid entry {spec!r}: expected name=start:stop:n (n >= 1 integer) or name=v1,v2,..."
             ) from None
         if vals.size == 0 or not np.all(np.isfinite(vals)):
-            raise ValueError(f"grid entry {spec!r} gives no finite values")
+            raise InputError(f"grid entry {spec!r} gives no finite values")
         grid[name] = [round(float(v), 12) for v in vals]
     return grid
 
@@ -134,21 +136,21 @@ def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[f
     info = estimator_info(estimator)
     splits = dict(ds.splits)
     if split not in splits:
-        raise ValueError(f"dataset {ds.name!r} has no split {split!r}; splits: {sorted(splits)}")
+        raise InputError(f"dataset {ds.name!r} has no split {split!r}; splits: {sorted(splits)}")
     label = ""
     if split == "test":
         if set(splits) != {"test"}:
             others = sorted(s for s in splits if s != "test")
-            raise ValueError(
+            raise InputError(
                 f"refusing to tune on 'test' of {ds.name!r}: tune on {others} instead (no tuning on test trials)"
             )
         label = TEST_LABEL
     if not grid or any(len(v) == 0 for v in grid.values()):
-        raise ValueError("grid must name at least one parameter with at least one value")
+        raise InputError("grid must name at least one parameter with at least one value")
     known = info.default_params()
     unknown = [k for k in grid if k not in known]
     if unknown:
-        raise ValueError(f"estimator {estimator!r} has no parameter(s) {unknown}; parameters: {sorted(known)}")
+        raise InputError(f"estimator {estimator!r} has no parameter(s) {unknown}; parameters: {sorted(known)}")
     names = list(grid)
     points = [dict(zip(names, map(float, combo), strict=True)) for combo in itertools.product(*grid.values())]
 
@@ -169,7 +171,7 @@ def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[f
     best = table.iloc[0]
     score = float(best["mean_total_rmse_deg"])
     if not math.isfinite(score):
-        raise ValueError(f"every grid point of {estimator!r} gave a non-finite error on {ds.name}:{split}")
+        raise InputError(f"every grid point of {estimator!r} gave a non-finite error on {ds.name}:{split}")
     return TuneResult(
         estimator=estimator, dataset=ds.name, split=split, grid={k: list(map(float, v)) for k, v in grid.items()},
         table=table, best_params={k: float(best[k]) for k in names}, best_score=score, label=label,

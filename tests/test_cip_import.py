@@ -341,7 +341,7 @@ def test_imported_fixture_runs_through_datasets_baselines_and_submit(which: str,
 
     from typer.testing import CliRunner
 
-    from imubench import harness
+    from imubench import suite
     from imubench.cli import app
     from imubench.data.catalog import dataset_path, load_dataset
     from imubench.leaderboard import load_rows, submit
@@ -355,7 +355,7 @@ def test_imported_fixture_runs_through_datasets_baselines_and_submit(which: str,
     listed = json.loads(CliRunner().invoke(app, ["datasets", "--format", "json"]).stdout)
     row = next(r for r in listed if r["name"] == name)
     assert row["present"] and row["sha256"] == Dataset(dest).sha256
-    report = harness.run_baselines(datasets=[name], estimators=["madgwick-marg", "integral"], progress=False)
+    report = suite.run_baselines(datasets=[name], estimators=["madgwick-marg", "integral"], progress=False)
     assert report.ok and {r.name for r in report.results} == {"madgwick-marg", "integral"}
     assert all(r.qad_mean_deg < 10.0 for r in report.results)  # the fixture is clean: filters must track it
     # A hand-written predictions file (the reference itself) scores zero through submit.

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_results import ToyTilt, make_toy_dataset
 
-from imubench import harness
+from imubench import harness, suite
 from imubench.data import Dataset
 from imubench.estimators import register_estimator, unregister_estimator
 from imubench.results import read_predictions, score_predictions
@@ -118,18 +118,18 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
                                                     isolated_home: Path) -> None:  # fmt: skip
     kw = {"datasets": [toy], "estimators": toy_registered, "progress": False}
     ToyTilt.fail_lengths = {170}  # one trial crashes for both estimators: the "interrupted" run
-    first = harness.run_baselines(**kw)
+    first = suite.run_baselines(**kw)
     assert not first.ok and len(first.failures) == 2 and first.n_computed == 8
     assert {f.trial for f in first.failures} == {toy.split("test")[2]}
     assert "FAILURE" in first.format()
     assert len(_cache_files()) == 6  # finished jobs were kept
 
     ToyTilt.fail_lengths = set()
-    second = harness.run_baselines(**kw)
+    second = suite.run_baselines(**kw)
     assert second.ok and second.n_computed == 2 and second.n_cached == 6
     for path in _cache_files()[:3]:
         path.unlink()
-    third = harness.run_baselines(**kw)
+    third = suite.run_baselines(**kw)
     assert third.ok and third.n_computed == 3 and third.n_cached == 5
     assert third.table == second.table
     assert "toy-tilt-a" in third.table and "toy-tilt-b †" in third.table  # trained on toy:test: flagged

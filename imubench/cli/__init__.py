@@ -25,18 +25,16 @@ _load_commands()
 
 
 def main() -> None:
-    """Console entry point: known errors become one clear line on stderr and exit code 2."""
-    from imubench.data.format import DatasetFormatError
-    from imubench.harness import EvaluationError, StreamMismatchError
+    """Console entry point: an :class:`~imubench.errors.ImubenchError` (anything the user can cause) becomes
+    one line on stderr and exit code 2; any other exception is a bug and keeps its traceback."""
+    from imubench.errors import ImubenchError
 
     try:
         app()
-    except (KeyError, ValueError, FileNotFoundError, DatasetFormatError, TypeError, EvaluationError,
-            StreamMismatchError) as err:  # fmt: skip
+    except ImubenchError as err:
         if os.environ.get("IMUBENCH_DEBUG"):
             raise
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
-        typer.echo(f"error: {msg}", err=True)
+        typer.echo(f"error: {err}", err=True)
         sys.exit(2)
 
 

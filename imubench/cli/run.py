@@ -45,7 +45,7 @@ def run_baselines(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Every registered baseline on the test split of each dataset; leaderboard entries and LEADERBOARD.md."""
-    from imubench.harness import run_baselines as run
+    from imubench.suite import run_baselines as run
 
     report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None, jobs=jobs,
                  progress=fmt is Format.table, backend=backend, scheduler=scheduler)  # fmt: skip

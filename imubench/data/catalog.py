@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from imubench.data.dataset import Dataset
+from imubench.errors import InputError, MissingFileError, ParameterError, UnknownNameError, did_you_mean
 from imubench.io import file_lock
 from imubench.paths import datasets_dir
 
@@ -65,23 +65,21 @@ HARDWARE_VARIANTS = ("profile", "noise-free")
 def check_hardware(name: str, hardware: str) -> str:
     """``hardware`` if it is a known variant that ``name`` supports; otherwise a ValueError saying what is."""
     if hardware not in HARDWARE_VARIANTS:
-        raise ValueError(f"unknown hardware variant {hardware!r}; expected one of {', '.join(HARDWARE_VARIANTS)}")
+        raise InputError(f"unknown hardware variant {hardware!r}; expected one of {', '.join(HARDWARE_VARIANTS)}")
     if hardware != "profile" and info(name).kind != "synthetic":
-        raise ValueError(f"dataset {name!r} holds real recordings; only synthetic datasets have a {hardware!r} "
+        raise InputError(f"dataset {name!r} holds real recordings; only synthetic datasets have a {hardware!r} "
                          f"variant")  # fmt: skip
     return hardware
 
 
-class DatasetNotFoundError(FileNotFoundError):
+class DatasetNotFoundError(MissingFileError):
     """A known dataset is not present locally; the message says how to get it."""
 
 
 def info(name: str) -> DatasetInfo:
     """Catalog row for ``name``; unknown names get close-match suggestions."""
     if name not in DATASETS:
-        close = difflib.get_close_matches(name, DATASETS, n=3)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise KeyError(f"unknown dataset {name!r}; known datasets: {', '.join(DATASETS)}.{hint}")
+        raise UnknownNameError.of("dataset", name, DATASETS, hint=f"Known datasets: {', '.join(DATASETS)}.")
     return DATASETS[name]
 
 
@@ -89,7 +87,7 @@ def resolve_scale(name: str, scale: float | str | None) -> float | None:
     """The concrete scale of a synthetic dataset (default when None); None for imported datasets."""
     if info(name).kind != "synthetic":
         if scale is not None:
-            raise ValueError(f"dataset {name!r} is imported from real recordings and has no scale")
+            raise InputError(f"dataset {name!r} is imported from real recordings and has no scale")
         return None
     from imubench.data import synth
 
@@ -145,11 +143,10 @@ def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0) 
     if isinstance(dataset, str) and dataset in DATASETS:
         return load_dataset(dataset, scale=scale, seed=seed)
     if not isinstance(dataset, str | os.PathLike):
-        raise TypeError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
+        raise ParameterError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
     path = Path(dataset)
     if path.suffix in (".h5", ".hdf5") or path.exists():
         return Dataset(path)
-    close = difflib.get_close_matches(str(dataset), DATASETS, n=3)
-    hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-    raise KeyError(f"unknown dataset {str(dataset)!r}: neither a known dataset name ({', '.join(DATASETS)}) nor a "
-                   f"file; pass a name, a path to a canonical .h5 file, or an imubench Dataset.{hint}")  # fmt: skip
+    raise UnknownNameError(f"unknown dataset {str(dataset)!r}: neither a known dataset name ({', '.join(DATASETS)}) "
+                           "nor a file; pass a name, a path to a canonical .h5 file, or an imubench Dataset."
+                           + did_you_mean(dataset, DATASETS))  # fmt: skip

@@ -14,6 +14,7 @@ from typing import Any
 
 from imubench.data.format import DatasetMeta, read_meta, read_trial, trial_ids, verify
 from imubench.data.trial import Trial
+from imubench.errors import UnknownNameError, did_you_mean
 
 
 class Dataset:
@@ -69,13 +70,15 @@ class Dataset:
     def split(self, name: str) -> list[str]:
         """Sorted trial ids of split ``name``; a clear error for unknown splits."""
         if name not in self.meta.splits:
-            raise KeyError(f"dataset {self.name!r} has no split {name!r}; available: {sorted(self.meta.splits)}")
+            raise UnknownNameError(f"dataset {self.name!r} has no split {name!r}; available: "
+                                   f"{sorted(self.meta.splits)}." + did_you_mean(name, self.meta.splits))
         return sorted(self.meta.splits[name])
 
     def trial(self, trial_id: str) -> Trial:
         """Read and validate one trial."""
         if trial_id not in self.trial_ids:
-            raise KeyError(f"dataset {self.name!r} has no trial {trial_id!r}")
+            raise UnknownNameError(f"dataset {self.name!r} has no trial {trial_id!r}."
+                                   + did_you_mean(trial_id, self.trial_ids))
         return read_trial(self.path, trial_id, self.segments)
 
     def trials(self, split: str | None = None) -> Iterator[Trial]:
@@ -95,6 +98,14 @@ class Dataset:
                 samples = sum(int(trials[t]["quat"].shape[0]) for t in ids)
                 out[split] = {"subjects": len(subjects), "trials": len(ids), "samples": samples}
         return out
+
+    def n_samples(self, split: str) -> dict[str, int]:
+        """``{trial id: T}`` of ``split`` from the stored array shapes (no data loaded)."""
+        import h5py
+
+        ids = self.split(split)
+        with h5py.File(self.path, "r") as f:
+            return {t: int(f["trials"][t]["quat"].shape[0]) for t in ids}
 
     def verify(self) -> str:
         """Recompute and check the content hash; returns it."""

@@ -26,6 +26,7 @@ import h5py
 import numpy as np
 
 from imubench.data.trial import Trial, TrialValidationError
+from imubench.errors import InputError, MissingFileError, UnknownNameError
 from imubench.io import atomic_path
 
 FORMAT_VERSION = 1
@@ -33,7 +34,7 @@ _VECTOR_FIELDS = ("acc", "gyr", "mag")
 _OPTIONAL_FIELDS = ("pos", "mask", "time")
 
 
-class DatasetFormatError(ValueError):
+class DatasetFormatError(InputError):
     """A dataset file is unreadable or breaks the canonical layout; the message names file, trial and field."""
 
 
@@ -187,7 +188,7 @@ class DatasetWriter:
 def _open(path: str | os.PathLike[str]) -> h5py.File:
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(f"dataset file not found: {p}")
+        raise MissingFileError(f"dataset file not found: {p}")
     try:
         return h5py.File(p, "r")
     except OSError as err:
@@ -232,7 +233,7 @@ def read_trial(path: str | os.PathLike[str], trial_id: str, segments: tuple[str,
     """Read one trial and validate it; errors name the file, the trial and the field."""
     with _open(path) as f:
         if trial_id not in f["trials"]:
-            raise KeyError(f"{path}: no trial {trial_id!r}")
+            raise UnknownNameError(f"{path}: no trial {trial_id!r}")
         g = f["trials"][trial_id]
         if segments is None:
             segments = tuple(json.loads(f.attrs["segments"]))

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import rotations as rot
+from imubench.errors import InputError, ParameterError
 
 Array = NDArray[np.float64]
 
@@ -105,13 +106,13 @@ def interpolate_missing(
     arr = np.array(x, dtype=np.float64)
     ok = np.asarray(valid)
     if ok.dtype != np.bool_:
-        raise TypeError(f"valid must be a boolean mask, got dtype {ok.dtype}")
+        raise ParameterError(f"valid must be a boolean mask, got dtype {ok.dtype}")
     if arr.ndim == 0 or ok.ndim == 0 or ok.shape != arr.shape[: ok.ndim]:
-        raise ValueError(
+        raise InputError(
             f"valid must have the leading shape of x: x has shape {arr.shape}, valid has shape {ok.shape}"
         )
     if max_gap < 0 or max_edge < 0 or context < 1:
-        raise ValueError(
+        raise InputError(
             f"need max_gap >= 0, max_edge >= 0, context >= 1; got {max_gap}, {max_edge}, {context}"
         )
     T = arr.shape[0]
@@ -151,9 +152,9 @@ def interpolate_missing(
 def uniform_times(t_start: float, t_end: float, fs: float) -> Array:
     """Uniform time stamps (s) ``t_start + k/fs`` for all ``k`` with ``t_start + k/fs <= t_end``; ``(N,)``."""
     if not (np.isfinite(fs) and fs > 0):
-        raise ValueError(f"fs must be a positive finite rate in Hz, got {fs!r}")
+        raise InputError(f"fs must be a positive finite rate in Hz, got {fs!r}")
     if not (np.isfinite(t_start) and np.isfinite(t_end)) or t_end < t_start:
-        raise ValueError(f"need finite t_start <= t_end, got t_start={t_start!r}, t_end={t_end!r}")
+        raise InputError(f"need finite t_start <= t_end, got t_start={t_start!r}, t_end={t_end!r}")
     # The small tolerance keeps an end point that lands exactly on the grid despite rounding.
     n = int(np.floor((t_end - t_start) * fs + 1e-9)) + 1
     return t_start + np.arange(n) / fs
@@ -161,15 +162,15 @@ def uniform_times(t_start: float, t_end: float, fs: float) -> Array:
 
 def _check_times(t_src: Array, n: int, t_out: Array) -> None:
     if t_src.ndim != 1 or t_src.size != n:
-        raise ValueError(f"t_src must be (T,) matching the data's first axis {n}, got shape {t_src.shape}")
+        raise InputError(f"t_src must be (T,) matching the data's first axis {n}, got shape {t_src.shape}")
     if n < 2:
-        raise ValueError("resampling needs at least 2 source samples")
+        raise InputError("resampling needs at least 2 source samples")
     if not np.all(np.diff(t_src) > 0):
-        raise ValueError("t_src must be strictly increasing (drop duplicate time stamps first)")
+        raise InputError("t_src must be strictly increasing (drop duplicate time stamps first)")
     if t_out.ndim != 1:
-        raise ValueError(f"t_out must be 1-D, got shape {t_out.shape}")
+        raise InputError(f"t_out must be 1-D, got shape {t_out.shape}")
     if t_out.size and (t_out[0] < t_src[0] - 1e-9 or t_out[-1] > t_src[-1] + 1e-9):
-        raise ValueError(
+        raise InputError(
             f"t_out [{t_out[0]:.6f}, {t_out[-1]:.6f}] s must lie inside "
             f"t_src [{t_src[0]:.6f}, {t_src[-1]:.6f}] s"
         )
@@ -249,7 +250,7 @@ def calibration_window(n_samples: int, fs: float, seconds: float = 5.0) -> slice
     """The slice of the first ``seconds`` (s) of a trial at ``fs`` (Hz): the static N-pose window."""
     n = int(round(seconds * fs))
     if n < 1 or n > n_samples:
-        raise ValueError(
+        raise InputError(
             f"calibration window of {seconds} s at {fs} Hz ({n} samples) does not fit {n_samples} samples"
         )
     return slice(0, n)
@@ -261,18 +262,18 @@ def _window(x: Array, window: slice | ArrayLike) -> Array:
     else:
         m = np.asarray(window)
         if m.dtype != np.bool_ or m.shape != x.shape[:1]:
-            raise ValueError(f"window must be a slice or a (T,) boolean mask of length {x.shape[0]}")
+            raise InputError(f"window must be a slice or a (T,) boolean mask of length {x.shape[0]}")
         w = x[m]
     if w.shape[0] == 0:
-        raise ValueError("the calibration window selects no samples")
+        raise InputError("the calibration window selects no samples")
     return w
 
 
 def _check_tsc(name: str, x: Array) -> None:
     if x.ndim != 3 or x.shape[-1] != 3:
-        raise ValueError(f"{name} must be (T, S, 3), got shape {x.shape}")
+        raise InputError(f"{name} must be (T, S, 3), got shape {x.shape}")
     if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} contains non-finite values; interpolate missing samples first")
+        raise InputError(f"{name} contains non-finite values; interpolate missing samples first")
 
 
 def static_calibration(
@@ -287,12 +288,12 @@ def static_calibration(
     for name, v in (("acc", a), ("gyr", g), ("mag", m)):
         _check_tsc(name, v)
     if not (a.shape == g.shape == m.shape):
-        raise ValueError(f"acc, gyr, mag shapes differ: {a.shape}, {g.shape}, {m.shape}")
+        raise InputError(f"acc, gyr, mag shapes differ: {a.shape}, {g.shape}, {m.shape}")
     aw, gw, mw = _window(a, window), _window(g, window), _window(m, window)
     acc_norm = np.linalg.norm(aw, axis=-1).mean(axis=0)
     mag_norm = np.linalg.norm(mw, axis=-1).mean(axis=0)
     if np.any(acc_norm <= 0) or np.any(mag_norm <= 0):
-        raise ValueError("accelerometer or magnetometer magnitude is zero in the calibration window")
+        raise InputError("accelerometer or magnetometer magnitude is zero in the calibration window")
     return StaticCalibration(acc_norm=acc_norm, gyr_bias=gw.mean(axis=0), mag_norm=mag_norm)
 
 
@@ -307,7 +308,7 @@ def apply_calibration(
     S = calib.gyr_bias.shape[0]
     for name, v in (("acc", a), ("gyr", g), ("mag", m)):
         if v.ndim != 3 or v.shape[1:] != (S, 3):
-            raise ValueError(f"{name} must be (T, {S}, 3) to match the calibration, got shape {v.shape}")
+            raise InputError(f"{name} must be (T, {S}, 3) to match the calibration, got shape {v.shape}")
     return a / calib.acc_norm[:, None], g - calib.gyr_bias, m / calib.mag_norm[:, None]
 
 
@@ -321,7 +322,7 @@ def apply_affine_calibration(x: ArrayLike, gain: ArrayLike, offset: ArrayLike) -
     g = np.asarray(gain, dtype=np.float64)
     b = np.asarray(offset, dtype=np.float64)
     if v.ndim != 3 or v.shape[-1] != 3 or g.shape != (v.shape[1], 3, 3) or b.shape != (v.shape[1], 3):
-        raise ValueError(f"need x (T, S, 3), gain (S, 3, 3), offset (S, 3); got {v.shape}, {g.shape}, {b.shape}")
+        raise InputError(f"need x (T, S, 3), gain (S, 3, 3), offset (S, 3); got {v.shape}, {g.shape}, {b.shape}")
     return np.einsum("sij,tsj->tsi", np.linalg.inv(g), v - b)
 
 
@@ -362,13 +363,13 @@ def static_s2s(
     """
     a = np.asarray(acc_window_mean, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"acc_window_mean must be (S, 3), got shape {a.shape}")
+        raise InputError(f"acc_window_mean must be (S, 3), got shape {a.shape}")
     S = a.shape[0]
     M = rot.identity((S,)) if manual is None else rot.normalize(manual)
     P = rot.identity((S,)) if pose is None else rot.normalize(pose)
     for name, v in (("manual", M), ("pose", P)):
         if v.shape != (S, 4):
-            raise ValueError(f"{name} must be (S, 4) = ({S}, 4), got shape {v.shape}")
+            raise InputError(f"{name} must be (S, 4) = ({S}, 4), got shape {v.shape}")
     # Gravity in the manually aligned frame, then the zero-yaw tilt that brings it to world up;
     # finally express the result in the T-pose segment frame: s2s = pose* ⊗ tilt ⊗ manual.
     tilt = rot.from_acc(rot.rotate(M, a))
@@ -380,7 +381,7 @@ def apply_s2s(vectors: ArrayLike, s2s: ArrayLike) -> Array:
     v = np.asarray(vectors, dtype=np.float64)
     q = np.asarray(s2s, dtype=np.float64)
     if v.ndim != 3 or v.shape[-1] != 3 or q.shape != (v.shape[1], 4):
-        raise ValueError(f"need vectors (T, S, 3) and s2s (S, 4); got {v.shape} and {q.shape}")
+        raise InputError(f"need vectors (T, S, 3) and s2s (S, 4); got {v.shape} and {q.shape}")
     return rot.rotate(q[None], v)
 
 
@@ -388,9 +389,9 @@ def trim_calibration(n_samples: int, fs: float, seconds: float = 5.0) -> slice:
     """Slice dropping the first ``seconds`` (s) of N-pose from a trial of ``n_samples`` at ``fs`` Hz."""
     n = int(round(seconds * fs))
     if n < 0:
-        raise ValueError(f"seconds must be >= 0, got {seconds}")
+        raise InputError(f"seconds must be >= 0, got {seconds}")
     if n >= n_samples:
-        raise ValueError(
+        raise InputError(
             f"trial of {n_samples} samples at {fs} Hz is not longer than the {seconds} s calibration window"
         )
     return slice(n, n_samples)

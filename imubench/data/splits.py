@@ -11,6 +11,8 @@ datasets use the same ids, so one assignment serves both. Training splits contai
 
 from __future__ import annotations
 
+from imubench.errors import UnknownNameError
+
 SPLITS_VERSION = "v1"
 
 #: Trial types allowed in a training split (the paper's "Data Splits" section).
@@ -49,7 +51,7 @@ def subject_split(dataset: str, subject: str) -> str:
         if subject in subjects:
             return name
     known = sorted(s for v in splits.values() for s in v)
-    raise KeyError(f"subject {subject!r} is not in the {dataset} split lists; known subjects: {known}")
+    raise UnknownNameError(f"subject {subject!r} is not in the {dataset} split lists; known subjects: {known}")
 
 
 def _family(dataset: str) -> str:
@@ -57,7 +59,7 @@ def _family(dataset: str) -> str:
     for fam in SPLITS_V1:
         if dataset == fam or dataset.endswith("-" + fam):
             return fam
-    raise KeyError(f"no subject splits for dataset {dataset!r}; expected a name ending in {sorted(SPLITS_V1)}")
+    raise UnknownNameError(f"no subject splits for dataset {dataset!r}; expected a name ending in {sorted(SPLITS_V1)}")
 
 
 def splits_for(dataset: str) -> dict[str, list[str]]:

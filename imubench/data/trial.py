@@ -8,11 +8,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench.errors import InputError
+
 #: Tolerance on |q| - 1 for stored reference quaternions (they are float32 on disk).
 UNIT_TOLERANCE = 1e-3
 
 
-class TrialValidationError(ValueError):
+class TrialValidationError(InputError):
     """A trial's content breaks the canonical format; the message names the trial and the field."""
 
     def __init__(self, trial_id: str, field_name: str, problem: str):

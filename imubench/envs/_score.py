@@ -9,11 +9,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from imubench import scoring
+
 OK = 0
 NON_FINITE = 1
 ZERO_NORM = 2
-#: Quaternions shorter than this are rejected as zero (they carry no orientation).
-MIN_NORM = 1e-9
+#: Quaternions shorter than this are rejected as zero: the scorer's one threshold (env, evaluate, submit).
+MIN_NORM = scoring.ZERO_NORM
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -7,7 +7,6 @@ reference orientations stay inside the env: they are read only to score an actio
 
 from __future__ import annotations
 
-import difflib
 import os
 from collections.abc import Sequence
 from typing import Any, SupportsFloat
@@ -18,16 +17,17 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
+from imubench import scoring
 from imubench.data.catalog import DATASETS, DatasetNotFoundError, open_dataset
 from imubench.data.dataset import Dataset
 from imubench.envs._score import NON_FINITE, OK, ZERO_NORM, normalize_rows, score_step
+from imubench.errors import InputError, UnknownNameError, did_you_mean
 from imubench.estimators import TrialSpec
-from imubench.metrics import rms
 
 Obs = dict[str, NDArray[Any]]
 
 
-class InvalidActionError(ValueError):
+class InvalidActionError(InputError):
     """An action is not ``(S, 4)`` finite, non-zero quaternions; the message says what and where."""
 
 
@@ -69,7 +69,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         self.trial_ids = _select_trials(self.dataset, split, trials)
         self.use_magnetometer = bool(use_magnetometer)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+            raise InputError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": float(self.dataset.fs)}
         s = len(self.dataset.segments)
@@ -106,7 +106,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         options = dict(options or {})
         choice = options.pop("trial", None)
         if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; the only option is 'trial'")
+            raise InputError(f"unknown reset option(s) {sorted(options)}; the only option is 'trial'")
         if seed is not None or self._order is None:
             self._order = self.np_random.permutation(len(self.trial_ids))
             self._pos = 0
@@ -155,20 +155,15 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         n = self._k or 0
         err = np.degrees(self._err[:n])
         scored = np.isfinite(err)
-        v = err[scored]
         count = np.maximum(scored.sum(axis=0), 1)
         per_segment = np.where(scored.any(axis=0), np.where(scored, err, 0.0).sum(axis=0) / count, np.nan)
-        nan = float("nan")
+        s = scoring.pooled_summary(err, self._mask[:n])  # the same statistics evaluate and submit report
         return {
-            "trial": self._loaded,
-            "n_samples": n,
-            "n_nan": int(err.size - v.size),
-            "qad_mean_deg": float(v.mean()) if v.size else nan,
-            "qad_std_deg": float(v.std()) if v.size else nan,
-            "qad_rmse_deg": float(np.sqrt(np.mean(v * v))) if v.size else nan,
-            "rmse_total_deg": float(rms(err, self._mask[:n, None])) if n else nan,
+            "trial": self._loaded, "n_samples": n, "n_nan": s["n_nan"],
+            "qad_mean_deg": s["qad_mean_deg"], "qad_std_deg": s["qad_std_deg"], "qad_rmse_deg": s["qad_rmse_deg"],
+            "rmse_total_deg": s["rmse_total_deg"],
             "qad_mean_deg_per_segment": dict(zip(self.dataset.segments, per_segment.tolist(), strict=True)),
-        }
+        }  # fmt: skip
 
     def render(self) -> str | None:
         """``"ansi"``: one line with the trial, the position and the last reward."""
@@ -192,9 +187,8 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
             return self.trial_ids[int(choice)]
         if choice in self.trial_ids:
             return str(choice)
-        close = difflib.get_close_matches(str(choice), self.trial_ids, n=3)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise KeyError(f"trial {choice!r} is not among this env's {len(self.trial_ids)} trials "
+        hint = did_you_mean(choice, self.trial_ids)
+        raise UnknownNameError(f"trial {choice!r} is not among this env's {len(self.trial_ids)} trials "
                        f"(dataset {self.dataset.name!r}, split {self.split!r}).{hint}")  # fmt: skip
 
     def _load(self, tid: str) -> None:
@@ -257,16 +251,16 @@ def _select_trials(dataset: Dataset, split: str, trials: Sequence[str] | int | N
         chosen = ids
     elif isinstance(trials, int | np.integer):
         if trials < 1:
-            raise ValueError(f"trials must be a positive count or a list of trial ids, got {trials}")
+            raise InputError(f"trials must be a positive count or a list of trial ids, got {trials}")
         chosen = ids[: int(trials)]
     else:
         if isinstance(trials, str):
             trials = [trials]
         missing = [t for t in trials if t not in ids]
         if missing:
-            raise KeyError(f"trial(s) {missing[:5]} are not in split {split!r} of dataset {dataset.name!r} "
+            raise UnknownNameError(f"trial(s) {missing[:5]} are not in split {split!r} of dataset {dataset.name!r} "
                            f"({len(ids)} trials, e.g. {ids[:3]})")  # fmt: skip
         chosen = list(trials)
     if not chosen:
-        raise ValueError(f"split {split!r} of dataset {dataset.name!r} has no trials")
+        raise InputError(f"split {split!r} of dataset {dataset.name!r} has no trials")
     return chosen

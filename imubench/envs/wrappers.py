@@ -20,6 +20,8 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench.errors import InputError, ParameterError, UnknownNameError
+
 Obs = dict[str, NDArray[Any]]
 CHANNELS = ("acc", "gyr", "mag")
 
@@ -32,7 +34,7 @@ class _Perturbation(gym.ObservationWrapper[Obs, Any, Obs], gym.utils.RecordConst
         gym.utils.RecordConstructorArgs.__init__(self, **({"seed": seed} if _seeded else {}), **kwargs)
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.observation_space, gym.spaces.Dict) or not set(CHANNELS) <= set(env.observation_space):
-            raise TypeError(f"{type(self).__name__} needs an env with Dict observations {CHANNELS} (a TrialEnv)")
+            raise ParameterError(f"{type(self).__name__} needs an env with Dict observations {CHANNELS} (a TrialEnv)")
         self._own_seed = seed
         # Salt by class and stack depth, so stacked wrappers (even two of one class) draw independently.
         depth, inner = 0, env
@@ -85,7 +87,7 @@ def _draw_spans(rng: np.random.Generator, n_samples: int, fs: float, rate_hz: fl
 def _check_range(name: str, value: tuple[float, float], low: float = 0.0) -> tuple[float, float]:
     lo, hi = (float(v) for v in value)
     if not low <= lo <= hi:
-        raise ValueError(f"{name} must be a (min, max) pair with {low} <= min <= max, got {value!r}")
+        raise InputError(f"{name} must be a (min, max) pair with {low} <= min <= max, got {value!r}")
     return lo, hi
 
 
@@ -96,7 +98,7 @@ def _segment_indices(env: gym.Env[Obs, Any], segments: Sequence[str] | None) -> 
     out = []
     for seg in segments:
         if seg not in names:
-            raise KeyError(f"unknown segment {seg!r}; this env's segments are {names}")
+            raise UnknownNameError(f"unknown segment {seg!r}; this env's segments are {names}")
         out.append(names.index(seg))
     return out
 
@@ -112,7 +114,7 @@ class MagneticDisturbance(_Perturbation):
                  duration_s: tuple[float, float] = (1.0, 5.0), ramp_s: float = 0.5,
                  segments: Sequence[str] | None = None, seed: int | None = None):  # fmt: skip
         if rate_hz < 0 or ramp_s < 0:
-            raise ValueError(f"rate_hz and ramp_s must be >= 0, got rate_hz={rate_hz}, ramp_s={ramp_s}")
+            raise InputError(f"rate_hz and ramp_s must be >= 0, got rate_hz={rate_hz}, ramp_s={ramp_s}")
         super().__init__(env, seed=seed, rate_hz=rate_hz, magnitude=magnitude, duration_s=duration_s,
                          ramp_s=ramp_s, segments=segments)  # fmt: skip
         self.rate_hz, self.ramp_s = float(rate_hz), float(ramp_s)
@@ -150,10 +152,10 @@ class SensorDropout(_Perturbation):
                  spans: Sequence[tuple[str, float, float]] = (), channels: Sequence[str] = CHANNELS,
                  segments: Sequence[str] | None = None, seed: int | None = None):  # fmt: skip
         if rate_hz < 0:
-            raise ValueError(f"rate_hz must be >= 0, got {rate_hz}")
+            raise InputError(f"rate_hz must be >= 0, got {rate_hz}")
         bad = [c for c in channels if c not in CHANNELS]
         if bad or not channels:
-            raise ValueError(f"channels must be a non-empty subset of {CHANNELS}, got {tuple(channels)}")
+            raise InputError(f"channels must be a non-empty subset of {CHANNELS}, got {tuple(channels)}")
         super().__init__(env, seed=seed, rate_hz=rate_hz, duration_s=duration_s, spans=spans, channels=channels,
                          segments=segments)  # fmt: skip
         self.rate_hz = float(rate_hz)
@@ -162,7 +164,7 @@ class SensorDropout(_Perturbation):
         self.segments = _segment_indices(env, segments)
         self.spans = [(_segment_indices(env, [seg])[0], float(a), float(b)) for seg, a, b in spans]  # type: ignore[index]
         if any(b <= a for _, a, b in self.spans):
-            raise ValueError(f"each span must be (segment, start_s, stop_s) with stop_s > start_s, got {spans!r}")
+            raise InputError(f"each span must be (segment, start_s, stop_s) with stop_s > start_s, got {spans!r}")
         self.dropped: NDArray[np.bool_] = np.zeros((1, 1), bool)
 
     def plan(self, n_samples: int, n_segments: int, fs: float, info: dict[str, Any]) -> None:
@@ -187,7 +189,7 @@ class GyroBias(_Perturbation):
     def __init__(self, env: gym.Env[Obs, Any], std: float = float(np.radians(1.0)),
                  bias: Sequence[float] | Sequence[Sequence[float]] | None = None, seed: int | None = None):  # fmt: skip
         if std < 0:
-            raise ValueError(f"std must be >= 0 rad/s, got {std}")
+            raise InputError(f"std must be >= 0 rad/s, got {std}")
         super().__init__(env, seed=seed, std=std, bias=bias)
         self.std = float(std)
         s = env.observation_space["gyr"].shape[0]
@@ -195,7 +197,7 @@ class GyroBias(_Perturbation):
         if bias is not None:
             b = np.asarray(bias, dtype=np.float64)
             if b.shape not in ((3,), (s, 3)) or not np.all(np.isfinite(b)):
-                raise ValueError(f"bias must be finite with shape (3,) or ({s}, 3) rad/s, got shape {b.shape}")
+                raise InputError(f"bias must be finite with shape (3,) or ({s}, 3) rad/s, got shape {b.shape}")
             self.fixed = np.broadcast_to(b, (s, 3)).astype(np.float32)
         self.bias: NDArray[np.float32] = np.zeros((s, 3), np.float32)
 
@@ -214,7 +216,7 @@ class ExtraNoise(_Perturbation):
                  seed: int | None = None):  # fmt: skip
         stds = {"acc": acc_std, "gyr": gyr_std, "mag": mag_std}
         if any(not np.isfinite(v) or v < 0 for v in stds.values()):
-            raise ValueError(f"noise standard deviations must be finite and >= 0, got {stds}")
+            raise InputError(f"noise standard deviations must be finite and >= 0, got {stds}")
         super().__init__(env, seed=seed, acc_std=acc_std, gyr_std=gyr_std, mag_std=mag_std)
         self.stds = {c: float(v) for c, v in stds.items() if v > 0}
 

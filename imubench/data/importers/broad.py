@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from imubench import rotations as rot
 from imubench.data.segments import SINGLE_IMU
+from imubench.errors import InputError, MissingFileError
 
 #: Standard gravity (m/s²) used to express acc in g.
 G0 = 9.80665
@@ -43,7 +44,7 @@ TRIAL_NAME = re.compile(r"^(\d{2})_([A-Za-z0-9_]+)$")
 DATASET_VERSION = "1"
 
 
-class BroadFormatError(ValueError):
+class BroadFormatError(InputError):
     """A BROAD file lacks a variable or has the wrong shape; the message names the file and the field."""
 
 
@@ -153,7 +154,7 @@ def find_trials(src: str | Path) -> list[Path]:
     """
     src = Path(src)
     if not src.exists():
-        raise FileNotFoundError(f"BROAD source not found: {src}")
+        raise MissingFileError(f"BROAD source not found: {src}")
     if src.is_file():
         return [src]
     by_name: dict[str, Path] = {}
@@ -164,7 +165,7 @@ def find_trials(src: str | Path) -> list[Path]:
         if p.stem not in by_name or (by_name[p.stem].suffix.lower() == ".mat" and ext != ".mat"):
             by_name[p.stem] = p
     if not by_name:
-        raise FileNotFoundError(
+        raise MissingFileError(
             f"no BROAD trial files (NN_<name>.hdf5 or .mat) under {src}; point to BROAD's data_hdf5 or data_mat"
         )
     return [by_name[k] for k in sorted(by_name)]

@@ -56,6 +56,7 @@ from imubench.data.importers.cip_common import (
 )
 from imubench.data.importers.cip_npz import read_npz
 from imubench.data.trial import Trial
+from imubench.errors import MissingFileError
 
 Array = NDArray[np.float64]
 
@@ -382,7 +383,7 @@ def import_cip(kind: str, src: Path, dest: Path | None = None, progress: bool = 
     kind = check_kind(kind)
     src = Path(src).expanduser()
     if not src.exists():
-        raise FileNotFoundError(f"CIP source not found: {src}")
+        raise MissingFileError(f"CIP source not found: {src}")
     name = DATASET_NAMES[kind]
     dest = Path(dest) if dest is not None else dataset_path(name)
     root = _kind_root(kind, src)

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from imubench.errors import InputError
+
 #: Standard gravity (m/s²) used to convert raw accelerometer readings to g.
 GRAVITY = 9.80665
 
@@ -108,7 +110,7 @@ DATA_FILE_NAMES = {"ergowear": "ErgowearDataset.npz", "mtwawinda": "MTwAwindaDat
 S2S_JSON_NAME = "s2s_calibration_optim.json"
 
 
-class CIPFormatError(ValueError):
+class CIPFormatError(InputError):
     """A CIP input file is malformed; the message names the file and what was expected."""
 
     def __init__(self, path: str | Path, problem: str) -> None:
@@ -138,5 +140,5 @@ def check_kind(kind: str) -> str:
     """Validate ``kind`` ("ergowear" | "mtwawinda", case-insensitive) and return it lower-cased."""
     k = kind.lower().removeprefix("cip-")
     if k not in KINDS:
-        raise ValueError(f"unknown CIP kind {kind!r}; expected one of {KINDS}")
+        raise InputError(f"unknown CIP kind {kind!r}; expected one of {KINDS}")
     return k

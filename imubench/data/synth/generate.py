@@ -12,6 +12,7 @@ from imubench.data.synth.population import TrialPlan, trial_plans
 from imubench.data.synth.profiles import PROFILES, HardwareProfile
 from imubench.data.synth.simulate import SimContext, simulate_trial
 from imubench.data.trial import Trial
+from imubench.errors import InputError
 
 #: Version of the simulator; bump whenever the generated data changes for the same seed and scale.
 GENERATOR_VERSION = "1.5.0"
@@ -42,10 +43,10 @@ def resolve_scale(scale: float | str | None) -> float:
         try:
             scale = float(key)
         except ValueError:
-            raise ValueError(f"scale must be a positive number or 'small', got {scale!r}") from None
+            raise InputError(f"scale must be a positive number or 'small', got {scale!r}") from None
     value = float(scale)
     if not (value > 0 and value <= 10):
-        raise ValueError(f"scale must be in (0, 10] (1.0 = the paper's sample counts), got {scale!r}")
+        raise InputError(f"scale must be in (0, 10] (1.0 = the paper's sample counts), got {scale!r}")
     return value
 
 
@@ -78,16 +79,16 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     overrides the dataset's hardware profile (e.g. ``profile.noise_free()`` in tests). Returns ``path``.
     """
     if name not in FAMILIES:
-        raise ValueError(f"unknown simulated dataset {name!r}; expected one of {sorted(FAMILIES)}")
+        raise InputError(f"unknown simulated dataset {name!r}; expected one of {sorted(FAMILIES)}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     family = FAMILIES[name]
     s = resolve_scale(scale)
     prof = profile or PROFILES[name]
     plans = trial_plans(family, seed)
     n_jobs = _default_jobs(s) if jobs is None else int(jobs)
     if n_jobs < 1:
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+        raise InputError(f"jobs must be a positive integer, got {jobs!r}")
     splits: dict[str, list[str]] = {"train": [], "val": [], "test": []}
     for p in plans:
         splits[p.split].append(p.id)

@@ -1,0 +1,36 @@
+"""The printed form of a result (what ``imubench evaluate`` shows): headline, timing, per-segment table."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from imubench.results.schema import Result
+
+
+def _fmt(x: Any, digits: int = 2) -> str:
+    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
+
+
+def format_result(result: Result) -> str:
+    """The printed summary of a result: headline figure, timing and a per-segment table (degrees)."""
+    from tabulate import tabulate
+
+    s = result.summary
+    head = (
+        f"{result.name} {result.estimator.get('version', '')} on {result.dataset['name']} "
+        f"(sha256 {result.dataset['sha256'][:12]}, scale {result.dataset.get('scale')}) "
+        f"split {result.split['name']} ({result.split['n_trials']} trials)\n"
+        f"QAD {_fmt(s.get('qad_mean_deg'))} ± {_fmt(s.get('qad_std_deg'))} deg (pooled mean ± std), "
+        f"RMSE {_fmt(s.get('qad_rmse_deg'))}, heading RMSE {_fmt(s.get('heading_rmse_deg'))}, "
+        f"inclination RMSE {_fmt(s.get('inclination_rmse_deg'))} deg\n"
+        f"latency {_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)} ms/sample "
+        f"(full body), throughput {_fmt(s.get('throughput_samples_per_s'), 0)} segment-samples/s"
+    )
+    rows = [[r["segment"], _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_std_deg")), _fmt(r.get("qad_median_deg")),
+             _fmt(r.get("qad_p95_deg")), _fmt(r.get("heading_rmse_deg")), _fmt(r.get("inclination_rmse_deg"))]
+            for r in result.per_segment]  # fmt: skip
+    table = tabulate(rows, headers=["segment", "mean", "std", "median", "p95", "heading RMSE", "inclination RMSE"],
+                     tablefmt="github")  # fmt: skip
+    files = "".join(f"\n{kind}: {path}" for kind, path in sorted(result.files.items()) if path)
+    return head + "\n\n" + table + ("\n" + files if files else "")

@@ -1,0 +1,237 @@
+"""The one scorer: the constants that say what a valid estimate is, and the accumulator of QAD statistics.
+
+The env (per step), ``evaluate`` (the harness) and ``submit`` all score through this module, so a score
+never depends on the path that produced it. Quaternions are ``(w, x, y, z)`` rotating segment -> NWU
+world; estimates are scored at their float32 storage precision (cast first), so the same estimates give
+bit-identical scores from memory, from the harness's file or from a hand-written float64 file.
+
+Metric rules: ``summary.qad_mean_deg/qad_std_deg/qad_rmse_deg`` are pooled over every valid sample and
+segment of the split (the paper's figure). ``rmse_*`` are per trial, RMS over the trial's motion mask
+(all samples when it has none, BROAD's definition); ``summary.rmse_total_deg/heading_rmse_deg/
+inclination_rmse_deg`` are their mean over trials. Reference samples that are NaN are skipped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imubench import metrics
+from imubench.errors import ProblemsError
+
+#: Storage precision of estimates: they are cast to it before scoring.
+PREDICTIONS_DTYPE = np.float32
+#: Quaternions shorter than this carry no orientation and are refused (env action, harness job, submission).
+ZERO_NORM = 1e-6
+
+
+class PredictionsError(ProblemsError):
+    """Predictions cannot be scored; ``problems`` lists every problem found (not just the first)."""
+
+    def __init__(self, problems: list[str], source: str = "predictions"):
+        super().__init__(problems, source)
+
+    def format(self) -> str:
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        return f"{self.source}: {len(self.problems)} problem(s):\n{lines}"
+
+
+def _first(mask: NDArray[np.bool_]) -> str:
+    k, s = np.argwhere(mask)[0][:2]
+    return f"first at sample {k}, segment {s}"
+
+
+def quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]:
+    """Problems of one trial's estimates ``arr`` against the expected ``(T, S, 4)`` ``shape``: dtype, shape,
+    NaN/inf and zero-norm (< :data:`ZERO_NORM` at float32 precision) quaternions; empty when valid."""
+    a = np.asarray(arr)
+    if a.dtype.kind not in "fiu":
+        return [f"trial {tid!r}: dtype {a.dtype} is not numeric (expected float quaternions)"]
+    if a.shape != shape:
+        return [f"trial {tid!r}: shape {a.shape}, expected {shape} (T, S, 4 = w, x, y, z)"]
+    problems = []
+    a = a.astype(PREDICTIONS_DTYPE).astype(np.float64)
+    bad = ~np.isfinite(a).all(axis=-1)
+    if bad.any():
+        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf ({_first(bad)})")
+    norm = np.linalg.norm(np.where(bad[..., None], 1.0, a), axis=-1)
+    zero = ~bad & (norm < ZERO_NORM)
+    if zero.any():
+        problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) ({_first(zero)})")
+    return problems
+
+
+def pooled_summary(err_deg: ArrayLike, mask: ArrayLike | None = None) -> dict[str, Any]:
+    """Pooled QAD statistics of a ``(T, S)`` error array in degrees (NaN = no reference, skipped and counted):
+    ``n_nan, qad_mean_deg, qad_std_deg, qad_rmse_deg, qad_median_deg, qad_p95_deg``; ``rmse_total_deg`` over
+    the ``(T,)`` motion ``mask`` (all samples when None). The env's episode summary uses it as is."""
+    err = np.asarray(err_deg, dtype=np.float64)
+    pooled = metrics.PooledStats(n_segments=err.shape[1])
+    pooled.add(err)
+    v = err[np.isfinite(err)]
+    m = np.ones(err.shape[0], bool) if mask is None else np.asarray(mask, bool)
+    nan = float("nan")
+    return {
+        "n_nan": pooled.n_nan, "qad_mean_deg": pooled.mean, "qad_std_deg": pooled.std, "qad_rmse_deg": pooled.rmse,
+        "qad_median_deg": float(np.median(v)) if v.size else nan,
+        "qad_p95_deg": float(np.percentile(v, 95)) if v.size else nan,
+        "rmse_total_deg": float(metrics.rms(err, m[:, None])) if err.shape[0] else nan,
+    }  # fmt: skip
+
+
+class SplitScorer:
+    """Accumulates trial after trial into the ``{summary, per_trial, per_segment}`` block of a result.
+
+    Each trial's heading and inclination errors are computed once and feed both the per-trial RMSE and the
+    per-segment split.
+    """
+
+    def __init__(self, segments: tuple[str, ...]):
+        self.segments = tuple(segments)
+        s = len(self.segments)
+        self.pooled = metrics.PooledStats(n_segments=s)
+        self.errors: list[NDArray[np.float64]] = []
+        self.per_trial: list[dict[str, Any]] = []
+        self.split_sq = np.zeros((3, s))  # Σ heading², Σ inclination², count, over the motion masks
+        self.n_samples = 0
+
+    def add(self, trial: Any, q: ArrayLike) -> dict[str, Any]:
+        """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row."""
+        q = np.asarray(q, dtype=PREDICTIONS_DTYPE).astype(np.float64)
+        ref = np.asarray(trial.quat, dtype=np.float64)
+        t = ref.shape[0]
+        err = metrics.qad(q, ref, degrees=True)
+        total, head, incl = metrics.heading_inclination(q, ref, degrees=True)
+        mask = np.ones(t, bool) if trial.mask is None else np.asarray(trial.mask, bool)
+        self.pooled.add(err)
+        self.errors.append(err)
+        use = np.isfinite(head) & mask[:, None]
+        self.split_sq += [np.where(use, head * head, 0.0).sum(0), np.where(use, incl * incl, 0.0).sum(0), use.sum(0)]
+        self.n_samples += t
+        s = pooled_summary(err)
+        seg_n = np.isfinite(err).sum(axis=0)
+        with np.errstate(invalid="ignore"):
+            seg_mean = np.where(np.isfinite(err), err, 0.0).sum(axis=0) / seg_n
+        row = {
+            "trial": trial.id, "subject": trial.subject, "sequence": trial.sequence,
+            "n_samples": t, "n_nan": s["n_nan"],
+            "qad_mean_deg": s["qad_mean_deg"], "qad_std_deg": s["qad_std_deg"],
+            "qad_median_deg": s["qad_median_deg"], "qad_p95_deg": s["qad_p95_deg"],
+            "rmse_total_deg": float(metrics.rms(total, mask[:, None])),
+            "rmse_heading_deg": float(metrics.rms(head, mask[:, None])),
+            "rmse_inclination_deg": float(metrics.rms(incl, mask[:, None])),
+            "per_segment_qad_mean_deg": seg_mean.tolist(), "per_segment_n": seg_n.tolist(),
+        }  # fmt: skip
+        self.per_trial.append(row)
+        return row
+
+    def _segment_rows(self, allerr: NDArray[np.float64]) -> list[dict[str, Any]]:
+        rows = []
+        for s, name in enumerate(self.segments):
+            v = allerr[:, s]
+            v = v[np.isfinite(v)]
+            if v.size == 0:
+                rows.append({"segment": name, "n": 0})
+                continue
+            p05, p25, p50, p75, p95 = np.percentile(v, [5, 25, 50, 75, 95])
+            rows.append({
+                "segment": name, "n": int(v.size),
+                "qad_mean_deg": float(v.mean()), "qad_std_deg": float(v.std()),
+                "qad_median_deg": float(p50), "qad_p05_deg": float(p05), "qad_q25_deg": float(p25),
+                "qad_q75_deg": float(p75), "qad_p95_deg": float(p95), "qad_max_deg": float(v.max()),
+                "qad_rmse_deg": float(np.sqrt(np.mean(v * v))),
+            })  # fmt: skip
+            if self.split_sq[2, s] > 0:
+                rows[-1]["heading_rmse_deg"] = float(np.sqrt(self.split_sq[0, s] / self.split_sq[2, s]))
+                rows[-1]["inclination_rmse_deg"] = float(np.sqrt(self.split_sq[1, s] / self.split_sq[2, s]))
+        return rows
+
+    def result(self) -> dict[str, Any]:
+        """``{summary, per_trial, per_segment}`` of every trial added (degrees)."""
+        allerr = np.concatenate(self.errors, axis=0) if self.errors else np.empty((0, len(self.segments)))
+        finite = allerr[np.isfinite(allerr)]
+
+        def trial_mean(key: str) -> float:
+            vals = np.array([r[key] for r in self.per_trial], dtype=np.float64)
+            return float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+
+        p = self.pooled
+        summary = {
+            "qad_mean_deg": p.mean, "qad_std_deg": p.std, "qad_rmse_deg": p.rmse,
+            "qad_median_deg": float(np.median(finite)) if finite.size else float("nan"),
+            "qad_p95_deg": float(np.percentile(finite, 95)) if finite.size else float("nan"),
+            "rmse_total_deg": trial_mean("rmse_total_deg"),
+            "heading_rmse_deg": trial_mean("rmse_heading_deg"),
+            "inclination_rmse_deg": trial_mean("rmse_inclination_deg"),
+            "n_trials": len(self.per_trial), "n_samples": self.n_samples, "n_values": p.count, "n_nan": p.n_nan,
+        }  # fmt: skip
+        return {"summary": summary, "per_trial": self.per_trial, "per_segment": self._segment_rows(allerr)}
+
+
+def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], dataset: Any,
+                      split: str | None) -> list[str]:  # fmt: skip
+    """Problems of a predictions file's declared dataset and split against the ``dataset`` scored on.
+
+    A missing or null dataset hash is a problem: without it the predictions could be scored against any
+    dataset of that name.
+    """
+    problems = []
+    if meta_ds.get("name") != dataset.name:
+        problems.append(f"predictions are for dataset {meta_ds.get('name')!r}, scored against {dataset.name!r}")
+    sha = meta_ds.get("sha256")
+    if not isinstance(sha, str) or not sha:
+        problems.append(f"the predictions' dataset record has no sha256 (got {sha!r}); expected the content hash "
+                        f"of the dataset they were made on, e.g. {dataset.sha256}")  # fmt: skip
+    elif sha != dataset.sha256:
+        problems.append(f"dataset hash mismatch: predictions were made on sha256 {sha}, "
+                        f"the local {dataset.name!r} is {dataset.sha256}")  # fmt: skip
+    if split is not None and meta_sp.get("name") not in (None, split):
+        problems.append(f"predictions are for split {meta_sp.get('name')!r}, scored on {split!r}")
+    return problems
+
+
+def score_predictions(predictions: Any, dataset: Any, split: str | None = None) -> dict[str, Any]:
+    """Score predictions against ``dataset``'s reference on ``split``: ``{summary, per_trial, per_segment}``.
+
+    ``predictions`` maps trial id -> ``(T, S, 4)`` quaternions (w, x, y, z, segment -> NWU world), or is a
+    :class:`~imubench.results.Predictions` (anything with ``arrays``, ``dataset`` and ``split``) whose
+    dataset identity and split are checked too. Every problem (dataset name or hash mismatch or absence,
+    missing or extra trials, wrong shapes, NaN/inf or zero-norm quaternions) is collected and raised
+    together as :class:`PredictionsError`. All errors are in degrees.
+    """
+    problems: list[str] = []
+    if hasattr(predictions, "arrays") and hasattr(predictions, "dataset"):
+        arrays: Mapping[str, ArrayLike] = predictions.arrays
+        split = split or predictions.split.get("name")
+        problems += identity_problems(predictions.dataset, predictions.split, dataset, split)
+    else:
+        arrays = predictions
+    split = split or "test"
+    if split not in dataset.splits:
+        raise PredictionsError([f"dataset {dataset.name!r} has no split {split!r}; available: "
+                                f"{sorted(dataset.splits)}"])  # fmt: skip
+    expected = dataset.split(split)
+    missing = sorted(set(expected) - set(arrays))
+    extra = sorted(set(arrays) - set(expected))
+    if missing:
+        problems.append(f"{len(missing)} missing trial(s) of split {split!r}: {missing[:10]}"
+                        + (" ..." if len(missing) > 10 else ""))  # fmt: skip
+    if extra:
+        problems.append(f"{len(extra)} extra trial(s) not in split {split!r}: {extra[:10]}"
+                        + (" ..." if len(extra) > 10 else ""))  # fmt: skip
+    scorer = SplitScorer(tuple(dataset.segments))
+    for tid in expected:
+        if tid not in arrays:
+            continue
+        trial = dataset.trial(tid)
+        found = quaternion_problems(tid, arrays[tid], (trial.n_samples, trial.n_segments, 4))
+        if found or problems:
+            problems.extend(found)
+            continue  # keep checking the other trials so every problem is listed
+        scorer.add(trial, arrays[tid])
+    if problems:
+        raise PredictionsError(problems)
+    return scorer.result()
