@@ -32,7 +32,9 @@ from numpy.typing import NDArray
 from imubench.errors import InputError, ParameterError, UnknownNameError
 
 ENTRY_POINT_GROUP = "imubench.estimators"
-FAMILIES = ("classical", "nn", "hybrid", "peer", "user")
+# The approaches of the Deep Inertial Pose study, plus peers (other libraries) and users.
+FAMILIES = ("classical", "peer", "model-free", "hybrid-complementary", "hybrid-cff", "user")
+LEARNED_FAMILIES = ("model-free", "hybrid-complementary", "hybrid-cff")
 
 
 @dataclass(frozen=True)
