@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imubench import rotations as rot
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
+from imubench.errors import InputError, UnknownNameError
 
 Array = NDArray[np.float64]
 
@@ -44,7 +45,7 @@ _RIGHT, _LEFT = (0.0, -1.0, 0.0), (0.0, 1.0, 0.0)  # NWU: y points west, the bod
 DUMMY_LENGTHS = {"ergowear": {"scapula": 0.15}, "mtwawinda": {"scapula": 0.05, "hip": 0.10}}
 
 
-class KinematicsError(ValueError):
+class KinematicsError(InputError):
     """Forward kinematics cannot be set up or applied as asked; the message names what and what was expected."""
 
 
@@ -144,8 +145,7 @@ class Skeleton:
         try:
             return self.keypoints.index(name)
         except ValueError:
-            raise KinematicsError(f"unknown keypoint {name!r} for skeleton {self.name!r}; "
-                                  f"expected one of {self.keypoints}") from None  # fmt: skip
+            raise UnknownNameError.of(f"keypoint of skeleton {self.name!r}", name, self.keypoints) from None
 
 
 def _make(segset: SegmentSet, keypoints: Sequence[str],

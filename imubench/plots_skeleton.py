@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from imubench import kinematics as kin
 from imubench import metrics
 from imubench import rotations as rot
+from imubench.errors import InputError
 
 Array = NDArray[np.float64]
 
@@ -75,7 +76,7 @@ class SkeletonCanvas:
                  animated: bool = False) -> None:  # fmt: skip
         unknown = [v for v in views if v not in VIEWS]
         if unknown or not views:
-            raise ValueError(f"unknown view(s) {unknown}; expected some of {list(VIEWS)}")
+            raise InputError(f"unknown view(s) {unknown}; expected some of {list(VIEWS)}")
         self.skeleton = skeleton
         self.views = tuple(views)
         w = 3.3 * len(self.views) + 0.9
@@ -211,7 +212,7 @@ class TrialFrames:
     def index(self, time_s: float) -> int:
         """The sample nearest ``time_s`` seconds from the start; a clear error outside the trial."""
         if not self.time[0] <= time_s <= self.time[-1] + 0.5 / self.trial.fs:
-            raise ValueError(f"time {time_s} s is outside trial {self.trial.id!r} (0 to {self.time[-1]:.2f} s)")
+            raise InputError(f"time {time_s} s is outside trial {self.trial.id!r} (0 to {self.time[-1]:.2f} s)")
         return int(np.argmin(np.abs(self.time - time_s)))
 
     def canvas(self, views: Sequence[str] = ("front", "side", "top"), strip: bool = True,
@@ -277,17 +278,17 @@ def write_animation(frames: TrialFrames, out: str | os.PathLike[str], fps: float
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):
-        raise ValueError(f"animation file must end in .gif or .mp4, got {out.name!r}")
+        raise InputError(f"animation file must end in .gif or .mp4, got {out.name!r}")
     if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+        raise InputError(f"fps must be positive, got {fps}")
     ffmpeg = _ffmpeg() if suffix == ".mp4" else None
     if suffix == ".mp4" and ffmpeg is None:
-        raise ValueError("writing .mp4 needs ffmpeg (on PATH, or pip install 'imubench[video]'); "
+        raise InputError("writing .mp4 needs ffmpeg (on PATH, or pip install 'imubench[video]'); "
                          "write a .gif instead")  # fmt: skip
     k0 = frames.index(start) if start is not None else 0
     k1 = frames.index(end) if end is not None else frames.trial.n_samples - 1
     if k1 < k0:
-        raise ValueError(f"end ({end} s) is before start ({start} s)")
+        raise InputError(f"end ({end} s) is before start ({start} s)")
     step = max(1, round(frames.trial.fs / fps))
     ks = range(k0, k1 + 1, step)
     canvas = frames.canvas(views, dpi=dpi, animated=True)

@@ -83,7 +83,9 @@ def plot(
     from imubench.plots import plot_result
 
     if time is not None and not skeleton:
-        raise ValueError("--time sets the instant of the skeleton picture; add --skeleton")
+        from imubench.errors import InputError
+
+        raise InputError("--time sets the instant of the skeleton picture; add --skeleton")
     paths = plot_result(result, out_dir=out, trial=trial, skeleton=skeleton, skeleton_time=time)
     if fmt is Format.json:
         emit_json([str(p) for p in paths])

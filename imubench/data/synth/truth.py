@@ -18,6 +18,7 @@ from imubench import rotations as rot
 from imubench.data.synth.body import REFERENCE_HEIGHT, SKELETONS
 from imubench.data.synth.population import subject_height
 from imubench.data.trial import Trial
+from imubench.errors import InputError
 
 Array = NDArray[np.float64]
 
@@ -27,7 +28,7 @@ def true_keypoints(trial: Trial, seed: int) -> Array:
     in the keypoint order of :func:`imubench.kinematics.skeleton_for` ``(trial.segments)``."""
     sk = kin.skeleton_for(trial.segments)
     if trial.pos is None:
-        raise ValueError(f"trial {trial.id!r} stores no segment positions (pos); only synthetic trials have them")
+        raise InputError(f"trial {trial.id!r} stores no segment positions (pos); only synthetic trials have them")
     model = SKELETONS[sk.name]
     scale = subject_height(sk.name, trial.subject, seed) / REFERENCE_HEIGHT
     pos = np.asarray(trial.pos, np.float64)
