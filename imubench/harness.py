@@ -418,6 +418,7 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     result = Result(
         dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=spec.record(),
         summary=summary, per_trial=scores["per_trial"], per_segment=scores["per_segment"],
+        per_keypoint=scores["per_keypoint"],
         environment=environment(), date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s,
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),

@@ -261,7 +261,8 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                    "params": m.get("params", {}), "trained_on": trained, "tuned_on": tuned,
                    "reference": m.get("reference", ""), "target": "submission"},
         summary={**scores["summary"], "latency_ms_median": None, "latency_ms_std": None},
-        per_trial=scores["per_trial"], per_segment=scores["per_segment"], environment=environment(),
+        per_trial=scores["per_trial"], per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"],
+        environment=environment(),
         date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=None,
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
@@ -313,6 +314,8 @@ class Row:
     date: str
     cpu: str | None
     content_sha256: str
+    #: Mean keypoint position error (cm; None for entries scored before positions, or bodies without a model).
+    pos_mean_cm: float | None = None
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -366,7 +369,8 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 name=d["estimator"]["name"], version=d["estimator"]["version"], family=d["estimator"]["family"],
                 kind=d["entry"].get("kind", "baseline"), qad_mean_deg=s.get("qad_mean_deg"),
                 qad_std_deg=s.get("qad_std_deg"), heading_rmse_deg=s.get("heading_rmse_deg"),
-                inclination_rmse_deg=s.get("inclination_rmse_deg"), latency_ms_median=s.get("latency_ms_median"),
+                inclination_rmse_deg=s.get("inclination_rmse_deg"), pos_mean_cm=s.get("pos_mean_cm"),
+                latency_ms_median=s.get("latency_ms_median"),
                 latency_ms_std=s.get("latency_ms_std"), flagged=_flagged(d), date=d.get("date", ""),
                 cpu=d.get("environment", {}).get("cpu"), content_sha256=d["entry"].get("content_sha256", ""),
             ))  # fmt: skip
@@ -385,11 +389,12 @@ HEADER = """# imubench leaderboard
 
 Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in degrees: pooled mean ± std
 over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
-trial over the motion mask, averaged over trials. Latency: median ± std of one full-body streaming `step`,
-in ms, on the machine named in the entry (— for submissions: the suite does not time what it did not run).
-Rows are ranked only within one dataset version and content hash. Duplicates: one row per estimator and
-version; the latest entry date wins. † trained or tuned on the evaluated split. Every score was computed by
-the suite from predictions (`imubench submit`), never taken from a submitter.
+trial over the motion mask, averaged over trials. Position: mean keypoint error in cm, root-relative, both
+poses through the suite's kinematic model (— where an entry predates it). Latency: median ± std of one
+full-body streaming `step`, in ms, on the machine named in the entry (— for submissions: the suite does not
+time what it did not run). Rows are ranked only within one dataset version and content hash. Duplicates: one
+row per estimator and version; the latest entry date wins. † trained or tuned on the evaluated split. Every
+score was computed by the suite from predictions (`imubench submit`), never taken from a submitter.
 """
 
 
@@ -402,12 +407,13 @@ def _group_title(r: Row) -> str:
 def _md_rows(rows: list[Row]) -> list[list[str]]:
     return [[str(r.rank), r.name + (" †" if r.flagged else ""), r.version, r.family,
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
+             _f(r.pos_mean_cm),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
              r.kind] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
-              "inclination RMSE (°)", "latency (ms)", "source"]  # fmt: skip
+              "inclination RMSE (°)", "position (cm)", "latency (ms)", "source"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:

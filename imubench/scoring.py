@@ -9,6 +9,11 @@ Metric rules: ``summary.qad_mean_deg/qad_std_deg/qad_rmse_deg`` are pooled over 
 segment of the split (the paper's figure). ``rmse_*`` are per trial, RMS over the trial's motion mask
 (all samples when it has none, BROAD's definition); ``summary.rmse_total_deg/heading_rmse_deg/
 inclination_rmse_deg`` are their mean over trials. Reference samples that are NaN are skipped.
+
+Position rules (segment sets with a kinematic model, :mod:`imubench.kinematics`): both poses go through the
+same model with its default lengths and the root (pelvis) at the origin; ``summary.pos_*_cm`` are pooled over
+every valid sample and non-root keypoint of the split (the root is 0 by construction), ``per_trial[].pos_mean_cm``
+over the trial's samples and keypoints, ``per_keypoint`` over the split's samples, all in centimetres.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imubench import metrics
+from imubench import kinematics, metrics
 from imubench.errors import ProblemsError
 
 #: Storage precision of estimates: they are cast to it before scoring.
@@ -97,6 +102,14 @@ class SplitScorer:
         self.per_trial: list[dict[str, Any]] = []
         self.split_sq = np.zeros((3, s))  # Σ heading², Σ inclination², count, over the motion masks
         self.n_samples = 0
+        try:
+            self.skeleton: kinematics.Skeleton | None = kinematics.skeleton_for(self.segments)
+        except kinematics.KinematicsError:
+            self.skeleton = None  # e.g. a single IMU: no pose, so no position error
+        if self.skeleton is not None:
+            self.keypoints = kinematics.scored_keypoints(self.skeleton)
+            self.pos_pooled = metrics.PooledStats(n_segments=len(self.keypoints))
+            self.pos_errors: list[NDArray[np.float32]] = []  # (T, K-1) per trial, for the percentiles
 
     def add(self, trial: Any, q: ArrayLike) -> dict[str, Any]:
         """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row."""
@@ -125,8 +138,34 @@ class SplitScorer:
             "rmse_inclination_deg": float(metrics.rms(incl, mask[:, None])),
             "per_segment_qad_mean_deg": seg_mean.tolist(), "per_segment_n": seg_n.tolist(),
         }  # fmt: skip
+        if self.skeleton is not None:
+            perr = kinematics.keypoint_errors(q, ref, self.skeleton)[:, self.keypoints]
+            self.pos_pooled.add(perr)
+            self.pos_errors.append(perr.astype(np.float32))
+            v = perr[np.isfinite(perr)]
+            row["pos_mean_cm"] = float(v.mean()) if v.size else float("nan")
         self.per_trial.append(row)
         return row
+
+    def _position(self) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """Pooled position summary (cm) and one row per non-root keypoint; empty without a kinematic model."""
+        if self.skeleton is None:
+            return {}, []
+        p = self.pos_pooled
+        allerr = np.concatenate(self.pos_errors) if self.pos_errors else np.empty((0, len(self.keypoints)))
+        nan = float("nan")
+        rows = []
+        for j, k in enumerate(self.keypoints):
+            v = allerr[:, j][np.isfinite(allerr[:, j])].astype(np.float64)
+            rows.append({"keypoint": self.skeleton.keypoints[k], "n": int(v.size),
+                         "pos_mean_cm": float(v.mean()) if v.size else nan,
+                         "pos_median_cm": float(np.median(v)) if v.size else nan,
+                         "pos_p95_cm": float(np.percentile(v, 95)) if v.size else nan})  # fmt: skip
+        finite = allerr[np.isfinite(allerr)]
+        summary = {"pos_mean_cm": p.mean, "pos_std_cm": p.std, "pos_rmse_cm": p.rmse,
+                   "pos_median_cm": float(np.median(finite)) if finite.size else nan,
+                   "pos_p95_cm": float(np.percentile(finite, 95)) if finite.size else nan}  # fmt: skip
+        return summary, rows
 
     def _segment_rows(self, allerr: NDArray[np.float64]) -> list[dict[str, Any]]:
         rows = []
@@ -150,7 +189,7 @@ class SplitScorer:
         return rows
 
     def result(self) -> dict[str, Any]:
-        """``{summary, per_trial, per_segment}`` of every trial added (degrees)."""
+        """``{summary, per_trial, per_segment, per_keypoint}`` of every trial added (degrees; positions in cm)."""
         allerr = np.concatenate(self.errors, axis=0) if self.errors else np.empty((0, len(self.segments)))
         finite = allerr[np.isfinite(allerr)]
 
@@ -168,7 +207,9 @@ class SplitScorer:
             "inclination_rmse_deg": trial_mean("rmse_inclination_deg"),
             "n_trials": len(self.per_trial), "n_samples": self.n_samples, "n_values": p.count, "n_nan": p.n_nan,
         }  # fmt: skip
-        return {"summary": summary, "per_trial": self.per_trial, "per_segment": self._segment_rows(allerr)}
+        pos_summary, per_keypoint = self._position()
+        return {"summary": {**summary, **pos_summary}, "per_trial": self.per_trial,
+                "per_segment": self._segment_rows(allerr), "per_keypoint": per_keypoint}  # fmt: skip
 
 
 def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], dataset: Any,
@@ -194,13 +235,14 @@ def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], da
 
 
 def score_predictions(predictions: Any, dataset: Any, split: str | None = None) -> dict[str, Any]:
-    """Score predictions against ``dataset``'s reference on ``split``: ``{summary, per_trial, per_segment}``.
+    """Score predictions against ``dataset``'s reference on ``split``: ``{summary, per_trial, per_segment,
+    per_keypoint}`` (``per_keypoint`` is empty for a segment set without a kinematic model).
 
     ``predictions`` maps trial id -> ``(T, S, 4)`` quaternions (w, x, y, z, segment -> NWU world), or is a
     :class:`~imubench.results.Predictions` (anything with ``arrays``, ``dataset`` and ``split``) whose
     dataset identity and split are checked too. Every problem (dataset name or hash mismatch or absence,
     missing or extra trials, wrong shapes, NaN/inf or zero-norm quaternions) is collected and raised
-    together as :class:`PredictionsError`. All errors are in degrees.
+    together as :class:`PredictionsError`. Angles are in degrees, positions in centimetres.
     """
     problems: list[str] = []
     if hasattr(predictions, "arrays") and hasattr(predictions, "dataset"):

@@ -262,3 +262,59 @@ def test_true_keypoints_and_the_model_floor_against_the_simulator(name: str) -> 
         # toes and arms keep an error even with the subject's lengths, the spine and legs do not.
         assert rows["right_knee"]["pos_mean_cm"] < 0.01 and rows["neck"]["pos_mean_cm"] < 0.01
         assert rows["right_toes"]["pos_mean_cm"] > 1.0 and rows["right_wrist"]["pos_mean_cm"] > 1.0
+
+
+def _tpose_dataset(path, lengths: dict[str, int]):  # type: ignore[no-untyped-def]
+    """A dataset whose reference is the T-pose throughout (only ``quat`` matters for scoring)."""
+    from imubench.data import Dataset, DatasetMeta, DatasetWriter, Trial
+
+    segs = ERGOWEAR.segments
+    trials = []
+    for tid, t in lengths.items():
+        z = np.zeros((t, len(segs), 3), np.float32)
+        up = z.copy()
+        up[..., 2] = 1.0
+        ident = R.identity((t, len(segs))).astype(np.float32)
+        trials.append(Trial(id=tid, subject=tid.split("_")[0], sequence="still", repetition="1", fs=60.0,
+                            segments=segs, acc=up, gyr=z, mag=up, quat=ident))  # fmt: skip
+    meta = DatasetMeta(name="tpose", version="1", fs=60.0, segments=segs, splits={"test": list(lengths)},
+                       provenance={"seed": 0, "scale": 1.0})  # fmt: skip
+    with DatasetWriter(path, meta) as wr:
+        for tr in trials:
+            wr.add(tr)
+    return Dataset(path)
+
+
+def test_scorer_position_error_is_zero_for_the_reference_and_hand_computed_for_a_bent_elbow(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from imubench.scoring import score_predictions
+
+    ds = _tpose_dataset(tmp_path / "tpose.h5", {"s00_a": 5, "s01_b": 15})
+    exact = {tid: ds.trial(tid).quat for tid in ds.split("test")}
+    zero = score_predictions(exact, ds, "test")
+    assert zero["summary"]["pos_mean_cm"] == 0.0 and zero["summary"]["pos_p95_cm"] == 0.0
+    assert [r["keypoint"] for r in zero["per_keypoint"]] == list(K.ERGOWEAR_SKELETON.keypoints[1:])
+    bent = dict(exact)
+    q = exact["s00_a"].astype(np.float64).copy()
+    q[:, ERGOWEAR.index("right_forearm")] = R.from_axis_angle([0.0, 0.0, 1.0], math.pi / 2)  # forearm forward
+    bent["s00_a"] = q
+    res = score_predictions(bent, ds, "test")
+    moved = 100.0 * 0.25 * math.sqrt(2.0)  # wrist and fingertips, the 2 of 11 non-root keypoints that move
+    rows = {r["keypoint"]: r for r in res["per_keypoint"]}
+    assert rows["right_wrist"]["pos_mean_cm"] == pytest.approx(moved * 5 / 20, abs=1e-4)  # float32 storage
+    assert rows["right_elbow"]["pos_mean_cm"] == 0.0 and rows["left_fingertips"]["pos_mean_cm"] == 0.0
+    trials = {r["trial"]: r for r in res["per_trial"]}
+    assert trials["s00_a"]["pos_mean_cm"] == pytest.approx(2 * moved / 11, abs=1e-4)
+    assert trials["s01_b"]["pos_mean_cm"] == 0.0
+    assert res["summary"]["pos_mean_cm"] == pytest.approx(2 * moved / 11 * 5 / 20, abs=1e-4)
+    assert res["summary"]["pos_p95_cm"] == 0.0  # 10 of 220 values are off: below the 95th percentile
+
+
+def test_scorer_has_no_position_error_without_a_kinematic_model(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from imubench.data import Dataset
+    from imubench.envs.toy import write_toy_dataset
+    from imubench.scoring import score_predictions
+
+    ds = Dataset(write_toy_dataset(tmp_path / "one.h5", segments=("imu",), splits={"test": 1}, n_samples=20))
+    res = score_predictions({t: ds.trial(t).quat for t in ds.split("test")}, ds, "test")
+    assert res["per_keypoint"] == [] and "pos_mean_cm" not in res["summary"]
+    assert "pos_mean_cm" not in res["per_trial"][0]

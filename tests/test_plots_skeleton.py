@@ -204,3 +204,29 @@ def test_cli_kinematics_floor_json() -> None:
     out = json.loads(res.stdout)
     assert out["summary"]["dataset"] == "synth-ergowear" and out["summary"]["pos_mean_cm"] > 0
     assert [r["keypoint"] for r in out["per_keypoint"]] == list(kin.ERGOWEAR_SKELETON.keypoints[1:])
+
+
+def test_evaluate_results_carry_position_errors(result) -> None:  # type: ignore[no-untyped-def]
+    """evaluate scores positions through the one scorer; the result file keeps them."""
+    from imubench.results import Result
+
+    s = result.summary
+    assert s["pos_mean_cm"] > 0 and s["pos_p95_cm"] >= s["pos_median_cm"] > 0
+    assert [r["keypoint"] for r in result.per_keypoint] == list(kin.ERGOWEAR_SKELETON.keypoints[1:])
+    assert all("pos_mean_cm" in r for r in result.per_trial)
+    loaded = Result.load(result.files["result"])
+    assert loaded.per_keypoint == result.per_keypoint and loaded.summary["pos_mean_cm"] == s["pos_mean_cm"]
+    from imubench.results import format_result
+
+    assert "position error" in format_result(loaded) and "right_fingertips" in format_result(loaded)
+
+
+def test_leaderboard_shows_the_position_column(result, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from imubench import leaderboard as lb
+
+    lb.write_entry(result, directory=tmp_path / "lb")
+    rows = lb.load_rows(tmp_path / "lb")
+    assert rows[0].pos_mean_cm == result.summary["pos_mean_cm"]
+    md = lb.render(rows, "md")
+    assert "position (cm)" in md and f"{result.summary['pos_mean_cm']:.2f}" in md
+    assert "pos_mean_cm" in lb.render(rows, "csv").splitlines()[0]

@@ -115,6 +115,8 @@ class Result:
     provenance: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, Any] = field(default_factory=dict)
     files: dict[str, Any] = field(default_factory=dict)
+    #: Position error (cm) per non-root keypoint; empty for a segment set without a kinematic model.
+    per_keypoint: list[dict[str, Any]] = field(default_factory=list)
     conventions: dict[str, Any] = field(default_factory=lambda: dict(CONVENTION))
     suite_version: str = __version__
     schema_version: int = SCHEMA_VERSION

@@ -13,7 +13,8 @@ def _fmt(x: Any, digits: int = 2) -> str:
 
 
 def format_result(result: Result) -> str:
-    """The printed summary of a result: headline figure, timing and a per-segment table (degrees)."""
+    """The printed summary of a result: headline figure, timing, a per-segment table (degrees) and, where the
+    segment set has a kinematic model, a per-keypoint position table (cm)."""
     from tabulate import tabulate
 
     s = result.summary
@@ -24,7 +25,9 @@ def format_result(result: Result) -> str:
         f"QAD {_fmt(s.get('qad_mean_deg'))} ± {_fmt(s.get('qad_std_deg'))} deg (pooled mean ± std), "
         f"RMSE {_fmt(s.get('qad_rmse_deg'))}, heading RMSE {_fmt(s.get('heading_rmse_deg'))}, "
         f"inclination RMSE {_fmt(s.get('inclination_rmse_deg'))} deg\n"
-        f"latency {_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)} ms/sample "
+        + (f"position error {_fmt(s.get('pos_mean_cm'))} ± {_fmt(s.get('pos_std_cm'))} cm (keypoints, root-relative, "
+           f"pooled mean ± std), p95 {_fmt(s.get('pos_p95_cm'))} cm\n" if "pos_mean_cm" in s else "")
+        + f"latency {_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)} ms/sample "
         f"(full body), throughput {_fmt(s.get('throughput_samples_per_s'), 0)} segment-samples/s"
     )
     rows = [[r["segment"], _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_std_deg")), _fmt(r.get("qad_median_deg")),
@@ -32,5 +35,10 @@ def format_result(result: Result) -> str:
             for r in result.per_segment]  # fmt: skip
     table = tabulate(rows, headers=["segment", "mean", "std", "median", "p95", "heading RMSE", "inclination RMSE"],
                      tablefmt="github")  # fmt: skip
+    if result.per_keypoint:
+        krows = [[r["keypoint"], _fmt(r.get("pos_mean_cm")), _fmt(r.get("pos_median_cm")), _fmt(r.get("pos_p95_cm"))]
+                 for r in result.per_keypoint]  # fmt: skip
+        table += "\n\n" + tabulate(krows, headers=["keypoint", "mean (cm)", "median (cm)", "p95 (cm)"],
+                                    tablefmt="github")  # fmt: skip
     files = "".join(f"\n{kind}: {path}" for kind, path in sorted(result.files.items()) if path)
     return head + "\n\n" + table + ("\n" + files if files else "")
