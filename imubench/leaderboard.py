@@ -423,6 +423,14 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
+def overview_order(rows: list[Row]) -> list[tuple[str, str]]:
+    """``(name, version)`` of every estimator, ordered by its mean rank across the groups it appears in."""
+    ranks: dict[tuple[str, str], list[int]] = {}
+    for r in rows:
+        ranks.setdefault((r.name, r.version), []).append(r.rank)
+    return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
+
+
 def format_overview(rows: list[Row]) -> str:
     """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
 
@@ -436,9 +444,7 @@ def format_overview(rows: list[Row]) -> str:
     for r in rows:
         key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
         groups.setdefault(key, {})[(r.name, r.version)] = r
-    names = sorted({(r.name, r.version) for r in rows},
-                   key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
-                                  / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
+    names = overview_order(rows)
     headers = ["estimator"]
     for (ds, _, sha, split, _) in groups:
         headers += [f"{ds} `{sha[:8]}` {split}: QAD (°)", "time (ms)"]

@@ -39,14 +39,31 @@ def submit(
 @app.command()
 def leaderboard(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="only these datasets"),
-    fmt: str = typer.Option("md", "--format", "-f", help="md, csv or json"),
+    fmt: str = typer.Option("md", "--format", "-f", help="md, csv, json, or html (a static site; needs --out)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="with --format html: folder to write the site into"),
+    stats: bool = typer.Option(True, "--stats/--no-stats",
+                               help="with --format html: descriptive statistics of local dataset files (cached)"),
 ) -> None:
     """Render the leaderboard: rows ranked within one dataset version, like the paper's tables."""
+    from imubench.cli._common import fail
     from imubench.leaderboard import leaderboard as render
 
-    if fmt not in ("md", "csv", "json", "table"):
-        typer.echo(f"error: --format must be md, csv or json, got {fmt!r}", err=True)
-        raise typer.Exit(2)
+    if fmt not in ("md", "csv", "json", "table", "html"):
+        fail(f"--format must be md, csv, json or html, got {fmt!r}")
+    if fmt == "html":
+        from imubench.site import SiteError, build_site
+
+        if out is None:
+            fail("--format html writes a folder: give it with --out DIR")
+        try:
+            report = build_site(out, datasets=dataset or None, stats=stats)
+        except SiteError as err:
+            fail(str(err))
+        typer.echo(f"wrote {report.out / 'index.html'}: {report.n_rows} rows, {report.n_files} files, "
+                   f"{report.n_bytes / 1024:.0f} KiB, in {report.seconds:.1f} s")
+        return
+    if out is not None:
+        fail("--out is only for --format html")
     typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt))
 
 
