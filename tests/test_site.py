@@ -100,7 +100,7 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # One table per release, each with its release id and full content hash, and the ranking rule.
     for ds in ("synth-ergowear", "synth-mtwawinda"):
         assert f"<code class=\"sha\">{_sha(ds)}</code>" in index
-        assert f"{ds}@1.5.0 · seed 0 · scale 1" in index
+        assert f'<code class="release-id">{ds}@1.5.0:scale-1:seed-0:profile</code>' in index
     assert "ranked only within one dataset release" in index
     tables = re.findall(r'<table class="board sortable" id="t-([^"]+)">(.*?)</table>', index, re.S)
     assert len(tables) == 2
@@ -261,7 +261,7 @@ def test_dataset_page_and_qad_over_time_from_a_local_run(tmp_path: Path) -> None
     for split, row in splits.items():
         assert f"<td>{split}</td><td class=\"num\">{row['subjects']}</td><td class=\"num\">{row['trials']}</td>" in page
     assert "Descriptive analysis" in page and "<td>Acc</td>" in page and "gyr_noise_dps_rthz" in page
-    assert "(the board's release)" in page
+    assert "(the same file as rows on this board)" in page
     detail = next(site.glob("e/*/madgwick-imu__*.html")).read_text()
     png = re.search(r'<img src="\.\./\.\./(e/[^"]+-qad-time\.png)"', detail)
     assert png is not None and (site / png.group(1)).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -311,3 +311,25 @@ def test_in_headless_chromium_sort_filter_open_detail(tmp_path: Path) -> None:
         b.click("p.crumbs a", navigates=True)
         assert b.eval("location.pathname").endswith("/index.html")
         assert b.errors == []
+
+
+def test_an_entry_with_only_the_schemas_keys_renders(tmp_path: Path) -> None:
+    d = make_result("bare", 10.0, None)
+    d["per_segment"] = [{"segment": s} for s in SEGMENTS]  # no percentiles: no boxplot, a note instead
+    d["per_trial"] = [{k: t[k] for k in ("trial", "qad_mean_deg", "rmse_total_deg", "rmse_heading_deg",
+                                         "rmse_inclination_deg")} for t in d["per_trial"]]  # fmt: skip
+    del d["dataset"]["seed"], d["estimator"]["tuned_on"]
+    d["provenance"] = {}
+    _add(d, kind="submission")
+    site = build_site(tmp_path / "site", stats=False).out
+    detail = next(site.glob("e/*/bare__*.html")).read_text()
+    assert "no per-segment percentiles" in detail and "subject00_walk" in detail
+    assert "No row of this release has a measured latency" in (site / "index.html").read_text()
+
+
+def test_an_unwritable_out_is_one_clear_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SiteError, match="cannot write there"):
+        build_site(blocker / "site", stats=False)
+    assert blocker.read_text() == "x"

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from imubench.errors import ImubenchError
 from imubench.io import atomic_write_json
 from imubench.paths import cache_dir
 
@@ -80,7 +81,7 @@ def dataset_page(name: str, releases: list[dict[str, Any]], slug: str, stats: bo
             ds = load_dataset(name, scale=scale, seed=int(seed or 0), generate=False)
         else:
             ds = load_dataset(name, generate=False)
-    except (DatasetNotFoundError, ValueError, KeyError, OSError) as err:
+    except (ImubenchError, DatasetNotFoundError, ValueError, KeyError, OSError) as err:
         page.local_note = f"Not on this machine ({type(err).__name__}): the tables below need the file."
         return page
     page.local = {**ds.describe(), "seed": getattr(ds, "seed", None), "hardware": ds.hardware, "path": str(ds.path)}

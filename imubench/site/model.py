@@ -8,6 +8,7 @@ the entries, and the paper's published values from :mod:`imubench.reproduce`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import shlex
@@ -23,9 +24,9 @@ FAMILY_ORDER = ("classical", "peer", "model-free", "hybrid-complementary", "hybr
 #: Summary keys of a position-error column (mean keypoint error), whichever the kinematics branch writes.
 _POS_RE = re.compile(r"^(pos|position|keypoint|mpjpe)[a-z_]*_(cm|mm|m)$")
 
-RULE = ("Rows are ranked only within one dataset release (dataset name, generator version, seed, scale and "
-        "hardware variant, shown with its content hash) and one split: scores of different releases are not "
-        "comparable and are never ranked together.")  # fmt: skip
+RULE = ("Rows are ranked only within one dataset release (dataset name, generator version, scale, seed and "
+        "hardware variant; the content hash is shown as provenance) and one split: scores of different releases "
+        "are not comparable and are never ranked together.")  # fmt: skip
 
 
 def safe(part: Any) -> str:
@@ -35,19 +36,19 @@ def safe(part: Any) -> str:
 
 
 def release_id(dataset: dict[str, Any]) -> str:
-    """The dataset release a row belongs to: the entry's own ``release`` when present, else composed from
-    name, generator version, seed, scale and hardware variant (the parts the entry records)."""
-    if isinstance(dataset.get("release"), str):
-        return dataset["release"]
-    parts = [f"{dataset.get('name')}@{dataset.get('version')}"]
-    if dataset.get("seed") is not None:
-        parts.append(f"seed {dataset['seed']}")
-    if dataset.get("scale") is not None:
-        parts.append(f"scale {dataset['scale']:g}" if isinstance(dataset["scale"], float | int) else
-                     f"scale {dataset['scale']}")  # fmt: skip
-    if dataset.get("hardware"):
-        parts.append(str(dataset["hardware"]))
-    return " · ".join(parts)
+    """The dataset release of a result's ``dataset`` record (``name@version:scale-S:seed-N:hardware``, or
+    ``name@version:sha-…`` for an imported dataset), as :mod:`imubench.data.release` names it where present."""
+    try:
+        from imubench.data.release import release_of_record
+    except ImportError:  # an imubench without release ids: the same form, from the record's own fields
+        name, version, scale = dataset.get("name"), dataset.get("version"), dataset.get("scale")
+        if dataset.get("release"):
+            return str(dataset["release"])
+        if scale is None:
+            return f"{name}@{version}:sha-{str(dataset.get('sha256', ''))[:12]}"
+        return f"{name}@{version}:scale-{float(scale):g}:seed-{int(dataset.get('seed') or 0)}:" \
+               f"{dataset.get('hardware') or 'profile'}"  # fmt: skip
+    return release_of_record(dataset)
 
 
 def position_key(summary: dict[str, Any]) -> str | None:
@@ -112,7 +113,13 @@ class Group:
     split: str
     split_sha256: str
     n_trials: int
+    release_ok: bool = True  # False: a file that did not match its release's fingerprint, ranked apart
     rows: list[SiteRow] = field(default_factory=list)
+
+    @property
+    def hashes(self) -> list[str]:
+        """Every dataset content hash among the rows (one per machine whose bytes differ), sorted."""
+        return sorted({r.row.dataset_sha256 for r in self.rows})
 
     @property
     def families(self) -> list[str]:
@@ -137,7 +144,11 @@ def order_families(families: set[str]) -> list[str]:
 
 
 def group_key(r: lb.Row) -> tuple[str, ...]:
-    """The key the board ranks within (as :func:`imubench.leaderboard.format_table` groups)."""
+    """The key the board ranks within: the row's dataset release and split where the board gives a release
+    (rows of one release from different machines share a table), else dataset version and content hash."""
+    release = getattr(r, "release", "")
+    if release:
+        return (r.dataset, release, r.split, r.split_sha256)
     return (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
 
 
@@ -170,20 +181,40 @@ class Board:
         return [r for g in self.groups for r in g.rows]
 
 
+def _entries(directory: str | Path | None, datasets: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
+    """``{(board, content hash): entry}`` of every board the rows come from."""
+    boards: list[tuple[Any, str]] = [(directory, getattr(lb, "LOCAL", ""))]
+    if hasattr(lb, "reference_dir"):  # a reference board beside the local one
+        ref = lb.reference_dir()
+        if ref is not None and (ref / "entries").is_dir():
+            boards.insert(0, (ref, lb.REFERENCE))
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for path, board in boards:
+        found = lb.load_entries(path, datasets, board=board) if board else lb.load_entries(path, datasets)
+        for e in found:
+            out.setdefault((board, e["entry"].get("content_sha256", "")), e)
+    return out
+
+
 def collect(directory: str | Path | None = None, datasets: list[str] | None = None) -> Board:
-    """Rows and entries of the leaderboard ``directory`` (the board's default when None), grouped by release."""
-    entries = {e["entry"].get("content_sha256", ""): e for e in lb.load_entries(directory, datasets)}
+    """Rows (as :func:`imubench.leaderboard.load_rows` ranks them: reference and local boards together) and
+    their entries, grouped by release; ``directory`` is the local board (its default when None)."""
+    entries = _entries(directory, datasets)
     rows = lb.load_rows(directory, datasets)
     groups: dict[tuple[str, ...], Group] = {}
     paper_cache: dict[str, dict[str, Any]] = {}
     for r in rows:
-        e = entries.get(r.content_sha256) or {}
+        e = entries.get((getattr(r, "board", ""), r.content_sha256)) or {}
         k = group_key(r)
         if k not in groups:
             ds = dict(e.get("dataset") or {"name": r.dataset, "version": r.dataset_version,
                                             "sha256": r.dataset_sha256, "scale": r.scale})  # fmt: skip
-            slug = f"{safe(r.dataset)}-{safe(r.dataset_version)}-{r.dataset_sha256[:12]}-{safe(r.split)}"
-            groups[k] = Group(k, slug, release_id(ds), ds, r.split, r.split_sha256, r.n_trials)
+            release = getattr(r, "release", "") or release_id(ds)
+            # Readable, and unique per table even where two keys look alike once made file-safe.
+            tag = hashlib.sha256(json.dumps(k).encode()).hexdigest()[:8]
+            slug = f"{safe(r.dataset)}-{safe(release.split('@')[-1])[:40]}-{safe(r.split)}-{tag}"
+            groups[k] = Group(k, slug, release, ds, r.split, r.split_sha256, r.n_trials,
+                              release_ok=bool(getattr(r, "release_ok", True)))  # fmt: skip
         g = groups[k]
         paper = paper_cache.setdefault(r.dataset, _paper_for(r.dataset)).get(r.name)
         pos_key = position_key(e.get("summary", {}))

@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import InputError
 from imubench.site import model, svg
 from imubench.site.datasets import DatasetPage, dataset_page
 
@@ -35,7 +36,7 @@ MARKER = ".imubench-site"
 STATIC_FILES = ("site.css", "site.js")
 
 
-class SiteError(ValueError):
+class SiteError(InputError):
     """The site cannot be written where asked (one line: what and why)."""
 
 
@@ -128,8 +129,11 @@ def _prepare_out(out: Path) -> Path:
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).exists():
         raise SiteError(f"--out {out}: the folder is not empty and holds no imubench site ({MARKER}); "
                         "choose an empty or new folder")  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    except OSError as err:
+        raise SiteError(f"--out {out}: cannot write there ({err.strerror or err})") from None
     tmp.chmod(0o755)  # mkdtemp makes it private; a site is meant to be read (published, served)
     return tmp
 
@@ -183,6 +187,9 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
             _dataset(env, tmp, page, board, common)
         (tmp / MARKER).write_text(f"imubench {__version__} static site; safe to replace by the next render\n")
         _swap_in(tmp, out)
+    except OSError as err:  # a full disk or a folder that vanished: one line, the old site untouched
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise SiteError(f"--out {out}: writing the site failed ({err.strerror or err})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
