@@ -426,11 +426,16 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
-def overview_order(rows: list[Row]) -> list[tuple[str, str]]:
-    """``(name, version)`` of every estimator, ordered by its mean rank across the groups it appears in."""
-    ranks: dict[tuple[str, str], list[int]] = {}
+def overview_key(r: Row) -> tuple[str, ...]:
+    """The overview line a row belongs to: ``(name, version)``."""
+    return (r.name, r.version)
+
+
+def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
+    """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
+    ranks: dict[tuple[str, ...], list[int]] = {}
     for r in rows:
-        ranks.setdefault((r.name, r.version), []).append(r.rank)
+        ranks.setdefault(overview_key(r), []).append(r.rank)
     return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
 
 
@@ -446,7 +451,7 @@ def format_overview(rows: list[Row]) -> str:
     groups: dict[tuple[str, ...], dict[tuple[str, str], Row]] = {}
     for r in rows:
         key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
-        groups.setdefault(key, {})[(r.name, r.version)] = r
+        groups.setdefault(key, {})[overview_key(r)] = r
     names = overview_order(rows)
     headers = ["estimator"]
     for (ds, _, sha, split, _) in groups:

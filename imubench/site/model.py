@@ -174,7 +174,7 @@ class Board:
     """Everything the site renders: release groups (in the board's order) and the overview order."""
 
     groups: list[Group]
-    overview: list[tuple[str, str]]  # (name, version) in the paper-shaped overview's order
+    overview: list[tuple[str, ...]]  # imubench.leaderboard.overview_key of each line, in the overview's order
 
     @property
     def rows(self) -> list[SiteRow]:

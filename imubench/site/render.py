@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from imubench import leaderboard as lb
 from imubench.errors import InputError
 from imubench.site import model, svg
 from imubench.site.datasets import DatasetPage, dataset_page
@@ -178,7 +179,7 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         for g in board.groups:
             for r in g.rows:
                 _detail(env, tmp, g, r, preds, common)
-        cells = {(r.row.name, r.row.version, g.slug): r for g in board.groups for r in g.rows}
+        cells = {(lb.overview_key(r.row), g.slug): r for g in board.groups for r in g.rows}
         index = env.get_template("index.html.j2").render(
             root="", board=board, groups=board.groups, cells=cells, scatters=scatters, datasets=pages,
             title="imubench leaderboard", **common)  # fmt: skip
