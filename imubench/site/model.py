@@ -196,11 +196,15 @@ def _entries(directory: str | Path | None, datasets: list[str] | None) -> dict[t
     return out
 
 
-def collect(directory: str | Path | None = None, datasets: list[str] | None = None) -> Board:
+def collect(directory: str | Path | None = None, datasets: list[str] | None = None, board: str = "all") -> Board:
     """Rows (as :func:`imubench.leaderboard.load_rows` ranks them: reference and local boards together) and
-    their entries, grouped by release; ``directory`` is the local board (its default when None)."""
+    their entries, grouped by release; ``directory`` is the local board (its default when None); ``board``
+    "reference" or "local" keeps only that board's rows."""
     entries = _entries(directory, datasets)
-    rows = lb.load_rows(directory, datasets)
+    if board == "all":
+        rows = lb.load_rows(directory, datasets)
+    else:
+        rows = lb.load_rows(directory, datasets, reference=board != "local", local=board != "reference")
     groups: dict[tuple[str, ...], Group] = {}
     paper_cache: dict[str, dict[str, Any]] = {}
     for r in rows:

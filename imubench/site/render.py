@@ -150,10 +150,12 @@ def _swap_in(tmp: Path, out: Path) -> None:
 
 
 def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | None = None,
-               datasets: list[str] | None = None, stats: bool = True, qad_time: bool = True) -> SiteReport:  # fmt: skip
+               datasets: list[str] | None = None, stats: bool = True, qad_time: bool = True,
+               board: str = "all") -> SiteReport:  # fmt: skip
     """Write the leaderboard ``directory`` (the board's default when None) as a static site into ``out``.
 
-    ``datasets`` restricts to those dataset names. ``stats``: compute the descriptive statistics of local
+    ``datasets`` restricts to those dataset names; ``board`` "reference" or "local" to one board's rows.
+    ``stats``: compute the descriptive statistics of local
     dataset files for the dataset pages (cached). ``qad_time``: draw QAD over time (degrees against s) for
     entries whose predictions are on this machine. Raises :class:`SiteError` when ``out`` is a non-empty
     folder that is not an earlier site. Identical entries and files give byte-identical pages.
@@ -162,7 +164,7 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
 
     t0 = time.perf_counter()
     out = Path(out)
-    board = model.collect(directory, datasets)
+    content = model.collect(directory, datasets, board)
     env = _env()
     tmp = _prepare_out(out)
     try:
@@ -170,22 +172,22 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         for name in STATIC_FILES:
             (tmp / "static" / name).write_bytes(resources.files("imubench.site").joinpath("static", name).read_bytes())
         preds = _local_predictions() if qad_time else {}
-        scatters = {g.slug: _scatter(g) for g in board.groups}
-        names = sorted({g.dataset.get("name", "") for g in board.groups})
-        pages = {n: dataset_page(n, [g.dataset for g in board.groups if g.dataset.get("name") == n],
+        scatters = {g.slug: _scatter(g) for g in content.groups}
+        names = sorted({g.dataset.get("name", "") for g in content.groups})
+        pages = {n: dataset_page(n, [g.dataset for g in content.groups if g.dataset.get("name") == n],
                                  slug=model.safe(n), stats=stats) for n in names}  # fmt: skip
-        common = {"version": __version__, "rule": model.RULE, "n_rows": len(board.rows),
+        common = {"version": __version__, "rule": model.RULE, "n_rows": len(content.rows),
                   "nav_datasets": [(n, p.slug) for n, p in pages.items()]}  # fmt: skip
-        for g in board.groups:
+        for g in content.groups:
             for r in g.rows:
                 _detail(env, tmp, g, r, preds, common)
-        cells = {(lb.overview_key(r.row), g.slug): r for g in board.groups for r in g.rows}
+        cells = {(lb.overview_key(r.row), g.slug): r for g in content.groups for r in g.rows}
         index = env.get_template("index.html.j2").render(
-            root="", board=board, groups=board.groups, cells=cells, scatters=scatters, datasets=pages,
+            root="", board=content, groups=content.groups, cells=cells, scatters=scatters, datasets=pages,
             title="imubench leaderboard", **common)  # fmt: skip
         (tmp / "index.html").write_text(index)
         for page in pages.values():
-            _dataset(env, tmp, page, board, common)
+            _dataset(env, tmp, page, content, common)
         (tmp / MARKER).write_text(f"imubench {__version__} static site; safe to replace by the next render\n")
         _swap_in(tmp, out)
     except OSError as err:  # a full disk or a folder that vanished: one line, the old site untouched
@@ -195,7 +197,7 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     files = [p for p in out.rglob("*") if p.is_file()]
-    return SiteReport(out, len(board.rows), len(files), sum(p.stat().st_size for p in files),
+    return SiteReport(out, len(content.rows), len(files), sum(p.stat().st_size for p in files),
                       time.perf_counter() - t0)
 
 
