@@ -111,7 +111,8 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # Families and sources to filter by come from the entries.
     section = _section(index, "synth-ergowear")
     assert re.findall(r'name="family" value="([^"]+)"', section) == ["classical", "model-free", "user"]
-    assert re.findall(r'name="source" value="([^"]+)"', section) == ["baseline", "submission"]
+    local = "local " if hasattr(lb, "LOCAL") else ""  # a board with a reference part marks the user's rows
+    assert re.findall(r'name="source" value="([^"]+)"', section) == [f"{local}baseline", f"{local}submission"]
     # The scatter plots rows with a latency only; the fastest and the most accurate are on the front.
     scatter = re.search(r'<svg[^>]*class="scatter".*?</svg>', section, re.S)
     assert scatter is not None
