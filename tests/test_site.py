@@ -202,7 +202,7 @@ def test_500_entries_two_releases_all_families(tmp_path: Path) -> None:
         dataset = ("synth-ergowear", "synth-mtwawinda")[i % 2]
         latency = None if i % 10 == 0 else 0.001 * (1 + (i * 37) % 200)
         _add(make_result(f"est{i:03d}", 5 + (i * 53) % 300 / 10, latency, family=families[i % len(families)],
-                         dataset=dataset, n_trials=2, summary_extra={"position_error_cm": i / 10}),
+                         dataset=dataset, n_trials=2, summary_extra={"pos_mean_cm": i / 10}),
              kind="submission" if latency is None else "baseline")  # fmt: skip
     report = build_site(tmp_path / "site", stats=False)
     site = report.out
@@ -212,7 +212,7 @@ def test_500_entries_two_releases_all_families(tmp_path: Path) -> None:
     for f in families:
         assert index.count(f'name="family" value="{f}"') == 2
     assert index.count('class="pt') == n - n // 10  # rows without a latency are not plotted
-    assert index.count("position error</button>") == 2  # the column appears once entries have it
+    assert index.count("position error (cm)</button>") == 2  # the column appears once entries have it
     # It stays small: well under 20 KB per row for the whole site (measured: see docs/site.md).
     assert report.n_bytes < 20_000 * n
 
@@ -221,9 +221,9 @@ def test_position_column_only_when_entries_have_it(tmp_path: Path) -> None:
     _add(make_result("a", 10.0, 0.01))
     index = (build_site(tmp_path / "s1", stats=False).out / "index.html").read_text()
     assert "position error" not in index
-    _add(make_result("b", 11.0, 0.01, summary_extra={"position_error_cm": 4.25}))
+    _add(make_result("b", 11.0, 0.01, summary_extra={"pos_mean_cm": 4.25}))
     index = (build_site(tmp_path / "s2", stats=False).out / "index.html").read_text()
-    assert "position error</button>" in index and ">4.25<" in index
+    assert "position error (cm)</button>" in index and ">4.25<" in index
 
 
 def test_pareto_front() -> None:
@@ -266,6 +266,8 @@ def test_dataset_page_and_qad_over_time_from_a_local_run(tmp_path: Path) -> None
     detail = next(site.glob("e/*/madgwick-imu__*.html")).read_text()
     png = re.search(r'<img src="\.\./\.\./(e/[^"]+-qad-time\.png)"', detail)
     assert png is not None and (site / png.group(1)).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if result.summary.get("pos_mean_cm") is not None:  # a body with a kinematic model: position columns too
+        assert f"{result.summary['pos_mean_cm']:.2f} ±" in detail and "position (cm)</button>" in detail
 
 
 needs_chromium = pytest.mark.skipif(find_chromium() is None,

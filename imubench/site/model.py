@@ -3,7 +3,7 @@
 Rows come from :func:`imubench.leaderboard.load_rows` (deduplicated and ranked exactly as the Markdown
 board), the full entry of each row from :func:`imubench.leaderboard.load_entries` by its content hash.
 Nothing here knows estimator names: families, sources and optional columns (position error) are read from
-the entries, and the paper's published values from :mod:`imubench.reproduce`.
+the rows and entries, and the paper's published values from :mod:`imubench.reproduce`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,6 @@ from imubench import leaderboard as lb
 
 #: The DESIGN's families, in the order the filters list them; others found in entries follow, sorted.
 FAMILY_ORDER = ("classical", "peer", "model-free", "hybrid-complementary", "hybrid-cff", "user")
-#: Summary keys of a position-error column (mean keypoint error), whichever the kinematics branch writes.
-_POS_RE = re.compile(r"^(pos|position|keypoint|mpjpe)[a-z_]*_(cm|mm|m)$")
 
 RULE = ("Rows are ranked only within one dataset release (dataset name, generator version, scale, seed and "
         "hardware variant; the content hash is shown as provenance) and one split: scores of different releases "
@@ -51,10 +49,12 @@ def release_id(dataset: dict[str, Any]) -> str:
     return release_of_record(dataset)
 
 
-def position_key(summary: dict[str, Any]) -> str | None:
-    """The summary key holding a position error (e.g. ``position_error_cm``), or None."""
-    keys = sorted(k for k in summary if _POS_RE.match(k) and "std" not in k)
-    return keys[0] if keys else None
+def position_cm(row: lb.Row, entry: dict[str, Any]) -> float | None:
+    """Mean keypoint position error (cm) of a row: the board's ``pos_mean_cm``, else the entry's summary."""
+    v = getattr(row, "pos_mean_cm", None)
+    if v is None:
+        v = entry.get("summary", {}).get("pos_mean_cm")
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and v == v else None
 
 
 def _paper_for(dataset: str) -> dict[str, Any]:
@@ -221,10 +221,9 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
                               release_ok=bool(getattr(r, "release_ok", True)))  # fmt: skip
         g = groups[k]
         paper = paper_cache.setdefault(r.dataset, _paper_for(r.dataset)).get(r.name)
-        pos_key = position_key(e.get("summary", {}))
         stem = f"{safe(r.name)}__{safe(r.version)}__{r.content_sha256[:8]}"
         g.rows.append(SiteRow(
             row=r, entry=e, row_id=f"{g.slug}--{stem}", href=f"e/{g.slug}/{stem}.html",
             release=g.release, origin=_origin(r, e), paper=paper,
-            position=e["summary"][pos_key] if pos_key else None))  # fmt: skip
+            position=position_cm(r, e)))  # fmt: skip
     return Board(list(groups.values()), lb.overview_order(rows))
