@@ -1,10 +1,11 @@
 """Baseline estimators of the Deep Inertial Pose study, registered like any user's estimator.
 
 Importing this package (which the ``imubench.estimators`` entry point does) registers them: the classical
-numba filters in :mod:`baselines.filters` and, when the optional ``vqf`` package is installed, the VQF peer
-adapters in :mod:`baselines.peers`.
+numba filters in :mod:`baselines.filters`, the filter-hybrid baselines in :mod:`baselines.cff`,
+the learned networks in :mod:`baselines.nn` and, when the
+optional ``vqf`` package is installed, the VQF peer adapters in :mod:`baselines.peers`.
 """
 
-from baselines import filters, nn, peers
+from baselines import cff, filters, nn, peers
 
-__all__ = ["filters", "nn", "peers"]
+__all__ = ["cff", "filters", "nn", "peers"]

@@ -10,7 +10,7 @@ estimator × version × dataset version × dataset content hash::
 
     <leaderboard>/entries/<dataset>/<dataset version>-<sha256[:12]>/<estimator>__<version>.json
 
-Scores in entries are always computed by the suite (:func:`imubench.results.score_predictions`); a
+Scores in entries are always computed by the suite (:func:`imubench.scoring.score_predictions`); a
 submitter's numbers are never read. Writes are atomic and serialised by a file lock, so concurrent
 submissions lose nothing.
 
@@ -35,6 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import InputError, ProblemsError
 from imubench.io import atomic_write_json, atomic_write_text, file_lock
 from imubench.paths import data_home
 from imubench.results import (
@@ -55,13 +56,15 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}$")
 FORMATS = ("md", "csv", "json")
 
 
-class SubmissionError(ValueError):
+class SubmissionError(ProblemsError):
     """A submission was rejected; ``problems`` lists every problem. The leaderboard was not changed."""
 
     def __init__(self, problems: list[str]):
-        self.problems = list(problems)
+        super().__init__(problems, source="submission")
+
+    def format(self) -> str:
         lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"submission rejected, {len(self.problems)} problem(s) (leaderboard unchanged):\n{lines}")
+        return f"submission rejected, {len(self.problems)} problem(s) (leaderboard unchanged):\n{lines}"
 
 
 def leaderboard_dir(directory: str | os.PathLike[str] | None = None) -> Path:
@@ -258,12 +261,13 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                    "params": m.get("params", {}), "trained_on": trained, "tuned_on": tuned,
                    "reference": m.get("reference", ""), "target": "submission"},
         summary={**scores["summary"], "latency_ms_median": None, "latency_ms_std": None},
-        per_trial=scores["per_trial"], per_segment=scores["per_segment"], environment=environment(),
+        per_trial=scores["per_trial"], per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"],
+        environment=environment(),
         date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=None,
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,
-                    "scored_by": "imubench.results.score_predictions", "submitted_estimator": preds.estimator},
+                    "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator},
     )  # fmt: skip
     d = _entry_dict(result, "submission", m)
     path = entry_path(lb, d["dataset"], name, version)
@@ -310,6 +314,8 @@ class Row:
     date: str
     cpu: str | None
     content_sha256: str
+    #: Mean keypoint position error (cm; None for entries scored before positions, or bodies without a model).
+    pos_mean_cm: float | None = None
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -363,7 +369,8 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 name=d["estimator"]["name"], version=d["estimator"]["version"], family=d["estimator"]["family"],
                 kind=d["entry"].get("kind", "baseline"), qad_mean_deg=s.get("qad_mean_deg"),
                 qad_std_deg=s.get("qad_std_deg"), heading_rmse_deg=s.get("heading_rmse_deg"),
-                inclination_rmse_deg=s.get("inclination_rmse_deg"), latency_ms_median=s.get("latency_ms_median"),
+                inclination_rmse_deg=s.get("inclination_rmse_deg"), pos_mean_cm=s.get("pos_mean_cm"),
+                latency_ms_median=s.get("latency_ms_median"),
                 latency_ms_std=s.get("latency_ms_std"), flagged=_flagged(d), date=d.get("date", ""),
                 cpu=d.get("environment", {}).get("cpu"), content_sha256=d["entry"].get("content_sha256", ""),
             ))  # fmt: skip
@@ -382,11 +389,12 @@ HEADER = """# imubench leaderboard
 
 Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in degrees: pooled mean ± std
 over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
-trial over the motion mask, averaged over trials. Latency: median ± std of one full-body streaming `step`,
-in ms, on the machine named in the entry (— for submissions: the suite does not time what it did not run).
-Rows are ranked only within one dataset version and content hash. Duplicates: one row per estimator and
-version; the latest entry date wins. † trained or tuned on the evaluated split. Every score was computed by
-the suite from predictions (`imubench submit`), never taken from a submitter.
+trial over the motion mask, averaged over trials. Position: mean keypoint error in cm, root-relative, both
+poses through the suite's kinematic model (— where an entry predates it). Latency: median ± std of one
+full-body streaming `step`, in ms, on the machine named in the entry (— for submissions: the suite does not
+time what it did not run). Rows are ranked only within one dataset version and content hash. Duplicates: one
+row per estimator and version; the latest entry date wins. † trained or tuned on the evaluated split. Every
+score was computed by the suite from predictions (`imubench submit`), never taken from a submitter.
 """
 
 
@@ -399,12 +407,13 @@ def _group_title(r: Row) -> str:
 def _md_rows(rows: list[Row]) -> list[list[str]]:
     return [[str(r.rank), r.name + (" †" if r.flagged else ""), r.version, r.family,
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
+             _f(r.pos_mean_cm),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
              r.kind] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
-              "inclination RMSE (°)", "latency (ms)", "source"]  # fmt: skip
+              "inclination RMSE (°)", "position (cm)", "latency (ms)", "source"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:
@@ -423,6 +432,19 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
+def overview_key(r: Row) -> tuple[str, ...]:
+    """The overview line a row belongs to: ``(name, version)``."""
+    return (r.name, r.version)
+
+
+def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
+    """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
+    ranks: dict[tuple[str, ...], list[int]] = {}
+    for r in rows:
+        ranks.setdefault(overview_key(r), []).append(r.rank)
+    return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
+
+
 def format_overview(rows: list[Row]) -> str:
     """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
 
@@ -435,10 +457,8 @@ def format_overview(rows: list[Row]) -> str:
     groups: dict[tuple[str, ...], dict[tuple[str, str], Row]] = {}
     for r in rows:
         key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
-        groups.setdefault(key, {})[(r.name, r.version)] = r
-    names = sorted({(r.name, r.version) for r in rows},
-                   key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
-                                  / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
+        groups.setdefault(key, {})[overview_key(r)] = r
+    names = overview_order(rows)
     headers = ["estimator"]
     for (ds, _, sha, split, _) in groups:
         headers += [f"{ds} `{sha[:8]}` {split}: QAD (°)", "time (ms)"]
@@ -474,7 +494,7 @@ def render(rows: list[Row], fmt: str = "md") -> str:
         for r in rows:
             w.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
         return buf.getvalue()
-    raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
+    raise InputError(f"format must be one of {FORMATS}, got {fmt!r}")
 
 
 def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",

@@ -28,6 +28,7 @@ from imubench.errors import InputError
 from imubench.estimators import TrialSpec, estimator_info, make_estimator
 from imubench.io import atomic_write_bytes
 from imubench.paths import data_home
+from imubench.results.identity import split_record
 from imubench.training.augment import augment, strength
 from imubench.training.config import TrainConfig
 from imubench.training.data import TrialTensors, batches, cut_windows, load_split
@@ -115,15 +116,6 @@ def _dataset_identity(ds: Any) -> dict[str, Any]:
     release = getattr(ds, "release_id", None)
     rec["release"] = release() if callable(release) else release
     return rec
-
-
-def _split_record(ds: Any, split: str) -> dict[str, Any]:
-    import hashlib
-    import json
-
-    ids = ds.split(split)
-    return {"name": split, "trials_sha256": hashlib.sha256(json.dumps(sorted(ids)).encode()).hexdigest(),
-            "n_trials": len(ids)}  # fmt: skip
 
 
 def _save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
@@ -259,7 +251,7 @@ def train(
                   "class": f"{type(est).__module__}:{type(est).__qualname__}",
                   "hyperparameters": est.hyperparameters(), "n_parameters": n_params},  # fmt: skip
         "dataset": identity,
-        "splits": {"train": _split_record(ds, "train"), "val": _split_record(ds, "val")},
+        "splits": {"train": split_record(ds, "train"), "val": split_record(ds, "val")},
         "trained_on": [f"{ds.name}:train"],
         "selected_on": [f"{ds.name}:val"],
         "segments": list(ds.segments),
