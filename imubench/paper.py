@@ -82,3 +82,48 @@ VQF_PAIRS: tuple[tuple[str, str, str, str, str, str], ...] = (
     ("madgwick-imu", "batch", "vqf-6d", "vqf", "batch", "vqf-6d updateBatch"),
     ("madgwick-marg", "stream", "vqf-9d", "vqf", "stream", "vqf-9d update() per sample"),
 )
+
+#: The paper's neural-network table (``tab:table_NN_results``) in its order: (approach, variant, our estimator).
+PAPER_NN_ESTIMATORS: tuple[tuple[str, str, str], ...] = (
+    ("Model-Free-NN", "GRU", "gru"),
+    ("Model-Free-NN", "LSTM", "lstm"),
+    ("Model-Free-NN", "TGCN", "tgcn"),
+    ("Hybrid-Complementary-NN", "GRU", "comp-gru"),
+    ("Hybrid-Complementary-NN", "LSTM", "comp-lstm"),
+    ("Hybrid-Complementary-NN", "TGCN", "comp-tgcn"),
+    ("Hybrid-CFF-NN", "LSTM-MG-detach", "lstm-mg-detach"),
+    ("Hybrid-CFF-NN", "LSTM-MG-feedback", "lstm-mg-feedback"),
+    ("Hybrid-CFF-NN", "TGCN-MG-detach", "tgcn-mg-detach"),
+    ("Hybrid-CFF-NN", "TGCN-MG-feedback", "tgcn-mg-feedback"),
+)
+
+#: The paper's NN rows: ``PAPER_NN[family][estimator]``; None where the paper reports "diverged".
+PAPER_NN: dict[str, dict[str, PaperRow | None]] = {
+    "ergowear": {
+        "gru": PaperRow(22.59, 15.73, 0.30, 0.01),
+        "lstm": PaperRow(21.57, 14.97, 0.32, 0.01),
+        "tgcn": PaperRow(29.20, 21.43, 0.50, 0.01),
+        "comp-gru": PaperRow(21.48, 17.87, 0.43, 0.01),
+        "comp-lstm": PaperRow(21.58, 18.89, 0.46, 0.01),
+        "comp-tgcn": PaperRow(32.59, 23.60, 0.63, 0.01),
+        "lstm-mg-detach": PaperRow(20.63, 16.45, 1.64, 0.02),
+        "lstm-mg-feedback": None,
+        "tgcn-mg-detach": PaperRow(21.89, 17.00, 1.84, 0.02),
+        "tgcn-mg-feedback": None,
+    },
+    "mtwawinda": {
+        "gru": PaperRow(28.07, 23.98, 0.33, 0.03),
+        "lstm": PaperRow(27.97, 24.05, 0.34, 0.02),
+        "tgcn": PaperRow(37.21, 34.13, 0.60, 0.02),
+        "comp-gru": PaperRow(24.80, 23.15, 0.47, 0.01),
+        "comp-lstm": PaperRow(24.30, 22.63, 0.49, 0.02),
+        "comp-tgcn": PaperRow(38.68, 36.13, 0.74, 0.02),
+        "lstm-mg-detach": PaperRow(8.08, 6.67, 1.63, 0.03),
+        "lstm-mg-feedback": None,
+        "tgcn-mg-detach": PaperRow(7.96, 6.72, 1.85, 0.01),
+        "tgcn-mg-feedback": None,
+    },
+}
+
+#: Learned networks whose one full-body streaming step ``imubench bench`` times (beside ``PAPER_NN``'s times).
+BENCH_LEARNED: tuple[str, ...] = tuple(name for _, _, name in PAPER_NN_ESTIMATORS)

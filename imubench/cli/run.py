@@ -77,17 +77,24 @@ def reproduce(
     jobs: int = typer.Option(2, "--jobs", "-j", help="parallel worker processes"),
     hardware: str = typer.Option("profile", help="'profile' (the documented hardware) or 'noise-free' (every "
                                  "hardware error off: what the motion alone costs each filter)"),
+    nn: bool = typer.Option(True, "--nn/--no-nn", help="also the paper's neural-network table beside our learned rows"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
     from imubench import reproduce as repro
+    from imubench import reproduce_nn
 
     df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table,
                          hardware=hardware)
+    nets = reproduce_nn.reproduce_nn(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs,
+                                     progress=fmt is Format.table) if nn and hardware == "profile" else None
     if fmt is Format.json:
-        emit_json(df.to_dict(orient="records"))
+        records = df.to_dict(orient="records")
+        emit_json(records if nets is None else {"classical": records, "nn": nets.to_dict(orient="records")})
     else:
         typer.echo(repro.format_reproduction(df))
+        if nets is not None:
+            typer.echo("\n" + reproduce_nn.format_nn(nets))
 
 
 @app.command()
@@ -117,18 +124,24 @@ def bench(
     fs: float = typer.Option(100.0, help="sampling rate of the test signal (Hz)"),
     repeats: int = typer.Option(3, help="repeats per timing (the best is kept)"),
     peers: bool = typer.Option(True, help="also time ahrs and vqf when installed"),
+    learned: bool = typer.Option(True, help="also time one streaming step of each learned baseline"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Speed of every baseline (streaming and batch) beside ahrs and vqf, in one run, with ratios."""
     from imubench import bench as benchmark
+    from imubench import bench_learned
 
     if segments < 1 or seconds <= 0 or fs <= 0 or repeats < 1:
         fail("--segments, --seconds, --fs and --repeats must be positive")
     if fmt is Format.table:
         info("timing filters (numba kernels compile on first use)...")
     df = benchmark.run_bench(segments=segments, seconds=seconds, fs=fs, repeats=repeats, peers=peers)
+    nets = bench_learned.learned_step_latency() if learned else None
     if fmt is Format.json:
         emit_json({"rows": df.to_dict(orient="records"),
-                   "ratios": benchmark.ratios(df, segments=segments).to_dict(orient="records")})  # fmt: skip
+                   "ratios": benchmark.ratios(df, segments=segments).to_dict(orient="records"),
+                   "learned": [] if nets is None else nets.to_dict(orient="records")})  # fmt: skip
     else:
         typer.echo(benchmark.format_bench(df, segments=segments))
+        if nets is not None:
+            typer.echo("\n" + bench_learned.format_learned(nets))

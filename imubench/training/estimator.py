@@ -129,7 +129,8 @@ class TorchEstimator(BaseEstimator):
         try:
             module.load_state_dict(state)
         except RuntimeError as err:
-            raise InputError(f"weights {path} do not fit {self.name} with {hyper}: {str(err).splitlines()[0]}") from None
+            first = str(err).splitlines()[0]
+            raise InputError(f"weights {path} do not fit {self.name} with {hyper}: {first}") from None
         return module.double().eval(), prov
 
     # --- the estimator contract --------------------------------------------------------------------
