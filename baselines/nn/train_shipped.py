@@ -16,10 +16,9 @@ import shutil
 import time
 from pathlib import Path
 
+from baselines.nn.estimators import LEARNED, WEIGHTS
 from imubench.paths import data_home
 from imubench.training import TrainConfig, train
-
-from baselines.nn.estimators import LEARNED, WEIGHTS
 
 DATASETS = ("synth-ergowear", "synth-mtwawinda")
 
