@@ -51,9 +51,9 @@ def main(argv: list[str] | None = None) -> None:
             outcome = train(model, dataset, config, out_dir=out, resume=True, max_epochs=epoch, log=None)
             hist = outcome.provenance["training"]["history"][-1]
             dest = ship(outcome.weights_path, model, dataset)
-            print(f"{model:>10} {dataset:<16} epoch {hist['epoch']:>2}/{config.epochs} "
-                  f"val {hist['val_qad_deg']:6.2f} deg best {outcome.provenance['training']['best_val_qad_deg']:6.2f}  {time.perf_counter() - t0:6.1f} s"
-                  f" -> {dest}", flush=True)  # fmt: skip
+            best = outcome.provenance["training"]["best_val_qad_deg"]
+            print(f"{model:>10} {dataset:<16} epoch {hist['epoch']:>2}/{config.epochs} val {hist['val_qad_deg']:6.2f} "
+                  f"deg best {best:6.2f}  {time.perf_counter() - t0:6.1f} s -> {dest}", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
