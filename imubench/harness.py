@@ -98,8 +98,14 @@ class EstimatorSpec:
 
     @property
     def key(self) -> str:
-        """Cache key of the estimator: name, version and parameters (JSON, sorted)."""
-        blob = json.dumps([self.name, self.version, self.params], sort_keys=True, default=repr)
+        """Cache key of the estimator: name, version, parameters (JSON, sorted) and its weights' hash, if any.
+
+        The weights hash keeps cached jobs of a learned estimator from outliving retrained weights.
+        """
+        parts: list[Any] = [self.name, self.version, self.params]
+        if self.weights_sha256:
+            parts.append(self.weights_sha256)
+        blob = json.dumps(parts, sort_keys=True, default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()
 
 

@@ -26,9 +26,9 @@ from imubench.training.augment import (
     strength,
     timestep_dropout,
 )  # fmt: skip
-from imubench.training.data import TrialTensors, collate, cut_windows
+from imubench.training.data import TrialTensors, collate, cut_windows, load_split
 from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent
-from imubench.training.loop import apply_gradients, make_optimizer
+from imubench.training.loop import make_optimizer, train_step
 from imubench.training.losses import LOSSES, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
 
@@ -88,15 +88,31 @@ def test_cosine_schedule_warms_up_then_anneals_to_the_floor():
     assert lrs[mid] == pytest.approx(1e-5 + (2e-3 - 1e-5) * 0.5 * (1 + math.cos(math.pi * p)))
 
 
-def test_optimizer_is_adamw_with_decay_and_gradients_are_value_clipped():
-    module = torch.nn.Linear(3, 2)
+def test_optimizer_is_adamw_with_decay_and_gradients_are_value_clipped(small):
+    module = imubench.make_estimator("lstm", hidden=4).build_module(small.segments, TrainConfig())
     opt = make_optimizer(module, TrainConfig())
     assert isinstance(opt, torch.optim.AdamW) and opt.param_groups[0]["weight_decay"] == 1e-5
-    loss = 1e4 * module(torch.ones(5, 3)).sum()  # gradients far beyond the clip range
-    apply_gradients(module, opt, loss, lr=1e-3, clip_value=0.2)
-    grads = torch.cat([p.grad.flatten() for p in module.parameters()])
+    items = load_split(small, "train")[:4]
+
+    def huge(pred, target, mask):  # gradients far beyond the clip range
+        return 1e4 * qad_loss(pred, target, mask)
+
+    train_step(module, opt, items, huge, lr=1e-3, clip_value=0.2)
+    grads = torch.cat([p.grad.flatten() for p in module.parameters() if p.grad is not None])
     assert grads.abs().max() == pytest.approx(0.2)
     assert opt.param_groups[0]["lr"] == 1e-3
+
+
+def test_micro_batches_accumulate_the_whole_batch_gradient(small):
+    items = load_split(small, "train")[:6]
+    grads = []
+    for micro in (None, 2):
+        torch.manual_seed(0)
+        module = imubench.make_estimator("gru", hidden=4).build_module(small.segments, TrainConfig()).eval()
+        opt = torch.optim.SGD(module.parameters(), lr=0.0)  # eval mode: no dropout, fixed batch norm
+        loss, n = train_step(module, opt, items, qad_loss, lr=0.0, clip_value=1e9, micro_batch=micro)
+        grads.append(torch.cat([p.grad.flatten() for p in module.parameters() if p.grad is not None]))
+    assert torch.allclose(grads[0], grads[1], atol=1e-6)
 
 
 # --- layers: every hidden layer is followed by batch norm, ReLU and dropout ------------------------------------
@@ -367,3 +383,18 @@ def test_an_untrained_complementary_network_is_the_complementary_filter(small, t
         prev = rot.normalize((1 - alpha) * g + alpha * m)
         expect[k] = prev
     assert np.abs(q[0].numpy() - expect).max() < 1e-9
+
+
+def test_retrained_weights_at_the_same_path_are_not_served_from_the_job_cache(small, tmp_path):
+    first = train("gru", small, TrainConfig(epochs=1, seed=0), out_dir=tmp_path / "a", model_params={"hidden": 4},
+                  log=None).weights_path  # fmt: skip
+    other = train("gru", small, TrainConfig(epochs=1, seed=1), out_dir=tmp_path / "b", model_params={"hidden": 4},
+                  log=None).weights_path  # fmt: skip
+    path = tmp_path / "mine.pt"
+    for src in (first, other):
+        path.write_bytes(src.read_bytes())
+        path.with_suffix(".json").write_bytes(src.with_suffix(".json").read_bytes())
+        res = imubench.evaluate("gru", small, split="val", params={"weights": str(path)})
+        if src == first:
+            before = res.summary["qad_mean_deg"]
+    assert res.summary["qad_mean_deg"] != before

@@ -40,15 +40,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--datasets", nargs="+", default=list(DATASETS))
     parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <data home>/shipped-runs)")
     parser.add_argument("--epochs", type=int, default=TrainConfig().epochs)
+    parser.add_argument("--micro-batch", nargs="*", default=[], metavar="MODEL:N",
+                        help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16")
     args = parser.parse_args(argv)
     runs = args.runs or data_home() / "shipped-runs"
     config = TrainConfig(epochs=args.epochs)
     pending = [(m, d) for d in args.datasets for m in args.models]
+    micro = {k: int(v) for k, _, v in (item.partition(":") for item in args.micro_batch)}
     for epoch in range(1, config.epochs + 1):
         for model, dataset in pending:
             out = runs / model / dataset
             t0 = time.perf_counter()
-            outcome = train(model, dataset, config, out_dir=out, resume=True, max_epochs=epoch, log=None)
+            outcome = train(model, dataset, config, out_dir=out, resume=True, max_epochs=epoch, log=None,
+                            micro_batch=micro.get(model))
             hist = outcome.provenance["training"]["history"][-1]
             dest = ship(outcome.weights_path, model, dataset)
             best = outcome.provenance["training"]["best_val_qad_deg"]

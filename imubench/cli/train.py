@@ -27,6 +27,8 @@ def train(
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     data_seed: int = typer.Option(0, "--data-seed", help="seed of the synthetic dataset release"),
     param: list[str] = typer.Option(None, "--param", "-p", help="model hyperparameter name=value (repeatable)"),
+    micro_batch: int | None = typer.Option(None, "--micro-batch", help="bound memory: accumulate each batch's "
+                                           "gradient over chunks of this many trials (batch norm sees chunks)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Train a learned estimator with the paper's recipe; writes weights (.pt) and provenance (.json)."""
@@ -44,7 +46,8 @@ def train(
     config = TrainConfig(epochs=epochs, batch_size=batch, window=win, loss=loss, output=output,
                          use_magnetometer=not no_magnetometer, augment=not no_augment, seed=seed)  # fmt: skip
     outcome = run_training(model, dataset, config, out_dir=out, resume=resume, scale=parse_scale(scale),
-                           seed_data=data_seed, model_params=parse_params(param), log=info)  # fmt: skip
+                           seed_data=data_seed, model_params=parse_params(param), log=info,
+                           micro_batch=micro_batch)  # fmt: skip
     if fmt is Format.json:
         emit_json({"weights": str(outcome.weights_path), "provenance": outcome.provenance})
     else:

@@ -78,13 +78,19 @@ class TorchEstimator(BaseEstimator):
 
     @property
     def weights_sha256(self) -> str | None:
-        """SHA-256 of the ``weights`` file given by the user (None for shipped weights); part of cache keys."""
-        if self.weights is None:
+        """SHA-256 of the ``weights`` file, or of every shipped weights file of this estimator (they are chosen
+        per dataset at reset); part of the harness's cache key, so retrained weights are never served stale."""
+        files = [Path(self.weights)] if self.weights is not None else (
+            sorted((self.weights_root / self.name).glob("*.pt")) if self.weights_root is not None else [])
+        if not files:
             return None
+        h = hashlib.sha256()
         try:
-            return hashlib.sha256(Path(self.weights).read_bytes()).hexdigest()
+            for f in files:
+                h.update(f.name.encode() + hashlib.sha256(f.read_bytes()).digest())
         except OSError:
             return None
+        return h.hexdigest()
 
     def weights_for(self, dataset: str) -> Path:
         """The weights file used on ``dataset``: ``weights`` when given, else the shipped file for it."""

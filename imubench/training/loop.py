@@ -31,7 +31,7 @@ from imubench.paths import data_home
 from imubench.results.identity import split_record
 from imubench.training.augment import augment, strength
 from imubench.training.config import TrainConfig
-from imubench.training.data import TrialTensors, batches, cut_windows, load_split
+from imubench.training.data import TrialTensors, batches, collate, cut_windows, load_split
 from imubench.training.estimator import TorchEstimator
 from imubench.training.losses import get_loss, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
@@ -98,15 +98,29 @@ def make_optimizer(module: torch.nn.Module, config: TrainConfig) -> torch.optim.
     return torch.optim.AdamW(module.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
 
-def apply_gradients(module: torch.nn.Module, optimizer: torch.optim.Optimizer, loss: torch.Tensor, lr: float,
-                    clip_value: float) -> None:  # fmt: skip
-    """Back-propagate ``loss``, clip every gradient value to ``[-clip_value, clip_value]``, step at ``lr``."""
+def train_step(module: torch.nn.Module, optimizer: torch.optim.Optimizer, items: list[TrialTensors],
+               loss_fn: Callable[..., torch.Tensor], lr: float, clip_value: float,
+               micro_batch: int | None = None) -> tuple[float, int]:  # fmt: skip
+    """One optimizer step on the batch ``items``; returns ``(loss, scored samples)``.
+
+    With ``micro_batch`` the batch is run in chunks of that many trials whose gradients are accumulated with
+    weights ``n_chunk / n_batch``: the same gradient as the whole batch at a fraction of the memory, except that
+    batch norm then normalises each chunk with its own statistics.
+    """
+    size = micro_batch or len(items)
+    chunks = [collate(items[k : k + size]) for k in range(0, len(items), size)]
+    total = sum(c.n_valid for c in chunks)
+    loss_sum = 0.0
     for group in optimizer.param_groups:
         group["lr"] = lr
     optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+    for batch in chunks:
+        loss, _ = _loss_terms(module, batch, loss_fn)
+        (loss * (batch.n_valid / max(total, 1))).backward()
+        loss_sum += loss.item() * batch.n_valid
     torch.nn.utils.clip_grad_value_(module.parameters(), clip_value)
     optimizer.step()
+    return loss_sum / max(total, 1), total
 
 
 def _dataset_identity(ds: Any) -> dict[str, Any]:
@@ -137,6 +151,7 @@ def train(
     log: Callable[[str], None] | None = print,
     max_epochs: int | None = None,
     threads: int | None = 1,
+    micro_batch: int | None = None,
 ) -> TrainOutcome:
     """Train the registered learned estimator ``model`` on ``dataset``'s train split, selecting on val.
 
@@ -147,7 +162,8 @@ def train(
     uninterrupted run. ``max_epochs`` stops early (after that many epochs in total) for interruption tests.
     ``threads`` sets torch's intra-op threads (None leaves it): one thread is the fastest for recurrent networks
     on small CPUs, since each time step is too small to split and extra threads spin-wait on a busy machine
-    (measured 15x slower with 2 threads on a loaded 2-core machine). Returns a :class:`TrainOutcome`.
+    (measured 15x slower with 2 threads on a loaded 2-core machine). ``micro_batch`` bounds memory (see
+    :func:`train_step`); it is recorded in the provenance. Returns a :class:`TrainOutcome`.
     """
     from imubench.data.catalog import open_dataset
 
@@ -216,15 +232,16 @@ def train(
         items = cut_windows([_with_extra(est, augment(t, config, level, gen)) for t in train_trials], config.window)
         module.train()
         train_loss = train_weight = 0.0
-        for batch in batches(items, config.batch_size, generator=gen):
+        order = torch.randperm(len(items), generator=gen).tolist()
+        for start in range(0, len(order), config.batch_size):
             lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
-            loss, _ = _loss_terms(module, batch, loss_fn)
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch + 1}, step {step + 1}")
-            apply_gradients(module, optimizer, loss, lr, config.clip_value)
+            chunk = [items[i] for i in order[start : start + config.batch_size]]
+            loss_value, n_valid = train_step(module, optimizer, chunk, loss_fn, lr, config.clip_value, micro_batch)
+            if not math.isfinite(loss_value):
+                raise FloatingPointError(f"training loss became {loss_value} at epoch {epoch + 1}, step {step + 1}")
             step += 1
-            train_loss += loss.item() * batch.n_valid
-            train_weight += batch.n_valid
+            train_loss += loss_value * n_valid
+            train_weight += n_valid
         val_loss, val_qad = evaluate_split(module, val_items, config)
         seconds = time.perf_counter() - t_epoch
         history.append({"epoch": epoch + 1, "train_loss": train_loss / max(train_weight, 1), "val_loss": val_loss,
@@ -259,7 +276,8 @@ def train(
         "recipe": config.to_dict(),
         "training": {
             "epochs_run": epochs_run, "complete": epochs_run == config.epochs, "optimizer_steps": step,
-            "steps_per_epoch": steps_per_epoch, "best_epoch": best["epoch"], "best_val_loss": best["loss"],
+            "steps_per_epoch": steps_per_epoch, "micro_batch": micro_batch, "best_epoch": best["epoch"],
+            "best_val_loss": best["loss"],
             "best_val_qad_deg": best["qad_deg"], "wall_s": wall,
             "minutes_per_epoch": wall / 60 / max(epochs_run - 0, 1) if epochs_run else None, "history": history,
         },  # fmt: skip
