@@ -32,6 +32,9 @@ from numpy.typing import NDArray
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 FAMILIES = ("classical", "nn", "hybrid", "peer", "user")
+#: Families whose estimators ``imubench run-baselines`` runs unless a registration says otherwise
+#: (``register_estimator(..., baseline=...)``).
+BASELINE_FAMILIES = ("classical", "peer")
 
 
 @dataclass(frozen=True)
@@ -153,6 +156,7 @@ class EstimatorInfo:
     description: str = ""
     trained_on: tuple[str, ...] = ()  # "dataset:split" entries the estimator was trained or tuned on
     params: dict[str, Any] = field(default_factory=dict)
+    baseline: bool = False  # run by `imubench run-baselines` (and the reference board)
 
     def load(self) -> Callable[..., Any]:
         """The factory (class or function); lazy string targets are imported now."""
@@ -214,10 +218,13 @@ def register_estimator(
     trained_on: tuple[str, ...] | list[str] = (),
     params: dict[str, Any] | None = None,
     overwrite: bool = False,
+    baseline: bool | None = None,
 ) -> Any:
     """Register an estimator under ``name``: as a decorator, or with a class or ``"module:attr"`` string.
 
     ``params`` overrides constructor defaults (e.g. one class registered twice with different settings).
+    ``baseline``: whether ``imubench run-baselines`` runs it (default: its family is in
+    :data:`BASELINE_FAMILIES`).
     Re-registering a name with a different target raises ``ValueError`` unless ``overwrite=True``;
     registering the same target again (a module imported twice) is a no-op.
     """
@@ -233,6 +240,7 @@ def register_estimator(
         info = EstimatorInfo(
             name=name, target=obj, version=str(version), family=family, reference=reference,
             description=summary, trained_on=tuple(trained_on), params=dict(params or {}),
+            baseline=family in BASELINE_FAMILIES if baseline is None else bool(baseline),
         )  # fmt: skip
         old = _REGISTRY.get(name)
         if old is not None and not overwrite:

@@ -301,7 +301,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     stats.n_cached += len(calls) - len(todo)
     by_key = {(s.key, d.sha256, t): (s, d) for s, d, t in todo}
     if backend == "local":
-        it = _iter_local(todo, max(1, int(jobs)))
+        it = _iter_local(todo, default_jobs(jobs))
     elif backend == "dask":
         it = _iter_dask(todo, scheduler)
     else:
@@ -449,12 +449,18 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
 
 def _run(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
          scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
-         strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+         strict: bool, phases: dict[str, float] | None = None,
+         ) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+    from tqdm.auto import tqdm
+
     t0 = time.perf_counter()
+    phases = {} if phases is None else phases
     failures: list[JobFailure] = []
     probes: dict[tuple[str, str], dict[str, Any]] = {}
     calls = []
-    for spec, ds in specs_and_datasets:
+    # Stream check and latency per estimator and dataset (numba kernels compile here on first use).
+    for spec, ds in tqdm(specs_and_datasets, desc="stream check + latency", unit="estimator", leave=False,
+                         disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr):  # fmt: skip
         try:
             probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
         except Exception as err:  # noqa: BLE001
@@ -464,8 +470,12 @@ def _run(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: 
                                        traceback.format_exc()))  # fmt: skip
             continue
         calls += [(spec, ds, tid) for tid in ds.split(split)]
+    phases["stream check + latency"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
     stats = _Stats()
     done = _execute(calls, jobs, backend, scheduler, progress, cache, stats)
+    phases["jobs"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
     results = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
@@ -481,6 +491,7 @@ def _run(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: 
                                          time.perf_counter() - t0))  # fmt: skip
         except PredictionsError as err:
             failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+    phases["scoring + files"] = time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
     return results, failures, stats
@@ -491,7 +502,7 @@ def evaluate(
     dataset: Any,
     split: str = "test",
     params: dict[str, Any] | None = None,
-    jobs: int = 1,
+    jobs: int | None = 1,
     backend: str = "local",
     scheduler: Any = None,
     stream_check: bool = True,
@@ -535,6 +546,8 @@ class RunReport:
     entries: list[Path] = field(default_factory=list)
     leaderboard_md: Path | None = None
     table: str = ""
+    phases: dict[str, float] = field(default_factory=dict)
+    workers: int = 1
 
     @property
     def ok(self) -> bool:
@@ -544,7 +557,9 @@ class RunReport:
         """The printed report: the leaderboard table, job counts, and every failure."""
         lines = [self.table, "",
                  f"{len(self.results)} result(s); jobs: {self.n_jobs} total, {self.n_computed} computed, "
-                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s"]  # fmt: skip
+                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s on {self.workers} worker(s)"]  # fmt: skip
+        if self.phases:
+            lines.append("time per phase: " + ", ".join(f"{k} {v:.1f} s" for k, v in self.phases.items()))
         if self.leaderboard_md:
             lines.append(f"rendered {self.leaderboard_md}")
         if self.failures:
@@ -553,44 +568,93 @@ class RunReport:
         return "\n".join(lines)
 
 
-def baseline_names(families: Sequence[str] = ("classical",)) -> list[str]:
-    """Registered estimators of ``families`` (sorted): the baseline suite."""
-    return [i.name for i in list_estimators() if i.family in families]
+def baseline_names(families: Sequence[str] | None = None) -> list[str]:
+    """The baseline suite (sorted): every registered estimator flagged ``baseline`` (by default the families
+    in :data:`imubench.estimators.BASELINE_FAMILIES`), or every estimator of ``families``."""
+    return [i.name for i in list_estimators() if (i.baseline if families is None else i.family in families)]
+
+
+def default_jobs(jobs: int | None) -> int:
+    """``jobs`` or, when None, the cores available to this process (results do not depend on it)."""
+    from imubench.sysinfo import available_cores
+
+    if jobs is None:
+        return available_cores()
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    return int(jobs)
 
 
 def run_baselines(
     datasets: Sequence[Any] | None = None,
     scale: Any = None,
     estimators: Sequence[str] | None = None,
-    jobs: int = 1,
+    jobs: int | None = None,
     progress: bool = True,
     backend: str = "local",
     scheduler: Any = None,
     split: str = "test",
     leaderboard_dir: str | os.PathLike[str] | None = None,
     cache: bool = True,
+    reference: bool = False,
 ) -> RunReport:
-    """Every baseline (family ``classical``) on ``split`` of each dataset; entries written, table rendered.
+    """Every baseline (:func:`baseline_names`) on ``split`` of each dataset; entries written, table rendered.
 
-    ``datasets``: names (generated on first use at ``scale``) or Dataset objects; default both synthetic
-    datasets. Jobs are cached (see module docs), so an interrupted run resumes. Failures are collected in
-    the report (``report.ok`` is False), never raised, so the other jobs go on.
+    ``datasets``: names (generated on first use at ``scale``, with progress) or Dataset objects; default both
+    synthetic datasets. ``jobs``: worker processes (default: the available cores; the results do not depend
+    on it). Entries go to the local board (``leaderboard_dir`` or :func:`imubench.leaderboard.leaderboard_dir`);
+    ``reference=True`` is the maintainer's regeneration of the committed reference board (a checkout's
+    ``leaderboard/``): it refuses a dataset that does not match its release fingerprint. Jobs are cached
+    (see module docs), so an interrupted run resumes. Failures are collected in the report (``report.ok`` is
+    False), never raised, so the other jobs go on. ``report.phases`` holds the wall time of each phase (s).
     """
     from imubench import leaderboard
+    from imubench.data.release import check_release
 
     t0 = time.perf_counter()
-    dsets = [_resolve_dataset(d, scale) for d in (datasets or DEFAULT_DATASETS)]
+    phases: dict[str, float] = {}
+    n_workers = default_jobs(jobs)
+    if reference:
+        ref = leaderboard.reference_dir()
+        if ref is None:
+            raise ValueError("no reference board: --reference regenerates a checkout's committed leaderboard/ "
+                             "(or $IMUBENCH_REFERENCE_LEADERBOARD)")
+        leaderboard_dir = ref
     names = list(estimators) if estimators is not None else baseline_names()
     if not names:
         raise RuntimeError("no baseline estimators are registered (is the 'baselines' package installed?)")
     specs = [resolve_estimator(n) for n in names]
+    dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
+    phases["datasets"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    for d in dsets:
+        check = check_release(d, progress=progress)
+        if progress:
+            print(check.describe(), file=sys.stderr)
+        if reference and not check.ok:
+            raise ValueError(f"refusing to write the reference board from {d.path}: {check.describe()}")
+    phases["release check"] = time.perf_counter() - t1
     pairs = [(s, d) for d in dsets for s in specs]
-    results, failures, stats = _run(pairs, split, jobs, backend, scheduler, True, progress, cache, None,
-                                    strict=False)  # fmt: skip
+    results, failures, stats = _run(pairs, split, n_workers, backend, scheduler, True, progress, cache, None,
+                                    strict=False, phases=phases)  # fmt: skip
+    t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
     entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
     md = leaderboard.write_markdown(directory=lb_dir)
     table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
                                                            datasets=sorted({d.name for d in dsets})))  # fmt: skip
+    phases["leaderboard"] = time.perf_counter() - t2
     return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
-                     time.perf_counter() - t0, entries, md, table)  # fmt: skip
+                     time.perf_counter() - t0, entries, md, table, phases, n_workers)  # fmt: skip
+
+
+def _open_with_progress(dataset: Any, scale: Any, jobs: int, progress: bool) -> Any:
+    """A Dataset; a synthetic one that is absent is generated now with ``jobs`` workers and a progress bar."""
+    from imubench.data.catalog import DATASETS, dataset_path, load_dataset
+
+    if isinstance(dataset, str) and dataset in DATASETS and DATASETS[dataset].kind == "synthetic":
+        path = dataset_path(dataset, scale)
+        if progress and not path.exists():
+            print(f"{dataset} is not in the data home yet: generating it (first use only) -> {path}", file=sys.stderr)
+        return load_dataset(dataset, scale=scale, progress=progress, jobs=jobs)
+    return _resolve_dataset(dataset, scale)

@@ -1,25 +1,30 @@
 """The leaderboard: entry files, honest submission, deterministic rendering (md, csv, json).
 
-Where it lives (first that applies): the ``directory`` argument; ``$IMUBENCH_LEADERBOARD``; the
-checkout's committed ``leaderboard/`` when running from a source tree (so `imubench run-baselines` in a
-clone updates the committed LEADERBOARD.md); else ``<data home>/leaderboard`` (an installed package).
-The test suite points ``$IMUBENCH_LEADERBOARD`` at a temporary folder, so tests never touch a checkout.
+Two boards, shown together by :func:`load_rows` and ``imubench leaderboard``:
+
+- the **reference** board: the checkout's committed ``leaderboard/`` (``$IMUBENCH_REFERENCE_LEADERBOARD``
+  overrides it; an empty value turns it off). Only the maintainer command ``imubench run-baselines
+  --reference`` writes it; nothing a user runs does, so a clone stays clean.
+- the **local** board, the user's own runs and submissions: the ``directory`` argument, else
+  ``$IMUBENCH_LEADERBOARD``, else ``<data home>/leaderboard``.
 
 Entries are result JSON files (see :mod:`imubench.results`) with an ``entry`` block, one per
-estimator × version × dataset version × dataset content hash::
+estimator × version × dataset release::
 
-    <leaderboard>/entries/<dataset>/<dataset version>-<sha256[:12]>/<estimator>__<version>.json
+    <board>/entries/<dataset>/<release folder>/<estimator>__<version>.json
 
 Scores in entries are always computed by the suite (:func:`imubench.results.score_predictions`); a
 submitter's numbers are never read. Writes are atomic and serialised by a file lock, so concurrent
 submissions lose nothing.
 
-Rendering rules: rows are grouped by dataset name, version, content hash and split (trial-list hash) and
-ranked only inside a group, by pooled QAD mean (lower is better), ties by name then version. Duplicate
-rule: one row per (dataset hash, split hash, estimator, version); when several entry files carry that key
-the latest ``date`` wins, ties broken by the larger content hash. Rows whose estimator was trained or
-tuned on the evaluated split (``"<dataset>:<split>"``, ``"<dataset>"`` or ``"<dataset>:*"`` in
-``trained_on``/``tuned_on``) are flagged †.
+Rendering rules: rows are grouped by dataset name, release (:mod:`imubench.data.release`: name, generator
+version, scale, seed, hardware; the exact content hash is provenance) and split (trial-list hash) and ranked
+only inside a group, by pooled QAD mean (lower is better), ties by name then version; reference and local
+rows of one release share a table, local rows marked. A row whose dataset file did not match its release's
+fingerprint is ranked apart, in a group titled with its content hash. Duplicate rule: one row per (release,
+split hash, estimator, version, board); when several entry files carry that key the latest ``date`` wins,
+ties broken by the larger content hash. Rows whose estimator was trained or tuned on the evaluated split
+(``"<dataset>:<split>"``, ``"<dataset>"`` or ``"<dataset>:*"`` in ``trained_on``/``tuned_on``) are flagged †.
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ from imubench.results import (
 from imubench.sysinfo import environment, source_root
 
 ENV_VAR = "IMUBENCH_LEADERBOARD"
+REFERENCE_ENV_VAR = "IMUBENCH_REFERENCE_LEADERBOARD"
+REFERENCE, LOCAL = "reference", "local"
 ENTRY_SCHEMA_VERSION = 1
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}$")
 FORMATS = ("md", "csv", "json")
@@ -65,26 +72,49 @@ class SubmissionError(ValueError):
 
 
 def leaderboard_dir(directory: str | os.PathLike[str] | None = None) -> Path:
-    """The leaderboard directory (see the module docstring for the rule); created on demand."""
+    """The local (writable) leaderboard directory (see the module docstring); created on demand."""
     if directory is not None:
         path = Path(directory)
     elif os.environ.get(ENV_VAR):
         path = Path(os.environ[ENV_VAR]).expanduser()
-    elif (source_root() / "pyproject.toml").exists() and (source_root() / "leaderboard").is_dir():
-        path = source_root() / "leaderboard"
     else:
         path = data_home() / "leaderboard"
     (path / "entries").mkdir(parents=True, exist_ok=True)
     return path
 
 
+def reference_dir() -> Path | None:
+    """The reference board: ``$IMUBENCH_REFERENCE_LEADERBOARD`` (empty: none), else the checkout's
+    committed ``leaderboard/``; None for an installed package without a checkout. Never created."""
+    if REFERENCE_ENV_VAR in os.environ:
+        value = os.environ[REFERENCE_ENV_VAR].strip()
+        return Path(value).expanduser() if value else None
+    root = source_root()
+    if (root / "pyproject.toml").exists() and (root / "leaderboard").is_dir():
+        return root / "leaderboard"
+    return None
+
+
 def _safe(part: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+-]", "_", part)
 
 
+def release_key(dataset: dict[str, Any]) -> tuple[str, bool]:
+    """The release a dataset record belongs to and whether it may be ranked with it (its file matched the
+    release fingerprint or the release has none); a mismatching file is keyed by its content hash too."""
+    from imubench.data.release import MISMATCH, release_of_record
+
+    rel = release_of_record(dataset)
+    if (dataset.get("release_check") or {}).get("status") == MISMATCH:
+        return f"{rel}:sha-{str(dataset['sha256'])[:12]}", False
+    return rel, True
+
+
 def entry_path(directory: Path, dataset: dict[str, Any], name: str, version: str) -> Path:
-    """``entries/<dataset>/<version>-<sha12>/<name>__<version>.json`` under ``directory``."""
-    group = f"{_safe(str(dataset['version']))}-{str(dataset['sha256'])[:12]}"
+    """``entries/<dataset>/<release folder>/<name>__<version>.json`` under ``directory``."""
+    from imubench.data.release import release_folder
+
+    group = _safe(release_folder(release_key(dataset)[0]))
     return directory / "entries" / _safe(dataset["name"]) / group / f"{_safe(name)}__{_safe(version)}.json"
 
 
@@ -286,7 +316,8 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
 
 @dataclass
 class Row:
-    """One leaderboard row (degrees, ms); ``rank`` is within its dataset group."""
+    """One leaderboard row (degrees, ms); ``rank`` is within its release group; ``board`` is
+    ``"reference"`` (the committed board) or ``"local"`` (the user's own runs and submissions)."""
 
     dataset: str
     dataset_version: str
@@ -310,6 +341,9 @@ class Row:
     date: str
     cpu: str | None
     content_sha256: str
+    release: str = ""
+    release_ok: bool = True
+    board: str = LOCAL
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -321,9 +355,12 @@ def _flagged(d: dict[str, Any]) -> bool:
 
 
 def load_entries(directory: str | os.PathLike[str] | None = None,
-                 datasets: list[str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
-    """Every valid entry dict (sorted by path); unreadable or invalid files raise naming the file."""
-    lb = leaderboard_dir(directory)
+                 datasets: list[str] | None = None, board: str = LOCAL) -> list[dict[str, Any]]:  # fmt: skip
+    """Every valid entry dict of one board (sorted by path); unreadable or invalid files raise naming the file.
+
+    ``directory`` None is the local board (:func:`leaderboard_dir`); each entry's ``entry.board`` says which.
+    """
+    lb = leaderboard_dir(directory) if board == LOCAL or directory is None else Path(directory)
     out = []
     for path in sorted((lb / "entries").glob("*/*/*.json")):
         d = _read_entry(path)
@@ -333,39 +370,57 @@ def load_entries(directory: str | os.PathLike[str] | None = None,
         if datasets and d["dataset"]["name"] not in datasets:
             continue
         d.setdefault("entry", {})["path"] = str(path.relative_to(lb))
+        d["entry"]["board"] = board
         out.append(d)
     return out
 
 
-def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None) -> list[Row]:
-    """Deduplicated, ranked rows (see the module docstring for the rules), in deterministic order."""
+def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[tuple[Path, str]]:
+    """(path, board) pairs to read: the reference board (when asked and present) and the local one."""
+    local = leaderboard_dir(directory)
+    ref = reference_dir() if reference else None
+    if ref is not None and ref.resolve() == local.resolve():
+        return [(ref, REFERENCE)]
+    out = [(ref, REFERENCE)] if ref is not None and (ref / "entries").is_dir() else []
+    return [*out, (local, LOCAL)]
+
+
+def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+              reference: bool = True, local: bool = True) -> list[Row]:  # fmt: skip
+    """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for
+    the rules), in deterministic order. ``reference``/``local`` False leave that board out."""
     best: dict[tuple[str, ...], dict[str, Any]] = {}
-    for d in load_entries(directory, datasets):
-        key = (d["dataset"]["sha256"], d["split"]["trials_sha256"], d["estimator"]["name"], d["estimator"]["version"])
-        old = best.get(key)
-        rank = (d.get("date", ""), d["entry"].get("content_sha256", ""))
-        if old is None or rank > (old.get("date", ""), old["entry"].get("content_sha256", "")):
-            best[key] = d
+    for path, board in _boards(directory, reference):
+        if board == LOCAL and not local:
+            continue
+        for d in load_entries(path, datasets, board=board):
+            rel, _ = release_key(d["dataset"])
+            key = (rel, d["split"]["trials_sha256"], d["estimator"]["name"], d["estimator"]["version"], board)
+            old = best.get(key)
+            rank = (d.get("date", ""), d["entry"].get("content_sha256", ""))
+            if old is None or rank > (old.get("date", ""), old["entry"].get("content_sha256", "")):
+                best[key] = d
     groups: dict[tuple[str, ...], list[dict[str, Any]]] = {}
     for d in best.values():
-        g = (d["dataset"]["name"], str(d["dataset"]["version"]), d["dataset"]["sha256"], d["split"]["name"],
-             d["split"]["trials_sha256"])  # fmt: skip
+        g = (d["dataset"]["name"], release_key(d["dataset"])[0], d["split"]["name"], d["split"]["trials_sha256"])
         groups.setdefault(g, []).append(d)
     rows = []
     for g in sorted(groups):
         ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
-                                              d["estimator"]["version"]))  # fmt: skip
+                                              d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
         for i, d in enumerate(ds, 1):
             s = d["summary"]
             rows.append(Row(
-                dataset=g[0], dataset_version=g[1], dataset_sha256=g[2], scale=d["dataset"].get("scale"),
-                split=g[3], split_sha256=g[4], n_trials=d["split"]["n_trials"], rank=i,
-                name=d["estimator"]["name"], version=d["estimator"]["version"], family=d["estimator"]["family"],
-                kind=d["entry"].get("kind", "baseline"), qad_mean_deg=s.get("qad_mean_deg"),
-                qad_std_deg=s.get("qad_std_deg"), heading_rmse_deg=s.get("heading_rmse_deg"),
-                inclination_rmse_deg=s.get("inclination_rmse_deg"), latency_ms_median=s.get("latency_ms_median"),
-                latency_ms_std=s.get("latency_ms_std"), flagged=_flagged(d), date=d.get("date", ""),
-                cpu=d.get("environment", {}).get("cpu"), content_sha256=d["entry"].get("content_sha256", ""),
+                dataset=g[0], dataset_version=str(d["dataset"]["version"]), dataset_sha256=d["dataset"]["sha256"],
+                scale=d["dataset"].get("scale"), split=g[2], split_sha256=g[3], n_trials=d["split"]["n_trials"],
+                rank=i, name=d["estimator"]["name"], version=d["estimator"]["version"],
+                family=d["estimator"]["family"], kind=d["entry"].get("kind", "baseline"),
+                qad_mean_deg=s.get("qad_mean_deg"), qad_std_deg=s.get("qad_std_deg"),
+                heading_rmse_deg=s.get("heading_rmse_deg"), inclination_rmse_deg=s.get("inclination_rmse_deg"),
+                latency_ms_median=s.get("latency_ms_median"), latency_ms_std=s.get("latency_ms_std"),
+                flagged=_flagged(d), date=d.get("date", ""), cpu=d.get("environment", {}).get("cpu"),
+                content_sha256=d["entry"].get("content_sha256", ""), release=g[1],
+                release_ok=release_key(d["dataset"])[1], board=d["entry"]["board"],
             ))  # fmt: skip
     return rows
 
@@ -384,27 +439,36 @@ Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in 
 over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
 trial over the motion mask, averaged over trials. Latency: median ± std of one full-body streaming `step`,
 in ms, on the machine named in the entry (— for submissions: the suite does not time what it did not run).
-Rows are ranked only within one dataset version and content hash. Duplicates: one row per estimator and
-version; the latest entry date wins. † trained or tuned on the evaluated split. Every score was computed by
-the suite from predictions (`imubench submit`), never taken from a submitter.
+Rows are ranked only within one dataset release (name, generator version, scale, seed, hardware variant:
+the same on every machine; content hashes differ between CPUs in last bits only and are kept as provenance).
+Reference rows are the committed board; rows marked *local* are your own runs and submissions (data home).
+Duplicates: one row per estimator, version and board; the latest entry date wins. † trained or tuned on the
+evaluated split. Every score was computed by the suite from predictions (`imubench submit`), never taken
+from a submitter.
 """
 
 
 def _group_title(r: Row) -> str:
-    scale = "" if r.scale is None else f" · scale {r.scale:g}"
-    return (f"## {r.dataset} v{r.dataset_version} · sha256 `{r.dataset_sha256[:12]}`{scale} · "
-            f"split {r.split} ({r.n_trials} trials)")  # fmt: skip
+    head = f"## {r.dataset} · release `{r.release}` · split {r.split} ({r.n_trials} trials)"
+    if not r.release_ok:
+        head += (f"\n\n**Not ranked with its release:** the dataset file (sha256 `{r.dataset_sha256[:12]}`) does "
+                 "not match the release fingerprint (`imubench datasets --verify`).")
+    return head
+
+
+def _label(r: Row) -> str:
+    return r.name + (" †" if r.flagged else "") + (" *(local)*" if r.board == LOCAL else "")
 
 
 def _md_rows(rows: list[Row]) -> list[list[str]]:
-    return [[str(r.rank), r.name + (" †" if r.flagged else ""), r.version, r.family,
+    return [[str(r.rank), _label(r), r.version, r.family,
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
-             r.kind] for r in rows]  # fmt: skip
+             r.kind, r.board] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
-              "inclination RMSE (°)", "latency (ms)", "source"]  # fmt: skip
+              "inclination RMSE (°)", "latency (ms)", "source", "board"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:
@@ -416,7 +480,7 @@ def format_table(rows: list[Row]) -> str:
     parts = []
     groups: dict[tuple[str, ...], list[Row]] = {}
     for r in rows:
-        groups.setdefault((r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256), []).append(r)
+        groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
     for g in groups.values():  # rows are already in deterministic group order
         parts.append(_group_title(g[0]) + "\n\n" + tabulate(_md_rows(g), headers=MD_HEADERS, tablefmt="github",
                                                           disable_numparse=True))  # fmt: skip
@@ -432,19 +496,19 @@ def format_overview(rows: list[Row]) -> str:
 
     if not rows:
         return ""
-    groups: dict[tuple[str, ...], dict[tuple[str, str], Row]] = {}
+    groups: dict[tuple[str, ...], dict[tuple[str, str, str], Row]] = {}
     for r in rows:
-        key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
-        groups.setdefault(key, {})[(r.name, r.version)] = r
-    names = sorted({(r.name, r.version) for r in rows},
+        key = (r.dataset, r.release, r.split, r.split_sha256)
+        groups.setdefault(key, {})[(r.name, r.version, r.board)] = r
+    names = sorted({(r.name, r.version, r.board) for r in rows},
                    key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
                                   / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
     headers = ["estimator"]
-    for (ds, _, sha, split, _) in groups:
-        headers += [f"{ds} `{sha[:8]}` {split}: QAD (°)", "time (ms)"]
+    for (ds, rel, split, _) in groups:
+        headers += [f"{ds} `{rel.split('@', 1)[-1]}` {split}: QAD (°)", "time (ms)"]
     table = []
     for n in names:
-        line = [n[0] + ("" if n[1] in ("", "0") else f" {n[1]}")]
+        line = [n[0] + ("" if n[1] in ("", "0") else f" {n[1]}") + (" *(local)*" if n[2] == LOCAL else "")]
         for g in groups.values():
             r = g.get(n)
             if r is None:
@@ -478,18 +542,22 @@ def render(rows: list[Row], fmt: str = "md") -> str:
 
 
 def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
-                directory: str | os.PathLike[str] | None = None) -> str:  # fmt: skip
-    """The rendered leaderboard (optionally for one dataset name or a list of them)."""
+                directory: str | os.PathLike[str] | None = None, reference: bool = True,
+                local: bool = True) -> str:  # fmt: skip
+    """The rendered leaderboard, reference and local rows together (optionally for some dataset names)."""
     names = [dataset] if isinstance(dataset, str) else dataset
-    return render(load_rows(directory, names), fmt)
+    return render(load_rows(directory, names, reference=reference, local=local), fmt)
 
 
 def _write_markdown_locked(lb: Path) -> Path:
-    return atomic_write_text(lb / "LEADERBOARD.md", render(load_rows(lb), "md"))
+    # The reference board's page shows only its own entries; a local board's page shows both boards.
+    ref = reference_dir()
+    only_ref = ref is not None and ref.resolve() == lb.resolve()
+    return atomic_write_text(lb / "LEADERBOARD.md", render(load_rows(lb, reference=not only_ref), "md"))
 
 
 def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:
-    """Render every entry into ``<leaderboard>/LEADERBOARD.md`` atomically; returns its path."""
+    """Render ``<leaderboard>/LEADERBOARD.md`` atomically (the local board by default); returns its path."""
     lb = leaderboard_dir(directory)
     with _lock(lb):
         return _write_markdown_locked(lb)

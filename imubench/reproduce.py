@@ -187,7 +187,7 @@ def _group_key(dataset: Any, seed: Any, hardware: Any) -> tuple[Any, ...]:
     return (str(dataset), seed) if hardware == "profile" else (str(dataset), seed, str(hardware))
 
 
-def reproduce(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int = 2,
+def reproduce(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int | None = None,
               progress: bool = True, hardware: str = "profile") -> pd.DataFrame:
     """Run the paper's six filters on the test split of both synthetic datasets; the side-by-side table.
 
@@ -276,3 +276,78 @@ __all__ = [
     "build_table", "check_orderings", "family_of", "format_beside_paper", "format_reproduction", "orderings",
     "paper_rows_for", "reproduce", "table_from_results",
 ]  # fmt: skip
+
+
+#: The error budget's hardware variants, from no error source to the documented hardware.
+BUDGET_VARIANTS = ("ideal", "noise-free", "profile")
+#: Filters of the budget: the paper's six and the VQF peers (when installed).
+BUDGET_EXTRA = ("vqf-9d", "vqf-6d")
+
+
+def budget(scale: float | str | None = None, seed: int = 0, jobs: int | None = None,
+           progress: bool = True, estimators: Sequence[str] | None = None) -> pd.DataFrame:
+    """Where each filter's error comes from: QAD (degrees, test split) on ``ideal`` → ``noise-free`` → ``profile``.
+
+    ``ideal``: readings exactly in the segment frame (what the motion alone costs); ``noise-free`` adds the
+    paper's pre-processing on an imperfect N-pose (static sensor-to-segment calibration, N-pose gyro bias and
+    magnitudes, resampling); ``profile`` adds every sensor, mounting (sensor-to-segment offset, slip, soft
+    tissue) and magnetic-field error. One row per (dataset, estimator) with the three QAD means, the two
+    increments and the share of the profile's error each stage adds; ``df.attrs["floor"]`` holds the
+    datasets' :func:`imubench.data.stats.error_floor` medians per variant.
+    """
+    from imubench.data import load_dataset
+    from imubench.data.stats import error_floor
+    from imubench.estimators import list_estimators
+    from imubench.harness import default_jobs, evaluate
+
+    known = {i.name for i in list_estimators()}
+    names = list(estimators) if estimators else [e for _, e in PAPER_ESTIMATORS] + [
+        e for e in BUDGET_EXTRA if e in known]
+    n_jobs = default_jobs(jobs)
+    qad: dict[tuple[str, str], dict[str, float]] = {}
+    floor = []
+    for name in DATASET_FOR.values():
+        for hw in BUDGET_VARIANTS:
+            ds = load_dataset(name, scale=scale, seed=int(seed), progress=progress, hardware=hw, jobs=n_jobs)
+            f = error_floor(ds).median()
+            floor.append({"dataset": name, "hardware": hw, **{k: float(v) for k, v in f.items()}})
+            for est in names:
+                res = evaluate(est, ds, split="test", jobs=n_jobs, progress=progress)
+                qad.setdefault((name, est), {})[hw] = float(res.summary["qad_mean_deg"])
+    rows = []
+    for (name, est), q in qad.items():
+        total = q["profile"]
+        rows.append({"dataset": name, "estimator": est, "ideal": q["ideal"], "noise_free": q["noise-free"],
+                     "profile": total, "calibration": q["noise-free"] - q["ideal"],
+                     "hardware": total - q["noise-free"],
+                     "share_motion": q["ideal"] / total if total else float("nan"),
+                     "share_calibration": (q["noise-free"] - q["ideal"]) / total if total else float("nan"),
+                     "share_hardware": (total - q["noise-free"]) / total if total else float("nan")})  # fmt: skip
+    df = pd.DataFrame(rows)
+    df.attrs["floor"] = floor
+    df.attrs["scale"], df.attrs["seed"] = scale, seed
+    return df
+
+
+def format_budget(df: pd.DataFrame) -> str:
+    """The error budget as markdown: per dataset, QAD per filter on each variant and what each stage adds."""
+    lines: list[str] = []
+    for name, g in df.groupby("dataset", sort=True):
+        lines += [f"### {name}: QAD mean (°), test split, on ideal → noise-free → profile", "",
+                  "| filter | ideal (motion) | noise-free (+ N-pose calibration) | profile (+ hardware) | "
+                  "motion | calibration | hardware |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+        for _, r in g.iterrows():
+            lines.append(f"| {r['estimator']} | {r['ideal']:.2f} | {r['noise_free']:.2f} | {r['profile']:.2f} | "
+                         f"{100 * r['share_motion']:.0f} % | {100 * r['share_calibration']:+.0f} % | "
+                         f"{100 * r['share_hardware']:+.0f} % |")  # fmt: skip
+        floor = [f for f in df.attrs.get("floor", []) if f["dataset"] == name]
+        if floor:
+            lines += ["", "Readings against the reference (median segment): gyro-integration drift over 10 s, "
+                      "static tilt error, magnetic-direction spread (°):", ""]
+            lines += [f"- {f['hardware']}: {f['gyro_drift_deg']:.3g}, {f['tilt_deg']:.3g}, {f['mag_spread_deg']:.3g}"
+                      for f in floor]
+        lines.append("")
+    lines.append("motion / calibration / hardware: the share of the profile's QAD that the motion alone costs "
+                 "(ideal), that the static sensor-to-segment calibration from an imperfect N-pose adds "
+                 "(noise-free − ideal), and that sensor, mounting and field errors add (profile − noise-free).")
+    return "\n".join(lines)

@@ -77,6 +77,12 @@ def dataset_record(dataset: Any) -> dict[str, Any]:
     """``{name, version, sha256, scale, seed}`` of a Dataset (what result and predictions files name)."""
     rec = dict(dataset.describe())
     rec["seed"] = getattr(dataset, "seed", None)
+    if hasattr(dataset, "release") and hasattr(dataset, "trial_ids"):
+        from imubench.data.release import check_release
+
+        # Whether the file matches its release's committed fingerprint: the leaderboard ranks a row with its
+        # release only then (imubench.data.release).
+        rec["release_check"] = check_release(dataset).record()
     return rec
 
 

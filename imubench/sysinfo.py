@@ -19,6 +19,14 @@ from typing import Any
 from imubench._version import __version__
 
 
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def _dist_version(name: str) -> str | None:
     try:
         return metadata.version(name)

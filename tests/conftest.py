@@ -2,7 +2,8 @@
 
 Every test session gets its own data home (``IMUBENCH_HOME``) in a temporary directory, so nothing is
 written to the user's real data directory and small synthetic datasets are generated once per session.
-Every test gets its own leaderboard folder (``IMUBENCH_LEADERBOARD``), so the committed one is never touched.
+Every test gets its own local leaderboard folder (``IMUBENCH_LEADERBOARD``) and no reference board
+(``IMUBENCH_REFERENCE_LEADERBOARD`` empty), so the committed one is never read or touched.
 Tests that need an isolated home monkeypatch ``IMUBENCH_HOME`` themselves.
 """
 
@@ -38,6 +39,8 @@ def _isolated_leaderboard(tmp_path_factory: pytest.TempPathFactory, monkeypatch:
     """Each test writes leaderboard entries into its own folder, never into the checkout."""
     path = tmp_path_factory.mktemp("leaderboard")
     monkeypatch.setenv("IMUBENCH_LEADERBOARD", str(path))
+    # No reference board unless a test sets one: the committed entries would otherwise join every table.
+    monkeypatch.setenv("IMUBENCH_REFERENCE_LEADERBOARD", "")
     return path
 
 

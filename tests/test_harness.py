@@ -116,7 +116,7 @@ def _cache_files() -> list[Path]:
 
 def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered: list[str],
                                                     isolated_home: Path) -> None:  # fmt: skip
-    kw = {"datasets": [toy], "estimators": toy_registered, "progress": False}
+    kw = {"datasets": [toy], "estimators": toy_registered, "progress": False, "jobs": 1}  # in-process: fail_lengths
     ToyTilt.fail_lengths = {170}  # one trial crashes for both estimators: the "interrupted" run
     first = harness.run_baselines(**kw)
     assert not first.ok and len(first.failures) == 2 and first.n_computed == 8

@@ -38,20 +38,28 @@ def test_directory_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
 
     monkeypatch.setenv("IMUBENCH_HOME", str(tmp_path / "home"))
     monkeypatch.delenv(lb.ENV_VAR, raising=False)
-    # From a source checkout the committed leaderboard/ is used ...
+    monkeypatch.delenv(lb.REFERENCE_ENV_VAR, raising=False)
+    # From a source checkout the committed leaderboard/ is the reference board, but a user's own runs go to
+    # the data home, so a clone stays clean ...
     checkout = tmp_path / "checkout"
     (checkout / "leaderboard").mkdir(parents=True)
     (checkout / "pyproject.toml").write_text("")
     monkeypatch.setattr(lb, "source_root", lambda: checkout)
-    assert lb.leaderboard_dir() == checkout / "leaderboard"
-    # ... an installed package uses the data home.
+    assert lb.reference_dir() == checkout / "leaderboard"
+    assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
+    # ... an installed package has no reference board.
     monkeypatch.setattr(lb, "source_root", lambda: tmp_path / "site-packages")
+    assert lb.reference_dir() is None
     assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
     assert sysinfo.source_root().name  # the real helper still resolves
     monkeypatch.setenv(lb.ENV_VAR, str(tmp_path / "lb"))
     assert lb.leaderboard_dir() == tmp_path / "lb"
     assert lb.leaderboard_dir(tmp_path / "explicit") == tmp_path / "explicit"
     assert (tmp_path / "explicit" / "entries").is_dir()
+    monkeypatch.setenv(lb.REFERENCE_ENV_VAR, str(tmp_path / "ref"))
+    assert lb.reference_dir() == tmp_path / "ref"
+    monkeypatch.setenv(lb.REFERENCE_ENV_VAR, "")
+    assert lb.reference_dir() is None
 
 
 def test_render_is_deterministic_ranked_per_dataset_hash_and_flags(two: tuple[Dataset, Dataset],
@@ -75,7 +83,7 @@ def test_render_is_deterministic_ranked_per_dataset_hash_and_flags(two: tuple[Da
                                                 key=lambda n: groups[(a.sha256, n)].qad_mean_deg)  # fmt: skip
     assert groups[(a.sha256, "near")].flagged and not groups[(a.sha256, "far")].flagged
     md = lb.leaderboard(directory=d1)
-    assert md.count("## toy v1") == 2 and a.sha256[:12] in md and "near †" in md
+    assert md.count("## toy · release `toy@1:sha-") == 2 and a.sha256[:12] in md and "near †" in md
     parsed = list(csv.DictReader(io.StringIO(lb.leaderboard(fmt="csv", directory=d1))))
     assert len(parsed) == 3 and {p["name"] for p in parsed} == {"far", "near"}
     assert len(json.loads(lb.leaderboard(fmt="json", directory=d1))) == 3
@@ -125,7 +133,7 @@ def test_overview_has_the_paper_shape() -> None:
                       split_sha256="x", n_trials=3, rank=rank, name=name, version="1.0", family="classical",
                       kind="baseline", qad_mean_deg=qad, qad_std_deg=1.0, heading_rmse_deg=None,
                       inclination_rmse_deg=None, latency_ms_median=lat, latency_ms_std=0.0, flagged=False,
-                      date="", cpu=None, content_sha256="")  # fmt: skip
+                      date="", cpu=None, content_sha256="", board=lb.REFERENCE)  # fmt: skip
 
     rows = [row("ergo", "b", 1, 20.0, 0.01), row("ergo", "a", 2, 23.0, 0.02), row("mtw", "a", 1, 7.0, None)]
     lines = lb.format_overview(rows).splitlines()

@@ -40,14 +40,20 @@ def submit(
 def leaderboard(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="only these datasets"),
     fmt: str = typer.Option("md", "--format", "-f", help="md, csv or json"),
+    board: str = typer.Option("all", help="all (the committed reference rows and your local ones, marked), "
+                              "reference or local"),
 ) -> None:
-    """Render the leaderboard: rows ranked within one dataset version, like the paper's tables."""
+    """Render the leaderboard: rows ranked within one dataset release, reference and local rows together."""
     from imubench.leaderboard import leaderboard as render
 
     if fmt not in ("md", "csv", "json", "table"):
         typer.echo(f"error: --format must be md, csv or json, got {fmt!r}", err=True)
         raise typer.Exit(2)
-    typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt))
+    if board not in ("all", "reference", "local"):
+        typer.echo(f"error: --board must be all, reference or local, got {board!r}", err=True)
+        raise typer.Exit(2)
+    typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt, reference=board != "local",
+                      local=board != "reference"))  # fmt: skip
 
 
 @app.command()

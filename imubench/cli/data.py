@@ -38,6 +38,7 @@ def dataset_rows() -> list[dict[str, Any]]:
                     "scale": ds.scale,
                     "seed": ds.seed,
                     "hardware": ds.hardware,
+                    "release": ds.release,
                     "sha256": ds.sha256,
                     "size_mb": round(path.stat().st_size / 1e6, 2),
                     "segments": len(ds.segments),
@@ -53,11 +54,19 @@ def dataset_rows() -> list[dict[str, Any]]:
 def datasets(
     stats: str | None = typer.Option(None, "--stats", help="print descriptive statistics and splits of NAME"),
     scale: str | None = typer.Option(None, help="scale of the synthetic dataset for --stats"),
+    verify: bool = typer.Option(False, "--verify", help="read every file: check its content hash and its "
+                                "release fingerprint (within the stated tolerance)"),
+    write_fingerprints: bool = typer.Option(False, "--write-fingerprints", help="maintainers: commit the "
+                                            "fingerprint of every present scale-1 synthetic file as its "
+                                            "release's reference (imubench/data/releases/)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
-    """List the known datasets: presence, version, hash, size and subjects/trials/samples per split."""
+    """List the known datasets: presence, release, hash, size and subjects/trials/samples per split."""
     if stats is not None:
         _print_stats(stats, parse_scale(scale), fmt)
+        return
+    if verify or write_fingerprints:
+        _verify(write_fingerprints, fmt)
         return
     rows = dataset_rows()
     if fmt is Format.json:
@@ -87,6 +96,36 @@ def datasets(
     typer.echo(table(out))
 
 
+def _verify(write: bool, fmt: Format) -> None:
+    from imubench.data import release
+
+    out, bad = [], False
+    for r in dataset_rows():
+        if not r["present"] or "path" not in r:
+            continue
+        ds = Dataset(r["path"])
+        if write:
+            if ds.scale != 1.0 or r["kind"] != "synthetic":
+                continue
+            path = release.write_reference(ds, progress=fmt is Format.table)
+            out.append({"file": r["path"], "release": ds.release, "sha256": ds.sha256, "written": str(path)})
+            continue
+        check = release.verify_dataset(ds, progress=fmt is Format.table)
+        bad |= check.status == release.MISMATCH
+        out.append({"file": r["path"], "release": ds.release, "sha256": ds.sha256, **check.record(),
+                    "worst": check.worst, "problems": list(check.problems), "line": check.describe()})
+    if fmt is Format.json:
+        emit_json(out)
+    else:
+        for o in out:
+            typer.echo(f"{Path(o['file']).name}: {o['line']}" if "line" in o else f"wrote {o['written']}")
+        if not write:
+            typer.echo(f"tolerance: every per-trial channel mean and std within {release.TOLERANCE:g} (absolute, "
+                       "in the field's unit) of the committed fingerprint")
+    if bad:
+        raise typer.Exit(1)
+
+
 def _print_stats(name: str, scale: float | str | None, fmt: Format) -> None:
     from imubench.data import stats
 
@@ -109,9 +148,11 @@ def generate(
     scale: str | None = typer.Option(None, help="multiplies trial durations; 1.0 = the paper's sample counts"),
     seed: int = typer.Option(0, help="generator seed; the same seed gives identical data and hash"),
     force: bool = typer.Option(False, help="regenerate even if the file exists"),
-    jobs: int | None = typer.Option(None, "--jobs", "-j", help="worker processes (default: 2; same bytes for any)"),
-    hardware: str = typer.Option("profile", help="'profile' (the documented hardware) or 'noise-free' (every "
-                                 "sensor, mounting and field error off; a separate file)"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help="worker processes (default: the available cores; "
+                                    "same bytes for any)"),
+    hardware: str = typer.Option("profile", help="'profile' (the documented hardware), 'noise-free' (every "
+                                 "sensor, mounting and field error off, the paper's calibration pipeline kept) "
+                                 "or 'ideal' (readings exactly in the segment frame); each a separate file"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Generate a simulated CIP-like dataset (deterministic in the seed)."""

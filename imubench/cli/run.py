@@ -8,6 +8,7 @@ from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale
 
 BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
+JOBS_HELP = "parallel worker processes (default: the available CPU cores; the results do not depend on it)"
 
 
 @app.command()
@@ -17,16 +18,18 @@ def evaluate(
     split: str = typer.Option("test", help="split to evaluate"),
     param: list[str] = typer.Option(None, "--param", "-p", help="estimator parameter name=value (repeatable)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Run one estimator over a split; write predictions and result files; print the summary."""
+    from imubench.harness import default_jobs
     from imubench.harness import evaluate as run_evaluate
     from imubench.results import format_result
 
-    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=jobs, backend=backend,
+    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=default_jobs(jobs),
+                          backend=backend,
                           scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))  # fmt: skip
     if fmt is Format.json:
         emit_json(result.to_dict())
@@ -39,19 +42,27 @@ def run_baselines(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     estimator: list[str] = typer.Option(None, "--estimator", "-e", help="only these baselines (repeatable)"),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
+    reference: bool = typer.Option(False, "--reference", help="maintainers: regenerate the committed reference "
+                                   "board (the checkout's leaderboard/ and its LEADERBOARD.md) instead of "
+                                   "writing your local board in the data home"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
-    """Every registered baseline on the test split of each dataset; leaderboard entries and LEADERBOARD.md."""
+    """Every baseline on the test split of each dataset; entries on your local board (data home), printed
+    beside the committed reference rows of the same dataset release."""
     from imubench.harness import run_baselines as run
 
+    if reference and scale is not None and parse_scale(scale) not in (None, 1.0, "1.0", "1"):
+        fail("--reference holds the default releases only (scale 1.0); drop --scale")
     report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None, jobs=jobs,
-                 progress=fmt is Format.table, backend=backend, scheduler=scheduler)  # fmt: skip
+                 progress=fmt is Format.table, backend=backend, scheduler=scheduler,
+                 reference=reference)  # fmt: skip
     if fmt is Format.json:
         emit_json({"ok": report.ok, "n_jobs": report.n_jobs, "n_computed": report.n_computed,
-                   "n_cached": report.n_cached, "wall_s": report.wall_s,
+                   "n_cached": report.n_cached, "wall_s": report.wall_s, "phases_s": report.phases,
+                   "workers": report.workers,
                    "results": [r.to_dict() for r in report.results],
                    "failures": [f.describe() for f in report.failures]})  # fmt: skip
     else:
@@ -74,14 +85,24 @@ def _beside_paper(report: object) -> str:
 def reproduce(
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     seed: list[int] = typer.Option([0], "--seed", help="dataset seed(s) (repeatable)"),
-    jobs: int = typer.Option(2, "--jobs", "-j", help="parallel worker processes"),
-    hardware: str = typer.Option("profile", help="'profile' (the documented hardware) or 'noise-free' (every "
-                                 "hardware error off: what the motion alone costs each filter)"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
+    hardware: str = typer.Option("profile", help="'profile' (the documented hardware), 'noise-free' (every "
+                                 "sensor, mounting and field error off; the N-pose calibration kept) or 'ideal' "
+                                 "(readings exactly in the segment frame: what the motion alone costs)"),
+    budget: bool = typer.Option(False, "--budget", help="the error budget instead: per filter and dataset, QAD "
+                                "on ideal → noise-free → profile and what each stage adds (first --seed only)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
     from imubench import reproduce as repro
 
+    if budget:
+        bf = repro.budget(scale=parse_scale(scale), seed=seed[0], jobs=jobs, progress=fmt is Format.table)
+        if fmt is Format.json:
+            emit_json({"rows": bf.to_dict(orient="records"), "floor": bf.attrs["floor"]})
+        else:
+            typer.echo(repro.format_budget(bf))
+        return
     df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table,
                          hardware=hardware)
     if fmt is Format.json:

@@ -56,10 +56,14 @@ DATASETS: dict[str, DatasetInfo] = {
 }  # fmt: skip
 
 
-#: Hardware variants of a synthetic dataset: ``"profile"`` (its documented hardware profile, the default) and
-#: ``"noise-free"`` (the same subjects, motions and pre-processing with every sensor, mounting and field
-#: error off: what the motion alone costs each estimator, e.g. ``imubench reproduce --hardware noise-free``).
-HARDWARE_VARIANTS = ("profile", "noise-free")
+#: Hardware variants of a synthetic dataset (the same subjects and motions, each a separate file):
+#: ``"profile"`` (its documented hardware profile, the default); ``"noise-free"`` (every sensor, mounting and
+#: field error off, but the paper's pre-processing kept: the static sensor-to-segment calibration from the
+#: subject's imperfect N-pose, the N-pose gyro-bias and magnitude estimates and the resampling still cost
+#: degrees); ``"ideal"`` (readings exactly in the segment frame: the true sensor-to-segment rotation, no
+#: sensor, mounting, field or calibration error: what the motion alone costs each estimator).
+#: ``imubench reproduce --budget`` runs the filters on all three.
+HARDWARE_VARIANTS = ("profile", "noise-free", "ideal")
 
 
 def check_hardware(name: str, hardware: str) -> str:
@@ -132,18 +136,18 @@ def load_dataset(
         # A lock, so two processes asking for the same dataset generate it once.
         with file_lock(path.with_suffix(".lock")):
             if not path.exists():
-                profile = synth.PROFILES[name].noise_free() if hardware == "noise-free" else None
                 synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress,
-                                       jobs=jobs, profile=profile)  # fmt: skip
+                                       jobs=jobs, hardware=hardware)  # fmt: skip
     return Dataset(path, scale=resolve_scale(name, scale), seed=seed if row.kind == "synthetic" else None)
 
 
-def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0) -> Dataset:
-    """A Dataset from an instance, a catalog name (generated on first use) or a canonical file path."""
+def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0, progress: bool = False) -> Dataset:
+    """A Dataset from an instance, a catalog name (generated on first use, with a progress bar when
+    ``progress``) or a canonical file path."""
     if hasattr(dataset, "split") and hasattr(dataset, "sha256"):
         return dataset  # type: ignore[no-any-return]
     if isinstance(dataset, str) and dataset in DATASETS:
-        return load_dataset(dataset, scale=scale, seed=seed)
+        return load_dataset(dataset, scale=scale, seed=seed, progress=progress)
     if not isinstance(dataset, str | os.PathLike):
         raise TypeError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
     path = Path(dataset)

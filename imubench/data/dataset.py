@@ -54,12 +54,24 @@ class Dataset:
 
     @property
     def hardware(self) -> str | None:
-        """Hardware variant of a simulated dataset (``"profile"`` or ``"noise-free"``, see
+        """Hardware variant of a simulated dataset (``"profile"``, ``"noise-free"`` or ``"ideal"``, see
         :data:`imubench.data.catalog.HARDWARE_VARIANTS`); None for real recordings."""
         profile = self.meta.provenance.get("profile")
         if not isinstance(profile, dict):
             return None
-        return "noise-free" if str(profile.get("name", "")).endswith("-noise-free") else "profile"
+        for variant in ("noise-free", "ideal"):
+            if str(profile.get("name", "")).endswith(f"-{variant}"):
+                return variant
+        return "profile"
+
+    @property
+    def release(self) -> str:
+        """The release this file belongs to (:mod:`imubench.data.release`): the identity rows are ranked by."""
+        from imubench.data.release import release_id
+
+        synthetic = self.meta.provenance.get("source") == "simulated"
+        return release_id(self.name, self.version, self.scale if synthetic else None,
+                          self.seed if synthetic else None, self.hardware, self.sha256)  # fmt: skip
 
     @cached_property
     def trial_ids(self) -> list[str]:
@@ -101,8 +113,9 @@ class Dataset:
         return verify(self.path)
 
     def describe(self) -> dict[str, Any]:
-        """Identity record used in result files: name, version, sha256, scale."""
-        return {"name": self.name, "version": self.version, "sha256": self.sha256, "scale": self.scale}
+        """Identity record used in result files: name, version, sha256 (provenance), scale, release."""
+        return {"name": self.name, "version": self.version, "sha256": self.sha256, "scale": self.scale,
+                "release": self.release, "hardware": self.hardware}  # fmt: skip
 
     def __repr__(self) -> str:
         n = {k: len(v) for k, v in self.meta.splits.items()}

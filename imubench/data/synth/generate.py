@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
 
 from imubench.data.format import DatasetMeta, DatasetWriter
+from imubench.data.release import store_fingerprint, trial_fingerprint
 from imubench.data.splits import SPLITS_V1, SPLITS_VERSION
 from imubench.data.synth.population import TrialPlan, trial_plans
 from imubench.data.synth.profiles import PROFILES, HardwareProfile
@@ -14,7 +14,13 @@ from imubench.data.synth.simulate import SimContext, simulate_trial
 from imubench.data.trial import Trial
 
 #: Version of the simulator; bump whenever the generated data changes for the same seed and scale.
-GENERATOR_VERSION = "1.5.0"
+GENERATOR_VERSION = "1.6.0"
+#: The version a file records (and its release, :mod:`imubench.data.release`) is the last generator version
+#: that changed the data it holds, so a bump that leaves some files bit-for-bit as they were does not orphan
+#: their leaderboard rows or trained weights. 1.6.0 changed only trials shorter than their plan (scale < 1:
+#: the opening seconds of the full movement instead of a compressed one) and added the ``ideal`` variant;
+#: files at scale >= 1 of the ``profile`` and ``noise-free`` variants are unchanged since 1.5.0.
+UNCHANGED_SINCE = {"profile": "1.5.0", "noise-free": "1.5.0"}
 
 #: Default duration scale for both datasets. 1.0 gives the paper's sample counts and trial durations
 #: (about 1.1M Ergowear and 0.74M MTw samples at 60 Hz, ~77 s per trial). Drift errors of the classical
@@ -61,21 +67,44 @@ def _simulate(family: str, profile: HardwareProfile, seed: int, plan: TrialPlan,
     return simulate_trial(_context(family, profile, seed), plan, scale)
 
 
+def data_version(scale: float, hardware: str = "profile") -> str:
+    """The generator version recorded in a file of ``scale`` and ``hardware`` (see :data:`UNCHANGED_SINCE`)."""
+    if scale >= 1.0 and hardware in UNCHANGED_SINCE:
+        return UNCHANGED_SINCE[hardware]
+    return GENERATOR_VERSION
+
+
+def variant_profile(name: str, hardware: str = "profile") -> HardwareProfile:
+    """The hardware profile of ``name``'s variant ``hardware`` (``profile``, ``noise-free`` or ``ideal``)."""
+    base = PROFILES[name]
+    if hardware == "profile":
+        return base
+    if hardware == "noise-free":
+        return base.noise_free()
+    if hardware == "ideal":
+        return base.ideal()
+    raise ValueError(f"unknown hardware variant {hardware!r}; expected 'profile', 'noise-free' or 'ideal'")
+
+
 def _default_jobs(scale: float) -> int:
     if scale < PARALLEL_MIN_SCALE:
         return 1
-    return max(1, min(2, os.cpu_count() or 1))
+    from imubench.sysinfo import available_cores
+
+    return available_cores()
 
 
 def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCALE, seed: int = 0,
                      progress: bool = True, profile: HardwareProfile | None = None,
-                     jobs: int | None = None) -> Path:
+                     jobs: int | None = None, hardware: str = "profile") -> Path:
     """Simulate ``name`` ("synth-ergowear" or "synth-mtwawinda") and write it to ``path`` (HDF5, atomic).
 
-    Trials are simulated by ``jobs`` worker processes (default: 2 where the CPUs allow and the scale is not
+    Trials are simulated by ``jobs`` worker processes (default: the available cores unless the scale is
     tiny) in chunks of a few trials and written in plan order as they arrive, so memory stays bounded. The
-    same ``seed`` and ``scale`` give identical content and content hash whatever ``jobs`` is. ``profile``
-    overrides the dataset's hardware profile (e.g. ``profile.noise_free()`` in tests). Returns ``path``.
+    same ``seed`` and ``scale`` give identical content on one machine whatever ``jobs`` is (other CPUs may
+    differ in last bits: :mod:`imubench.data.release`). ``hardware`` picks the variant
+    (:func:`variant_profile`); ``profile`` overrides it (tests). The fingerprint is computed on the way and
+    cached. Returns ``path``.
     """
     if name not in FAMILIES:
         raise ValueError(f"unknown simulated dataset {name!r}; expected one of {sorted(FAMILIES)}")
@@ -83,7 +112,8 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     family = FAMILIES[name]
     s = resolve_scale(scale)
-    prof = profile or PROFILES[name]
+    prof = profile or variant_profile(name, hardware)
+    version = data_version(s, hardware)
     plans = trial_plans(family, seed)
     n_jobs = _default_jobs(s) if jobs is None else int(jobs)
     if n_jobs < 1:
@@ -95,14 +125,14 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
 
     meta = DatasetMeta(
         name=name,
-        version=GENERATOR_VERSION,
+        version=version,
         fs=60.0,
         segments=SKELETONS[family].segments,
         splits=splits,
         subject_splits={k: list(v) for k, v in SPLITS_V1[family].items()},
         provenance={
             "generator": "imubench.data.synth",
-            "generator_version": GENERATOR_VERSION,
+            "generator_version": version,
             "seed": seed,
             "scale": s,
             "splits_version": SPLITS_VERSION,
@@ -121,10 +151,16 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
         else:
             bar = tqdm(total=len(plans), desc=f"generating {name}", unit="trial")
     path = Path(path)
+    fingerprints = {}
     with DatasetWriter(path, meta) as writer:
+
+        def add(trial: Trial) -> None:
+            writer.add(trial)
+            fingerprints[trial.id] = trial_fingerprint(trial)
+
         if n_jobs == 1:
             for plan in it:
-                writer.add(_simulate(family, prof, seed, plan, s))
+                add(_simulate(family, prof, seed, plan, s))
         else:
             from joblib import Parallel, delayed
 
@@ -133,13 +169,16 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
                 for i in range(0, len(plans), chunk):
                     part = plans[i:i + chunk]
                     for trial in par(delayed(_simulate)(family, prof, seed, p, s) for p in part):
-                        writer.add(trial)
+                        add(trial)
                     if bar is not None:
                         bar.update(len(part))
     if bar is not None:
         bar.close()
+    from imubench.data.dataset import Dataset
+
+    store_fingerprint(Dataset(path), fingerprints)
     return path
 
 
-__all__ = ["DEFAULT_SCALE", "GENERATOR_VERSION", "SMALL_SCALE", "generate_dataset",
-           "resolve_scale"]
+__all__ = ["DEFAULT_SCALE", "GENERATOR_VERSION", "SMALL_SCALE", "data_version", "generate_dataset",
+           "resolve_scale", "variant_profile"]

@@ -56,7 +56,8 @@ class HardwareProfile:
 
     Pipeline: ``resample`` (raw rate → 60 Hz), ``gyro_bias_from_npose`` (remove the N-pose gyro mean),
     ``acc_norm_from_npose`` (divide acc by the N-pose magnitude, else by 9.80665), ``s2s`` = ``"trial"``
-    (static N-pose calibration in every trial) or ``"subject"`` (one fixed calibration per subject).
+    (static N-pose calibration in every trial), ``"subject"`` (one fixed calibration per subject) or ``"true"``
+    (the true sensor-to-segment rotation, no calibration: the ``ideal`` variant).
     """
 
     name: str
@@ -100,8 +101,8 @@ class HardwareProfile:
     def __post_init__(self) -> None:
         if self.fs <= 0:
             raise ValueError(f"profile {self.name!r}: fs must be positive, got {self.fs}")
-        if self.s2s not in ("trial", "subject"):
-            raise ValueError(f"profile {self.name!r}: s2s must be 'trial' or 'subject', got {self.s2s!r}")
+        if self.s2s not in ("trial", "subject", "true"):
+            raise ValueError(f"profile {self.name!r}: s2s must be 'trial', 'subject' or 'true', got {self.s2s!r}")
         if not 0.0 <= self.drop_rate < 0.5:
             raise ValueError(f"profile {self.name!r}: drop_rate must be in [0, 0.5), got {self.drop_rate}")
 
@@ -113,7 +114,10 @@ class HardwareProfile:
         return d
 
     def noise_free(self) -> HardwareProfile:
-        """The same sampling and pipeline with every error source off and a uniform Earth field."""
+        """The same sampling and pipeline with every sensor, mounting and field error off (a uniform Earth
+        field). What is left is the pipeline's own cost: the static sensor-to-segment calibration from the
+        subject's imperfect N-pose, the N-pose gyro-bias and magnitude normalisation and the raw-rate
+        resampling, so readings are not exactly in the segment frame (see :meth:`ideal`)."""
         zero = {
             f.name: 0.0
             for f in dataclasses.fields(self)
@@ -124,6 +128,16 @@ class HardwareProfile:
         return dataclasses.replace(
             self, name=self.name + "-noise-free", field=dataclasses.replace(self.field, n_room=0, n_near=0), **zero
         )
+
+    def ideal(self) -> HardwareProfile:
+        """Readings exactly in the segment frame: :meth:`noise_free`, sampled at the 60 Hz output rate (no
+        resampling), with the true sensor-to-segment rotation instead of a static calibration and no N-pose
+        gyro-bias or magnitude estimate. Only the motion is left (the lever arm of the sensor's position on
+        the segment is physics, not an error, and stays). Gyro readings are the mean rate over each sample
+        interval, so integrating them reproduces the reference to float32 precision."""
+        base = self.noise_free()
+        return dataclasses.replace(base, name=self.name + "-ideal", fs=60.0, resample=False, s2s="true",
+                                   gyro_bias_from_npose=False, acc_norm_from_npose=False)
 
 
 #: Low-cost Ergowear garment: 9 InvenSense MPU9250 (gyro, acc) + AK8963 (mag) sensors, indoors.

@@ -202,20 +202,25 @@ def simulate_trial(ctx: SimContext, plan: TrialPlan, scale: float) -> Trial:
     fp = profile.field
     xy = calibration_spot(fp, ctx.room, rng, ctx.rng("calibration-spot", plan.id))
     heading = float(rng.uniform(-180.0, 180.0))
-    motion = generate_motion(body, plan.sequence, duration, rng, subj.style, xy, heading)
+    # Shorter, not faster: a trial shorter than its plan (scale < 1) records the opening seconds of the
+    # full-length movement and sensor motion (soft tissue, slips) instead of a whole movement squeezed into
+    # a few seconds (issue 13). At scale >= 1 both are generated for the trial's own length, as before.
+    motion = generate_motion(body, plan.sequence, max(duration, plan.duration), rng, subj.style, xy, heading)
+    recorded = min(motion.duration, NPOSE_SECONDS + duration)
     if profile.mount_per_trial:
         mount_rot, mount_r = _mounting(body, profile, rng)
     else:
         mount_rot, mount_r = subj.mount_rot, subj.mount_r
     sm = draw_sensor_motion(body, motion, profile, rng, mount_rot, mount_r)
     fieldm = ctx.room.with_sources(*near_sources(fp, rng, xy, heading))
-    t_true, stamps = _sample_times(profile, motion.duration, rng)
+    t_true, stamps = _sample_times(profile, recorded, rng)
     ideal = ideal_readings(body, motion, sm, fieldm, t_true)
     acc, gyr, mag = measure(ideal, ctx.devices, profile, rng, profile.fs)
     mag += hard_iron_drift(profile, rng, t_true, NPOSE_SECONDS, mag.shape[1])
     received = _drops(profile, t_true.size, rng)
     segs = body.model.segments
-    fixed = None if profile.s2s == "trial" else _subject_s2s(ctx, subj)
+    # "true" (the ideal variant): the true sensor-to-segment rotation, no calibration.
+    fixed = {"true": mount_rot, "trial": None}.get(profile.s2s) if profile.s2s != "subject" else _subject_s2s(ctx, subj)
     acc, gyr, mag, t_out, _, keep = preprocess_raw(
         acc, gyr, mag, stamps, received, profile, ctx, nominal_mounting(segs), fixed, segs
     )
