@@ -52,7 +52,7 @@ def run_baselines(
 ) -> None:
     """Every baseline on the test split of each dataset; entries on your local board (data home), printed
     beside the committed reference rows of the same dataset release."""
-    from imubench.harness import run_baselines as run
+    from imubench.suite import run_baselines as run
 
     if reference and scale is not None and parse_scale(scale) not in (None, 1.0, "1.0", "1"):
         fail("--reference holds the default releases only (scale 1.0); drop --scale")
