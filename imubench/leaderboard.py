@@ -291,7 +291,8 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                    "params": m.get("params", {}), "trained_on": trained, "tuned_on": tuned,
                    "reference": m.get("reference", ""), "target": "submission"},
         summary={**scores["summary"], "latency_ms_median": None, "latency_ms_std": None},
-        per_trial=scores["per_trial"], per_segment=scores["per_segment"], environment=environment(),
+        per_trial=scores["per_trial"], per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"],
+        environment=environment(),
         date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=None,
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
@@ -344,6 +345,8 @@ class Row:
     date: str
     cpu: str | None
     content_sha256: str
+    #: Mean keypoint position error (cm; None for entries scored before positions, or bodies without a model).
+    pos_mean_cm: float | None = None
     release: str = ""
     release_ok: bool = True
     board: str = LOCAL
@@ -388,6 +391,12 @@ def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[t
     return [*out, (local, LOCAL)]
 
 
+def board_entries(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+                  reference: bool = True) -> list[dict[str, Any]]:  # fmt: skip
+    """Entries of the reference board (when ``reference``) and the local one, each marked in ``entry.board``."""
+    return [d for path, board in _boards(directory, reference) for d in load_entries(path, datasets, board=board)]
+
+
 def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
               reference: bool = True, local: bool = True) -> list[Row]:  # fmt: skip
     """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for
@@ -420,6 +429,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 family=d["estimator"]["family"], kind=d["entry"].get("kind", "baseline"),
                 qad_mean_deg=s.get("qad_mean_deg"), qad_std_deg=s.get("qad_std_deg"),
                 heading_rmse_deg=s.get("heading_rmse_deg"), inclination_rmse_deg=s.get("inclination_rmse_deg"),
+                pos_mean_cm=s.get("pos_mean_cm"),
                 latency_ms_median=s.get("latency_ms_median"), latency_ms_std=s.get("latency_ms_std"),
                 flagged=_flagged(d), date=d.get("date", ""), cpu=d.get("environment", {}).get("cpu"),
                 content_sha256=d["entry"].get("content_sha256", ""), release=g[1],
@@ -440,14 +450,15 @@ HEADER = """# imubench leaderboard
 
 Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in degrees: pooled mean ± std
 over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
-trial over the motion mask, averaged over trials. Latency: median ± std of one full-body streaming `step`,
-in ms, on the machine named in the entry (— for submissions: the suite does not time what it did not run).
-Rows are ranked only within one dataset release (name, generator version, scale, seed, hardware variant:
-the same on every machine; content hashes differ between CPUs in last bits only and are kept as provenance).
-Reference rows are the committed board; rows marked *local* are your own runs and submissions (data home).
-Duplicates: one row per estimator, version and board; the latest entry date wins. † trained or tuned on the
-evaluated split. Every score was computed by the suite from predictions (`imubench submit`), never taken
-from a submitter.
+trial over the motion mask, averaged over trials. Position: mean keypoint error in cm, root-relative, both
+poses through the suite's kinematic model (— where an entry predates it). Latency: median ± std of one
+full-body streaming `step`, in ms, on the machine named in the entry (— for submissions: the suite does not
+time what it did not run). Rows are ranked only within one dataset release (name, generator version, scale,
+seed, hardware variant: the same on every machine; content hashes differ between CPUs in last bits only and
+are kept as provenance). Reference rows are the committed board; rows marked *local* are your own runs and
+submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins.
+† trained or tuned on the evaluated split. Every score was computed by the suite from predictions
+(`imubench submit`), never taken from a submitter.
 """
 
 
@@ -466,12 +477,13 @@ def _label(r: Row) -> str:
 def _md_rows(rows: list[Row]) -> list[list[str]]:
     return [[str(r.rank), _label(r), r.version, r.family,
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
+             _f(r.pos_mean_cm),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
              r.kind, r.board] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
-              "inclination RMSE (°)", "latency (ms)", "source", "board"]  # fmt: skip
+              "inclination RMSE (°)", "position (cm)", "latency (ms)", "source", "board"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:
@@ -490,6 +502,15 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
+def overview_order(rows: list[Row], by_board: bool = False) -> list[tuple[str, ...]]:
+    """``(name, version)`` (with ``by_board``: ``(name, version, board)``) of every estimator, ordered by its
+    mean rank across the groups it appears in."""
+    ranks: dict[tuple[str, ...], list[int]] = {}
+    for r in rows:
+        ranks.setdefault((r.name, r.version, r.board) if by_board else (r.name, r.version), []).append(r.rank)
+    return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
+
+
 def format_overview(rows: list[Row]) -> str:
     """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
 
@@ -503,9 +524,7 @@ def format_overview(rows: list[Row]) -> str:
     for r in rows:
         key = (r.dataset, r.release, r.split, r.split_sha256)
         groups.setdefault(key, {})[(r.name, r.version, r.board)] = r
-    names = sorted({(r.name, r.version, r.board) for r in rows},
-                   key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
-                                  / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
+    names = overview_order(rows, by_board=True)
     headers = ["estimator"]
     for (ds, rel, split, _) in groups:
         headers += [f"{ds} `{rel.split('@', 1)[-1]}` {split}: QAD (°)", "time (ms)"]
