@@ -391,12 +391,6 @@ def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[t
     return [*out, (local, LOCAL)]
 
 
-def board_entries(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
-                  reference: bool = True) -> list[dict[str, Any]]:  # fmt: skip
-    """Entries of the reference board (when ``reference``) and the local one, each marked in ``entry.board``."""
-    return [d for path, board in _boards(directory, reference) for d in load_entries(path, datasets, board=board)]
-
-
 def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
               reference: bool = True, local: bool = True) -> list[Row]:  # fmt: skip
     """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for
@@ -502,12 +496,16 @@ def format_table(rows: list[Row]) -> str:
     return "\n\n".join(parts)
 
 
-def overview_order(rows: list[Row], by_board: bool = False) -> list[tuple[str, ...]]:
-    """``(name, version)`` (with ``by_board``: ``(name, version, board)``) of every estimator, ordered by its
-    mean rank across the groups it appears in."""
+def overview_key(r: Row) -> tuple[str, ...]:
+    """The overview line a row belongs to: ``(name, version, board)`` (reference and local rows apart)."""
+    return (r.name, r.version, r.board)
+
+
+def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
+    """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
     ranks: dict[tuple[str, ...], list[int]] = {}
     for r in rows:
-        ranks.setdefault((r.name, r.version, r.board) if by_board else (r.name, r.version), []).append(r.rank)
+        ranks.setdefault(overview_key(r), []).append(r.rank)
     return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
 
 
@@ -523,8 +521,8 @@ def format_overview(rows: list[Row]) -> str:
     groups: dict[tuple[str, ...], dict[tuple[str, str, str], Row]] = {}
     for r in rows:
         key = (r.dataset, r.release, r.split, r.split_sha256)
-        groups.setdefault(key, {})[(r.name, r.version, r.board)] = r
-    names = overview_order(rows, by_board=True)
+        groups.setdefault(key, {})[overview_key(r)] = r
+    names = overview_order(rows)
     headers = ["estimator"]
     for (ds, rel, split, _) in groups:
         headers += [f"{ds} `{rel.split('@', 1)[-1]}` {split}: QAD (°)", "time (ms)"]

@@ -100,7 +100,7 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # One table per release, each with its release id and full content hash, and the ranking rule.
     for ds in ("synth-ergowear", "synth-mtwawinda"):
         assert f"<code class=\"sha\">{_sha(ds)}</code>" in index
-        assert f"{ds}@1.5.0 · seed 0 · scale 1" in index
+        assert f'<code class="release-id">{ds}@1.5.0:scale-1:seed-0:profile</code>' in index
     assert "ranked only within one dataset release" in index
     tables = re.findall(r'<table class="board sortable" id="t-([^"]+)">(.*?)</table>', index, re.S)
     assert len(tables) == 2
@@ -111,7 +111,8 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # Families and sources to filter by come from the entries.
     section = _section(index, "synth-ergowear")
     assert re.findall(r'name="family" value="([^"]+)"', section) == ["classical", "model-free", "user"]
-    assert re.findall(r'name="source" value="([^"]+)"', section) == ["local baseline", "local submission"]
+    local = "local " if hasattr(lb, "LOCAL") else ""  # a board with a reference part marks the user's rows
+    assert re.findall(r'name="source" value="([^"]+)"', section) == [f"{local}baseline", f"{local}submission"]
     # The scatter plots rows with a latency only; the fastest and the most accurate are on the front.
     scatter = re.search(r'<svg[^>]*class="scatter".*?</svg>', section, re.S)
     assert scatter is not None
@@ -201,7 +202,7 @@ def test_500_entries_two_releases_all_families(tmp_path: Path) -> None:
         dataset = ("synth-ergowear", "synth-mtwawinda")[i % 2]
         latency = None if i % 10 == 0 else 0.001 * (1 + (i * 37) % 200)
         _add(make_result(f"est{i:03d}", 5 + (i * 53) % 300 / 10, latency, family=families[i % len(families)],
-                         dataset=dataset, n_trials=2, summary_extra={"position_error_cm": i / 10}),
+                         dataset=dataset, n_trials=2, summary_extra={"pos_mean_cm": i / 10}),
              kind="submission" if latency is None else "baseline")  # fmt: skip
     report = build_site(tmp_path / "site", stats=False)
     site = report.out
@@ -211,7 +212,7 @@ def test_500_entries_two_releases_all_families(tmp_path: Path) -> None:
     for f in families:
         assert index.count(f'name="family" value="{f}"') == 2
     assert index.count('class="pt') == n - n // 10  # rows without a latency are not plotted
-    assert index.count("position error</button>") == 2  # the column appears once entries have it
+    assert index.count("position error (cm)</button>") == 2  # the column appears once entries have it
     # It stays small: well under 20 KB per row for the whole site (measured: see docs/site.md).
     assert report.n_bytes < 20_000 * n
 
@@ -220,9 +221,9 @@ def test_position_column_only_when_entries_have_it(tmp_path: Path) -> None:
     _add(make_result("a", 10.0, 0.01))
     index = (build_site(tmp_path / "s1", stats=False).out / "index.html").read_text()
     assert "position error" not in index
-    _add(make_result("b", 11.0, 0.01, summary_extra={"position_error_cm": 4.25}))
+    _add(make_result("b", 11.0, 0.01, summary_extra={"pos_mean_cm": 4.25}))
     index = (build_site(tmp_path / "s2", stats=False).out / "index.html").read_text()
-    assert "position error</button>" in index and ">4.25<" in index
+    assert "position error (cm)</button>" in index and ">4.25<" in index
 
 
 def test_pareto_front() -> None:
@@ -261,10 +262,12 @@ def test_dataset_page_and_qad_over_time_from_a_local_run(tmp_path: Path) -> None
     for split, row in splits.items():
         assert f"<td>{split}</td><td class=\"num\">{row['subjects']}</td><td class=\"num\">{row['trials']}</td>" in page
     assert "Descriptive analysis" in page and "<td>Acc</td>" in page and "gyr_noise_dps_rthz" in page
-    assert "(the board's release)" in page
+    assert "(the same file as rows on this board)" in page
     detail = next(site.glob("e/*/madgwick-imu__*.html")).read_text()
     png = re.search(r'<img src="\.\./\.\./(e/[^"]+-qad-time\.png)"', detail)
     assert png is not None and (site / png.group(1)).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if result.summary.get("pos_mean_cm") is not None:  # a body with a kinematic model: position columns too
+        assert f"{result.summary['pos_mean_cm']:.2f} ±" in detail and "position (cm)</button>" in detail
 
 
 needs_chromium = pytest.mark.skipif(find_chromium() is None,
@@ -311,3 +314,25 @@ def test_in_headless_chromium_sort_filter_open_detail(tmp_path: Path) -> None:
         b.click("p.crumbs a", navigates=True)
         assert b.eval("location.pathname").endswith("/index.html")
         assert b.errors == []
+
+
+def test_an_entry_with_only_the_schemas_keys_renders(tmp_path: Path) -> None:
+    d = make_result("bare", 10.0, None)
+    d["per_segment"] = [{"segment": s} for s in SEGMENTS]  # no percentiles: no boxplot, a note instead
+    d["per_trial"] = [{k: t[k] for k in ("trial", "qad_mean_deg", "rmse_total_deg", "rmse_heading_deg",
+                                         "rmse_inclination_deg")} for t in d["per_trial"]]  # fmt: skip
+    del d["dataset"]["seed"], d["estimator"]["tuned_on"]
+    d["provenance"] = {}
+    _add(d, kind="submission")
+    site = build_site(tmp_path / "site", stats=False).out
+    detail = next(site.glob("e/*/bare__*.html")).read_text()
+    assert "no per-segment percentiles" in detail and "subject00_walk" in detail
+    assert "No row of this release has a measured latency" in (site / "index.html").read_text()
+
+
+def test_an_unwritable_out_is_one_clear_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SiteError, match="cannot write there"):
+        build_site(blocker / "site", stats=False)
+    assert blocker.read_text() == "x"
