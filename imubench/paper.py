@@ -83,6 +83,9 @@ VQF_PAIRS: tuple[tuple[str, str, str, str, str, str], ...] = (
     ("madgwick-marg", "stream", "vqf-9d", "vqf", "stream", "vqf-9d update() per sample"),
 )
 
+#: Peers that ``imubench reproduce --budget`` adds to the paper's six filters (when installed).
+BUDGET_PEERS: tuple[str, ...] = ("vqf-9d", "vqf-6d")
+
 #: The paper's neural-network table (``tab:table_NN_results``) in its order: (approach, variant, our estimator).
 PAPER_NN_ESTIMATORS: tuple[tuple[str, str, str], ...] = (
     ("Model-Free-NN", "GRU", "gru"),

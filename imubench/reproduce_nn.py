@@ -29,7 +29,7 @@ def _training_note(estimator: Any, dataset: str) -> str:
     return f"{prov['training']['epochs_run']}/{prov['recipe']['epochs']} epochs"
 
 
-def reproduce_nn(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int = 2,
+def reproduce_nn(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int | None = None,
                  progress: bool = True) -> pd.DataFrame:  # fmt: skip
     """Every row of the paper's NN table that is registered here, on both synthetic datasets' test splits.
 

@@ -43,13 +43,17 @@ def leaderboard(
     out: Path | None = typer.Option(None, "--out", "-o", help="with --format html: folder to write the site into"),
     stats: bool = typer.Option(True, "--stats/--no-stats",
                                help="with --format html: descriptive statistics of local dataset files (cached)"),
+    board: str = typer.Option("all", help="all (the committed reference rows and your local ones, marked), "
+                              "reference or local"),
 ) -> None:
-    """Render the leaderboard: rows ranked within one dataset version, like the paper's tables."""
+    """Render the leaderboard: rows ranked within one dataset release, reference and local rows together."""
     from imubench.cli._common import fail
     from imubench.leaderboard import leaderboard as render
 
     if fmt not in ("md", "csv", "json", "table", "html"):
         fail(f"--format must be md, csv, json or html, got {fmt!r}")
+    if board not in ("all", "reference", "local"):
+        fail(f"--board must be all, reference or local, got {board!r}")
     if fmt == "html":
         from imubench.site import SiteError, build_site
 
@@ -64,7 +68,8 @@ def leaderboard(
         return
     if out is not None:
         fail("--out is only for --format html")
-    typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt))
+    typer.echo(render(dataset or None, fmt="md" if fmt == "table" else fmt, reference=board != "local",
+                      local=board != "reference"))  # fmt: skip
 
 
 @app.command()
