@@ -419,6 +419,12 @@ def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
     return f"{spec.name}__{spec.version}__{dataset.name}-{dataset.sha256[:12]}__{split}"
 
 
+def _training_provenance(spec: EstimatorSpec, dataset: Any) -> dict[str, Any] | None:
+    """How a learned estimator's weights for ``dataset`` were trained (``training_provenance``), else None."""
+    record = getattr(spec.build(), "training_provenance", None)
+    return record(dataset.name) if callable(record) else None
+
+
 def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput],
                   probe: dict[str, Any], out_dir: Path | None, wall_s: float) -> Result:  # fmt: skip
     arrays = {tid: outputs[tid].q for tid in dataset.split(split)}
@@ -440,7 +446,8 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
                     "weights_sha256": spec.weights_sha256, "stream_check": probe["stream"],
-                    "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions"},
+                    "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions",
+                    "training": _training_provenance(spec, dataset)},
         timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
                 "n_cached": sum(o.cached for o in outputs.values())},
     )  # fmt: skip

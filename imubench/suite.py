@@ -116,7 +116,7 @@ def run_baselines(
         if reference and not check.ok:
             raise ImubenchError(f"refusing to write the reference board from {d.path}: {check.describe()}")
     phases["release check"] = time.perf_counter() - t1
-    pairs = [(s, d) for d in dsets for s in specs]
+    pairs = [(s, d) for d in dsets for s in specs if _runs_on(s, d, progress)]
     results, failures, stats = run_pairs(pairs, split, n_workers, backend, scheduler, True, progress, cache, None,
                                          strict=False, phases=phases)  # fmt: skip
     t2 = time.perf_counter()
@@ -128,6 +128,17 @@ def run_baselines(
     phases["leaderboard"] = time.perf_counter() - t2
     return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
                      time.perf_counter() - t0, entries, md, table, phases, n_workers)  # fmt: skip
+
+
+def _runs_on(spec: Any, dataset: Any, say: bool) -> bool:
+    """Whether a baseline runs on ``dataset``: a learned one needs weights for it (``has_weights_for``)."""
+    has = getattr(spec.build(), "has_weights_for", None)
+    if has is None or has(dataset.name):
+        return True
+    if say:
+        print(f"skipping {spec.name} on {dataset.name}: no weights for it (train them with `imubench train "
+              f"{spec.name} --dataset {dataset.name}`)", file=sys.stderr)
+    return False
 
 
 def _open_with_progress(dataset: Any, scale: Any, jobs: int, progress: bool) -> Any:

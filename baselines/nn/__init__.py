@@ -20,6 +20,6 @@ for _cls, _family, _ref in (
     (COMP_TGCN, "hybrid-complementary", "Hybrid-Complementary-NN, T-GCN"),
 ):
     register_estimator(_cls.name, _cls, version="1.0", family=_family, reference=_PAPER + _ref,
-                       trained_on=_TRAINED_ON)  # fmt: skip
+                       trained_on=_TRAINED_ON, baseline=True)  # fmt: skip
 
 __all__ = ["COMP_GRU", "COMP_LSTM", "COMP_TGCN", "GRU", "LEARNED", "LSTM", "TGCN"]

@@ -105,6 +105,31 @@ class TorchEstimator(BaseEstimator):
             )
         return path
 
+    def has_weights_for(self, dataset: str) -> bool:
+        """Whether this estimator can run on ``dataset``: given weights, or shipped weights for it."""
+        try:
+            self.weights_for(dataset)
+        except InputError:
+            return False
+        return True
+
+    def training_provenance(self, dataset: str) -> dict[str, Any] | None:
+        """A short record of how the weights used on ``dataset`` were trained (for result files and the board)."""
+        try:
+            path = self.weights_for(dataset)
+            prov = read_provenance(path)
+        except InputError:
+            return None
+        t = prov.get("training", {})
+        return {
+            "weights": path.name if self.weights is None else str(path), "weights_sha256": prov.get("weights_sha256"),
+            "dataset": prov.get("dataset"), "splits": prov.get("splits"), "trained_on": prov.get("trained_on"),
+            "recipe": prov.get("recipe"), "epochs_run": t.get("epochs_run"), "complete": t.get("complete"),
+            "optimizer_steps": t.get("optimizer_steps"), "best_epoch": t.get("best_epoch"),
+            "best_val_qad_deg": t.get("best_val_qad_deg"), "wall_s": t.get("wall_s"),
+            "git_commit": prov.get("environment", {}).get("git_commit"), "command": prov.get("command"),
+        }  # fmt: skip
+
     def _check_compatible(self, prov: dict[str, Any], spec: TrialSpec, path: Path) -> None:
         trained = prov.get("dataset", {}) if isinstance(prov.get("dataset"), dict) else {}
         segments = tuple(prov.get("segments", ()))

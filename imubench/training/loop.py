@@ -124,11 +124,8 @@ def train_step(module: torch.nn.Module, optimizer: torch.optim.Optimizer, items:
 
 
 def _dataset_identity(ds: Any) -> dict[str, Any]:
-    rec = dict(ds.describe())
+    rec = dict(ds.describe())  # name, version, sha256, scale, release, hardware
     rec["seed"] = getattr(ds, "seed", None)
-    rec["hardware"] = getattr(ds, "hardware", None)
-    release = getattr(ds, "release_id", None)
-    rec["release"] = release() if callable(release) else release
     return rec
 
 
