@@ -99,15 +99,28 @@ class ComplementaryNet(nn.Module):
 
     def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
         q_net, backbone_state = self.backbone(inputs, None if state is None else state["backbone"])
-        delta = rt.from_rotvec(inputs["gyr"] * inputs["dt"][..., None, None])  # (B, T, S, 4)
+        # q ⊗ Δq as a matrix product with Δq's right-multiplication matrix, built for all steps at once: the
+        # sequential loop then costs a handful of tensor operations per step (it dominates training time).
+        step = right_multiplication_matrix(rt.from_rotvec(inputs["gyr"] * inputs["dt"][..., None, None]))
         q_global = rt.multiply(initial_orientation(inputs["acc"], inputs["mag"]), q_net)
         q = initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]) if state is None else state["q"]
         alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
         out = []
-        for k in range(q_net.shape[1]):
-            q_gyro = rt.multiply(q, delta[:, k])
-            q_glob = q_global[:, k]
+        # unbind, not q_global[:, k]: indexing's backward would write a full-size gradient at every step (O(T²)).
+        for step_k, q_glob in zip(step.unbind(1), q_global.unbind(1), strict=True):
+            q_gyro = (step_k @ q.unsqueeze(-1)).squeeze(-1)
             q_glob = torch.where((q_gyro * q_glob).sum(-1, keepdim=True) < 0, -q_glob, q_glob)
-            q = rt.normalize((1.0 - alpha) * q_gyro + alpha * q_glob)
+            q = rt.normalize(q_gyro + alpha * (q_glob - q_gyro))
             out.append(q)
         return torch.stack(out, dim=1), {"backbone": backbone_state, "q": q}
+
+
+def right_multiplication_matrix(p: Tensor) -> Tensor:
+    """``(..., 4, 4)`` matrices ``M(p)`` with ``M(p) @ q = q ⊗ p`` for quaternions ``p`` ``(..., 4)``."""
+    w, x, y, z = p.unbind(-1)
+    return torch.stack([
+        torch.stack([w, -x, -y, -z], -1),
+        torch.stack([x, w, z, -y], -1),
+        torch.stack([y, -z, w, x], -1),
+        torch.stack([z, y, -x, w], -1),
+    ], dim=-2)  # fmt: skip
