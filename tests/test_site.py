@@ -313,6 +313,8 @@ def test_in_headless_chromium_sort_filter_open_detail(tmp_path: Path) -> None:
         assert b.eval("document.querySelector('#trials th:nth-child(3)').getAttribute('aria-sort')") == "ascending"
         b.click("p.crumbs a", navigates=True)
         assert b.eval("location.pathname").endswith("/index.html")
+        b.click("header nav a[href$='d/synth-mtwawinda.html']", navigates=True)
+        assert b.eval("document.getElementById('title').textContent") == "synth-mtwawinda"
         assert b.errors == []
 
 

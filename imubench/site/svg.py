@@ -15,7 +15,7 @@ does not give. Every text is escaped here: names come from submitters.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from html import escape
 from typing import Any
@@ -72,9 +72,29 @@ def _fmt_tick(v: float) -> str:
     return f"{v:.0f}" if abs(v) >= 10 else f"{v:g}"
 
 
-def _ytick(ml: float, pw: float, y: float, t: float) -> str:
-    return (f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" class="grid"/>'
-            f'<text x="{ml - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{_fmt_tick(t)}</text>')  # fmt: skip
+def _open(cls: str, label: str, size: tuple[int, int], box: tuple[float, float, float, float],
+          ydata_max: float) -> tuple[Callable[[float], float], list[str]]:
+    """The start of a figure: svg element, plot frame, y grid, ticks and the "QAD (°)" label; returns the
+    map from degrees to y and the parts. ``box`` is (left, top, width, height) of the plot area in px."""
+    ml, mt, pw, ph = box
+    ymax = ydata_max or 1.0
+    yticks = _linear_ticks(0.0, ymax)
+    ymax = max(ymax, yticks[-1])
+
+    def fy(v: float) -> float:
+        return mt + ph - v / ymax * ph
+
+    w, h = size
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="{cls}" viewBox="0 0 {w} {h}" width="{w}" height="{h}" '
+           f'role="img" aria-label="{escape(label)}">',
+           f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" class="frame"/>']  # fmt: skip
+    for t in yticks:
+        y = fy(t)
+        out.append(f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" class="grid"/>'
+                   f'<text x="{ml - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{_fmt_tick(t)}</text>')
+    out.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" class="axis" text-anchor="middle">'
+               f"{'QAD mean (°)' if cls == 'scatter' else 'QAD (°)'}</text>")
+    return fy, out
 
 
 def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: int = 360) -> str:
@@ -102,29 +122,15 @@ def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: i
             return ml + (v - x0) / (x1 - x0) * pw
 
         xticks = [t for t in _linear_ticks(x0, x1) if x0 <= t <= x1]
-    ymax = max(p.qad_deg for p in points) * 1.1 or 1.0
-    yticks = _linear_ticks(0.0, ymax)
-    ymax = max(ymax, yticks[-1])
-
-    def fy(v: float) -> float:
-        return mt + ph - v / ymax * ph
-
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="scatter" viewBox="0 0 {width} {height}" '
-           f'width="{width}" height="{height}" role="img" aria-label="{escape(title)}">',
-           f'<text x="{ml}" y="16" class="t">{escape(title)}</text>',
-           f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" class="frame"/>']  # fmt: skip
+    fy, out = _open("scatter", title, (width, height), (ml, mt, pw, ph), max(p.qad_deg for p in points) * 1.1)
+    out.append(f'<text x="{ml}" y="16" class="t">{escape(title)}</text>')
     for t in xticks:
         x = fx(t)
         label = f"{t:g}" if not log else (f"{t:g}" if 1e-3 <= t <= 1e3 else f"1e{round(math.log10(t))}")
         out.append(f'<line x1="{x:.1f}" y1="{mt}" x2="{x:.1f}" y2="{mt + ph}" class="grid"/>'
                    f'<text x="{x:.1f}" y="{mt + ph + 16}" class="tick" text-anchor="middle">{label}</text>')
-    for t in yticks:
-        y = fy(t)
-        out.append(_ytick(ml, pw, y, t))
     out.append(f'<text x="{ml + pw / 2}" y="{height - 8}" class="axis" text-anchor="middle">full-body streaming '
-               f'latency per step (ms{", log scale" if log else ""})</text>'
-               f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" class="axis" text-anchor="middle">'
-               f'QAD mean (°)</text>')  # fmt: skip
+               f'latency per step (ms{", log scale" if log else ""})</text>')
     front = pareto_front(points)
     if front:
         # The staircase: everything above-right of it is dominated by a point on it.
@@ -169,21 +175,8 @@ def boxplot_svg(per_segment: Sequence[dict[str, Any]], width: int | None = None,
     width = width or max(360, ml + mr + step * len(segs))
     pw, ph = width - ml - mr, height - mt - mb
     step = pw / len(segs)
-    ymax = max(float(s["qad_p95_deg"]) for s in segs) * 1.08 or 1.0
-    yticks = _linear_ticks(0.0, ymax)
-    ymax = max(ymax, yticks[-1])
-
-    def fy(v: float) -> float:
-        return mt + ph - v / ymax * ph
-
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" class="boxplot" viewBox="0 0 {width} {height}" '
-           f'width="{width}" height="{height}" role="img" aria-label="QAD per segment">',
-           f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" class="frame"/>']  # fmt: skip
-    for t in yticks:
-        y = fy(t)
-        out.append(_ytick(ml, pw, y, t))
-    out.append(f'<text transform="translate(13 {mt + ph / 2}) rotate(-90)" class="axis" text-anchor="middle">'
-               f"QAD (°)</text>")
+    ymax = max(float(s["qad_p95_deg"]) for s in segs) * 1.08
+    fy, out = _open("boxplot", "QAD per segment", (width, height), (ml, mt, pw, ph), ymax)
     bw = min(22.0, step * 0.6)
     for i, s in enumerate(segs):
         cx = ml + step * (i + 0.5)
