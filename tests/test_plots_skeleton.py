@@ -130,6 +130,12 @@ def test_env_rgb_array_frames(ergo: Dataset) -> None:
         TrialEnv(ergo, render_mode="human")
 
 
+def test_check_env_passes_with_rgb_array_rendering(ergo: Dataset) -> None:
+    from test_env import run_check_env
+
+    run_check_env(TrialEnv(ergo, render_mode="rgb_array"))  # gymnasium's checker renders after reset and step
+
+
 def test_env_rgb_array_refuses_a_dataset_without_a_kinematic_model(tmp_path: Path) -> None:
     path = write_toy_dataset(tmp_path / "one.h5", segments=("imu",), splits={"test": 1}, n_samples=20)
     with pytest.raises(kin.KinematicsError, match="no kinematic model"):
