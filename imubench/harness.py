@@ -236,6 +236,17 @@ def _save_cached(path: Path, out: JobOutput) -> None:
         np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s))
 
 
+def default_jobs(jobs: int | None) -> int:
+    """``jobs`` or, when None, the cores available to this process (results do not depend on it)."""
+    from imubench.sysinfo import available_cores
+
+    if jobs is None:
+        return available_cores()
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    return int(jobs)
+
+
 def _iter_local(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int) -> Iterator[JobOutput]:
     if jobs == 1 or len(calls) <= 1:
         for c in calls:
@@ -290,7 +301,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     stats.n_cached += len(calls) - len(todo)
     by_key = {(s.key, d.sha256, t): (s, d) for s, d, t in todo}
     if backend == "local":
-        it = _iter_local(todo, max(1, int(jobs)))
+        it = _iter_local(todo, default_jobs(jobs))
     elif backend == "dask":
         it = _iter_dask(todo, scheduler)
     else:
@@ -437,16 +448,23 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
-def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
+def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int | None, backend: str,
               scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
-              strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+              strict: bool, phases: dict[str, float] | None = None,
+              ) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
     """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
-    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``."""
+    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``.
+    ``phases`` (if given) receives the wall time of each phase in seconds."""
+    from tqdm.auto import tqdm
+
     t0 = time.perf_counter()
+    phases = {} if phases is None else phases
     failures: list[JobFailure] = []
     probes: dict[tuple[str, str], dict[str, Any]] = {}
     calls = []
-    for spec, ds in specs_and_datasets:
+    # Stream check and latency per estimator and dataset (numba kernels compile here on first use).
+    for spec, ds in tqdm(specs_and_datasets, desc="stream check + latency", unit="estimator", leave=False,
+                         disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr):  # fmt: skip
         try:
             probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
         except Exception as err:  # noqa: BLE001
@@ -456,8 +474,12 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
                                        traceback.format_exc()))  # fmt: skip
             continue
         calls += [(spec, ds, tid) for tid in ds.split(split)]
+    phases["stream check + latency"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
     stats = _Stats()
     done = _execute(calls, jobs, backend, scheduler, progress, cache, stats)
+    phases["jobs"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
     results = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
@@ -473,6 +495,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
                                          time.perf_counter() - t0))  # fmt: skip
         except PredictionsError as err:
             failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+    phases["scoring + files"] = time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
     return results, failures, stats
@@ -483,7 +506,7 @@ def evaluate(
     dataset: Any,
     split: str = "test",
     params: dict[str, Any] | None = None,
-    jobs: int = 1,
+    jobs: int | None = 1,
     backend: str = "local",
     scheduler: Any = None,
     stream_check: bool = True,

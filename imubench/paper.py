@@ -82,3 +82,6 @@ VQF_PAIRS: tuple[tuple[str, str, str, str, str, str], ...] = (
     ("madgwick-imu", "batch", "vqf-6d", "vqf", "batch", "vqf-6d updateBatch"),
     ("madgwick-marg", "stream", "vqf-9d", "vqf", "stream", "vqf-9d update() per sample"),
 )
+
+#: Peers that ``imubench reproduce --budget`` adds to the paper's six filters (when installed).
+BUDGET_PEERS: tuple[str, ...] = ("vqf-9d", "vqf-6d")

@@ -29,9 +29,16 @@ def split_record(dataset: Any, split: str) -> dict[str, Any]:
 
 
 def dataset_record(dataset: Any) -> dict[str, Any]:
-    """``{name, version, sha256, scale, seed}`` of a Dataset (what result and predictions files name)."""
+    """``{name, version, sha256, scale, seed, release, hardware, release_check}`` of a Dataset (what result and
+    predictions files name; the release is the identity, the content hash provenance)."""
     rec = dict(dataset.describe())
     rec["seed"] = getattr(dataset, "seed", None)
+    if hasattr(dataset, "release") and hasattr(dataset, "trial_ids"):
+        from imubench.data.release import check_release
+
+        # Whether the file matches its release's committed fingerprint: the leaderboard ranks a row with its
+        # release only then (imubench.data.release).
+        rec["release_check"] = check_release(dataset).record()
     return rec
 
 
