@@ -85,7 +85,9 @@ def _section(index: str, dataset: str) -> str:
 def _small_board() -> None:
     _add(make_result("madgwick-marg", 25.0, 0.0026))
     _add(make_result("integral", 24.0, 0.0022))
-    _add(make_result("lstm", 12.0, 0.05, family="model-free", trained_on=["synth-ergowear:train"]))
+    lstm = make_result("lstm", 12.0, 0.05, family="model-free", trained_on=["synth-ergowear:train"])
+    lstm["provenance"]["training"] = {"epochs": 17, "recipe": {"lr": 0.001}}  # a learned row's weights record
+    _add(lstm)
     _add(make_result("my-filter", 20.0, None, family="user"), kind="submission")
     _add(make_result("madgwick-marg", 9.0, 0.003, dataset="synth-mtwawinda"))
 
@@ -135,6 +137,7 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # A detail page: parameters, provenance, per-segment boxes, per-trial rows, machine, reproduce command.
     lstm = next(site.glob("e/synth-ergowear*/lstm__1.0__*.html")).read_text()
     assert "synth-ergowear:train" in lstm and "<th>beta</th>" in lstm and "test cpu" in lstm
+    assert "<th>training.epochs</th><td><code>17</code>" in lstm and "<th>training.recipe.lr</th>" in lstm
     assert lstm.count('<g class="box">') == len(SEGMENTS)
     assert len(re.findall(r"<tr[^>]*>\s*<td>subject0\d_walk</td>", lstm)) == 3
     assert "imubench evaluate lstm --dataset synth-ergowear --split test --scale 1 -p beta=0.1" in lstm

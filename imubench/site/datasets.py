@@ -15,6 +15,7 @@ from typing import Any
 from imubench.errors import ImubenchError
 from imubench.io import atomic_write_json
 from imubench.paths import cache_dir
+from imubench.site.model import flatten
 
 
 @dataclass
@@ -32,16 +33,6 @@ class DatasetPage:
     descriptive: list[dict[str, Any]] = field(default_factory=list)
     hardware: list[tuple[str, Any]] = field(default_factory=list)
     hardware_variant: str | None = None
-
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
-    out: list[tuple[str, Any]] = []
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out += _flatten(v, f"{prefix}{k}.")
-        else:
-            out.append((f"{prefix}{k}", v))
-    return out
 
 
 def _descriptive(ds: Any) -> list[dict[str, Any]]:
@@ -96,5 +87,5 @@ def dataset_page(name: str, releases: list[dict[str, Any]], slug: str, stats: bo
 
         prof = PROFILES.get(name)
         if prof is not None:
-            page.hardware = _flatten(prof.to_dict())
+            page.hardware = flatten(prof.to_dict())
     return page

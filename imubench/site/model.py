@@ -33,6 +33,17 @@ def safe(part: Any) -> str:
     return s or "_"
 
 
+def flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """Nested dicts as ``(dotted key, value)`` pairs, in the dict's order (e.g. ``training.epochs``)."""
+    out: list[tuple[str, Any]] = []
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out += flatten(v, f"{prefix}{k}.")
+        else:
+            out.append((f"{prefix}{k}", v))
+    return out
+
+
 def release_id(dataset: dict[str, Any]) -> str:
     """The dataset release of a result's ``dataset`` record (``name@version:scale-S:seed-N:hardware``, or
     ``name@version:sha-…`` for an imported dataset), as :mod:`imubench.data.release` names it where present."""

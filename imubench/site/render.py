@@ -71,13 +71,18 @@ def _pretty(v: Any) -> str:
     return v if isinstance(v, str) else json.dumps(v, sort_keys=True, ensure_ascii=False)
 
 
+def _flat(d: Any) -> list[tuple[str, Any]]:
+    """A dict's items sorted by key, nested dicts as dotted keys (a learned row's ``training.epochs``)."""
+    return model.flatten(dict(sorted(d.items()))) if isinstance(d, dict) else []
+
+
 def _env() -> Any:
     import jinja2
 
     env = jinja2.Environment(loader=jinja2.PackageLoader("imubench.site", "templates"), autoescape=True,
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
                              keep_trailing_newline=True)  # fmt: skip
-    env.filters.update(num=_num, pretty=_pretty, http_url=_http_url, color=svg.family_color)
+    env.filters.update(num=_num, pretty=_pretty, http_url=_http_url, color=svg.family_color, flat=_flat)
     return env
 
 
