@@ -28,8 +28,10 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import re
+import warnings
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -145,19 +147,92 @@ def _conflict_message(path: Path, d: dict[str, Any]) -> str:
 
 def _read_entry(path: Path) -> dict[str, Any] | None:
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
         return None
+    return d if isinstance(d, dict) else None
 
 
 # ----------------------------------------------------------------------------------------------------
 # Submit
 # ----------------------------------------------------------------------------------------------------
 
-_META_TYPES: dict[str, type | tuple[type, ...]] = {
-    "version": (str, int, float), "family": str, "description": str, "reference": str, "url": str,
-    "authors": (str, list), "trained_on": list, "tuned_on": list, "params": dict, "weights_sha256": str,
+#: Submission metadata: key -> (accepted types, the longest text allowed). Every value is checked before
+#: anything is written, so a malformed file can neither break the board nor smuggle markup into it.
+_META_LIMITS: dict[str, tuple[type | tuple[type, ...], int]] = {
+    "version": ((str, int, float), 40), "family": (str, 40), "description": (str, 500), "reference": (str, 300),
+    "url": (str, 300), "authors": ((str, list), 300), "trained_on": (list, 120), "tuned_on": (list, 120),
+    "params": (dict, 200), "weights_sha256": (str, 64),
 }  # fmt: skip
+_MAX_LIST = 32
+_MAX_PARAMS = 64
+#: Control characters (newlines, tabs, escapes) and the table separator are never allowed in metadata text.
+_BAD_TEXT = re.compile(r"[\x00-\x1f\x7f|]")
+_USED_ON_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}(:[A-Za-z0-9*][A-Za-z0-9._+*-]{0,39})?$")
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _text_problem(key: str, value: str, limit: int) -> str | None:
+    if len(value) > limit:
+        return f"metadata {key!r} is {len(value)} characters long; at most {limit}"
+    if _BAD_TEXT.search(value):
+        return f"metadata {key!r} contains a control character or '|' ({value!r:.60}); use plain one-line text"
+    return None
+
+
+def validate_meta(meta: Any) -> list[str]:
+    """Every problem of submission metadata (types, lengths, characters); empty when it is valid."""
+    if not isinstance(meta, dict):
+        return [f"metadata must be a JSON object, got {type(meta).__name__}"]
+    problems = []
+    for key, (types, limit) in _META_LIMITS.items():
+        if key not in meta:
+            continue
+        v = meta[key]
+        if not isinstance(v, types) or isinstance(v, bool):
+            want = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
+            problems.append(f"metadata {key!r} must be {want}, got {type(v).__name__}")
+            continue
+        if isinstance(v, float) and not math.isfinite(v):
+            problems.append(f"metadata {key!r} must be finite, got {v}")
+        elif isinstance(v, str | int | float) and (p := _text_problem(key, str(v), limit)):
+            problems.append(p)
+        elif isinstance(v, list):
+            if len(v) > _MAX_LIST:
+                problems.append(f"metadata {key!r} has {len(v)} items; at most {_MAX_LIST}")
+            for i, item in enumerate(v[:_MAX_LIST]):
+                if not isinstance(item, str):
+                    problems.append(f"metadata {key}[{i}] must be a string, got {type(item).__name__}")
+                elif key in ("trained_on", "tuned_on") and not _USED_ON_RE.match(item):
+                    problems.append(f"metadata {key}[{i}] = {item!r:.60} must look like 'dataset' or 'dataset:split'")
+                elif p := _text_problem(f"{key}[{i}]", item, limit):
+                    problems.append(p)
+        elif isinstance(v, dict):
+            problems += _param_problems(v)
+    if isinstance(meta.get("weights_sha256"), str) and not _HEX64.match(meta["weights_sha256"]):
+        problems.append("metadata 'weights_sha256' must be 64 lowercase hex digits")
+    from imubench.estimators import FAMILIES
+
+    if isinstance(meta.get("family"), str) and meta["family"] not in FAMILIES:
+        problems.append(f"metadata 'family' must be one of {FAMILIES}, got {meta['family']!r:.60}")
+    return problems
+
+
+def _param_problems(params: dict[str, Any]) -> list[str]:
+    problems = []
+    if len(params) > _MAX_PARAMS:
+        problems.append(f"metadata 'params' has {len(params)} entries; at most {_MAX_PARAMS}")
+    for k, v in list(params.items())[:_MAX_PARAMS]:
+        if not _NAME_RE.match(str(k)):
+            problems.append(f"metadata params key {k!r:.60} must be 1-80 letters, digits or . _ + -")
+        vals = v if isinstance(v, list) else [v]
+        if len(vals) > _MAX_LIST or not all(x is None or isinstance(x, bool | int | float | str) for x in vals):
+            problems.append(f"metadata params[{k!r:.40}] must be a number, string, boolean, null or a short list "
+                            "of them")  # fmt: skip
+        elif any(isinstance(x, str) and _text_problem(f"params[{k}]", x, 200) for x in vals):
+            problems.append(f"metadata params[{k!r:.40}] holds over-long text, a control character or '|'")
+    return problems
+
 
 
 def _load_meta(meta: dict[str, Any] | str | os.PathLike[str] | None, problems: list[str]) -> dict[str, Any]:
@@ -165,35 +240,34 @@ def _load_meta(meta: dict[str, Any] | str | os.PathLike[str] | None, problems: l
         return {}
     if not isinstance(meta, dict):
         try:
+            if Path(meta).stat().st_size > 1_000_000:
+                problems.append(f"metadata file {meta}: larger than 1 MB; expected a small JSON object")
+                return {}
             meta = json.loads(Path(meta).read_text())
-        except (OSError, json.JSONDecodeError) as err:
+        except (OSError, UnicodeDecodeError, ValueError) as err:
             problems.append(f"metadata file {meta}: cannot be read as JSON ({err})")
             return {}
-    if not isinstance(meta, dict):
-        problems.append(f"metadata must be a JSON object, got {type(meta).__name__}")
-        return {}
-    for key, types in _META_TYPES.items():
-        if key in meta and not isinstance(meta[key], types):
-            want = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
-            problems.append(f"metadata {key!r} must be {want}, got {type(meta[key]).__name__}")
-    from imubench.estimators import FAMILIES
-
-    if isinstance(meta.get("family"), str) and meta["family"] not in FAMILIES:
-        problems.append(f"metadata 'family' must be one of {FAMILIES}, got {meta['family']!r}")
-    return meta
+    found = validate_meta(meta)
+    problems += found
+    return meta if not found else {}
 
 
 def _resolve_submission_dataset(ds_meta: dict[str, Any], problems: list[str]) -> Any:
     from imubench.data import DATASETS, DatasetNotFoundError, load_dataset
 
     name = ds_meta.get("name")
-    if name not in DATASETS:
+    if not isinstance(name, str) or name not in DATASETS:
         problems.append(f"unknown dataset {name!r} in the predictions file; known datasets: {', '.join(DATASETS)}")
         return None
     kind = DATASETS[name].kind
     try:
         if kind == "synthetic":
-            return load_dataset(name, scale=ds_meta.get("scale"), seed=int(ds_meta.get("seed") or 0), generate=False)
+            scale, seed = ds_meta.get("scale"), ds_meta.get("seed") or 0
+            if not (scale is None or isinstance(scale, int | float | str)) or not isinstance(seed, int):
+                problems.append(f"the predictions' dataset record has an invalid scale {scale!r:.40} or seed "
+                                f"{seed!r:.40}")  # fmt: skip
+                return None
+            return load_dataset(name, scale=scale, seed=seed, generate=False)
         return load_dataset(name, generate=False)
     except (DatasetNotFoundError, ValueError, KeyError) as err:
         problems.append(f"dataset {name!r} is not available to score against: {err}")
@@ -225,10 +299,12 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                         "(starting with a letter or digit)")  # fmt: skip
     m = _load_meta(meta, problems)
     try:
-        preds = read_predictions(predictions_path)
+        header = read_predictions(predictions_path, header_only=True)
+        ds = dataset if dataset is not None else _resolve_submission_dataset(header.dataset, problems)
+        # Array shapes are checked against the dataset's trials before any array is read.
+        preds = read_predictions(predictions_path, dataset=ds) if ds is not None else header
     except PredictionsError as err:
         raise SubmissionError(problems + err.problems) from None
-    ds = dataset if dataset is not None else _resolve_submission_dataset(preds.dataset, problems)
     version = str(m.get("version", "0"))
     scores = None
     if ds is not None:
@@ -243,10 +319,12 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                  "split": {"trials_sha256": split_sha256(ds.split(preds.split.get("name", "test")))
                            if preds.split.get("name", "test") in ds.splits else ""},
                  "estimator": {"name": name, "version": version, "params": m.get("params", {})},
-                 "provenance": {"predictions_sha256": preds.sha256}}  # fmt: skip
+                 "provenance": {"predictions_sha256": preds.sha256 if scores is not None else None}}  # fmt: skip
         path = entry_path(lb, probe["dataset"], name, version)
         old = _read_entry(path) if path.exists() else None
-        if path.exists() and (old is None or old.get("entry", {}).get("content_sha256") != content_sha256(probe)):
+        # Predictions that cannot be scored never equal an existing (scored) entry: no need to hash them.
+        if path.exists() and (old is None or scores is None
+                              or old.get("entry", {}).get("content_sha256") != content_sha256(probe)):
             problems.append(_conflict_message(path, probe))
     if problems or scores is None:
         raise SubmissionError(problems or ["predictions could not be scored"])
@@ -298,7 +376,7 @@ class Row:
     split: str
     split_sha256: str
     n_trials: int
-    rank: int
+    rank: int | None  # None: the entry has no score, so it is listed last and not ranked
     name: str
     version: str
     family: str
@@ -320,19 +398,32 @@ def _flagged(d: dict[str, Any]) -> bool:
     marks = {f"{ds}:{split}", ds, f"{ds}:*"}
     used = list(d["estimator"].get("trained_on", [])) + list(d["estimator"].get("tuned_on", []))
     used += list(d.get("provenance", {}).get("trained_on", [])) + list(d.get("provenance", {}).get("tuned_on", []))
-    return any(u in marks for u in used)
+    return any(isinstance(u, str) and u in marks for u in used)
 
 
-def load_entries(directory: str | os.PathLike[str] | None = None,
-                 datasets: list[str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
-    """Every valid entry dict (sorted by path); unreadable or invalid files raise naming the file."""
+def load_entries(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+                 skipped: list[str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """Every valid entry dict (sorted by path).
+
+    A malformed entry file (not JSON, not the schema) is reported and skipped, never fatal: one bad file on
+    disk must not take the board down for everyone. Each skip is a warning and, when ``skipped`` is a
+    list, one line appended to it.
+    """
     lb = leaderboard_dir(directory)
     out = []
     for path in sorted((lb / "entries").glob("*/*/*.json")):
         d = _read_entry(path)
-        if d is None:
-            raise ResultSchemaError(f"{path}: leaderboard entry is not valid JSON")
-        validate_result(d, source=str(path))
+        try:
+            if d is None:
+                raise ResultSchemaError("leaderboard entry is not valid JSON", str(path))
+            validate_result(d, source=str(path))
+        except ResultSchemaError as err:
+            line = f"skipped malformed leaderboard entry {path.relative_to(lb)}: {err.problems[0]}" + (
+                f" (+{len(err.problems) - 1} more)" if len(err.problems) > 1 else "")
+            warnings.warn(line, stacklevel=2)
+            if skipped is not None:
+                skipped.append(line)
+            continue
         if datasets and d["dataset"]["name"] not in datasets:
             continue
         d.setdefault("entry", {})["path"] = str(path.relative_to(lb))
@@ -340,10 +431,12 @@ def load_entries(directory: str | os.PathLike[str] | None = None,
     return out
 
 
-def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None) -> list[Row]:
-    """Deduplicated, ranked rows (see the module docstring for the rules), in deterministic order."""
+def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+              skipped: list[str] | None = None) -> list[Row]:  # fmt: skip
+    """Deduplicated, ranked rows (see the module docstring for the rules), in deterministic order; malformed
+    entry files are skipped (see :func:`load_entries`)."""
     best: dict[tuple[str, ...], dict[str, Any]] = {}
-    for d in load_entries(directory, datasets):
+    for d in load_entries(directory, datasets, skipped):
         key = (d["dataset"]["sha256"], d["split"]["trials_sha256"], d["estimator"]["name"], d["estimator"]["version"])
         old = best.get(key)
         rank = (d.get("date", ""), d["entry"].get("content_sha256", ""))
@@ -358,11 +451,12 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
     for g in sorted(groups):
         ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
                                               d["estimator"]["version"]))  # fmt: skip
+        scored = [d for d in ds if d["summary"].get("qad_mean_deg") is not None]
         for i, d in enumerate(ds, 1):
             s = d["summary"]
             rows.append(Row(
                 dataset=g[0], dataset_version=g[1], dataset_sha256=g[2], scale=d["dataset"].get("scale"),
-                split=g[3], split_sha256=g[4], n_trials=d["split"]["n_trials"], rank=i,
+                split=g[3], split_sha256=g[4], n_trials=d["split"]["n_trials"], rank=i if i <= len(scored) else None,
                 name=d["estimator"]["name"], version=d["estimator"]["version"], family=d["estimator"]["family"],
                 kind=d["entry"].get("kind", "baseline"), qad_mean_deg=s.get("qad_mean_deg"),
                 qad_std_deg=s.get("qad_std_deg"), heading_rmse_deg=s.get("heading_rmse_deg"),
@@ -371,6 +465,10 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 cpu=d.get("environment", {}).get("cpu"), content_sha256=d["entry"].get("content_sha256", ""),
             ))  # fmt: skip
     return rows
+
+
+def _rank(r: Row) -> float:
+    return float("inf") if r.rank is None else float(r.rank)
 
 
 def _num(x: Any) -> float:
@@ -393,17 +491,26 @@ the suite from predictions (`imubench submit`), never taken from a submitter.
 """
 
 
+def md_cell(text: Any) -> str:
+    """``text`` safe inside one Markdown table cell: no line breaks or control characters, ``|`` and the
+    characters Markdown or HTML would interpret escaped. Every cell the renderers emit goes through it."""
+    t = re.sub(r"[\x00-\x1f\x7f]+", " ", str(text))
+    t = t.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
+    return t.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
 def _group_title(r: Row) -> str:
     scale = "" if r.scale is None else f" · scale {r.scale:g}"
-    return (f"## {r.dataset} v{r.dataset_version} · sha256 `{r.dataset_sha256[:12]}`{scale} · "
-            f"split {r.split} ({r.n_trials} trials)")  # fmt: skip
+    return (f"## {md_cell(r.dataset)} v{md_cell(r.dataset_version)} · sha256 `{md_cell(r.dataset_sha256[:12])}`"
+            f"{scale} · split {md_cell(r.split)} ({r.n_trials} trials)")  # fmt: skip
 
 
 def _md_rows(rows: list[Row]) -> list[list[str]]:
-    return [[str(r.rank), r.name + (" †" if r.flagged else ""), r.version, r.family,
+    return [["—" if r.rank is None else str(r.rank), md_cell(r.name) + (" †" if r.flagged else ""),
+             md_cell(r.version), md_cell(r.family),
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
-             r.kind] for r in rows]  # fmt: skip
+             md_cell(r.kind)] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
@@ -440,14 +547,14 @@ def format_overview(rows: list[Row]) -> str:
         key = (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
         groups.setdefault(key, {})[(r.name, r.version)] = r
     names = sorted({(r.name, r.version) for r in rows},
-                   key=lambda n: (sum(g[n].rank for g in groups.values() if n in g)
+                   key=lambda n: (sum(_rank(g[n]) for g in groups.values() if n in g)
                                   / sum(1 for g in groups.values() if n in g), n))  # fmt: skip
     headers = ["estimator"]
     for (ds, _, sha, split, _) in groups:
-        headers += [f"{ds} `{sha[:8]}` {split}: QAD (°)", "time (ms)"]
+        headers += [f"{md_cell(ds)} `{md_cell(sha[:8])}` {md_cell(split)}: QAD (°)", "time (ms)"]
     table = []
     for n in names:
-        line = [n[0] + ("" if n[1] in ("", "0") else f" {n[1]}")]
+        line = [md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}")]
         for g in groups.values():
             r = g.get(n)
             if r is None:

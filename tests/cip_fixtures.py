@@ -214,8 +214,10 @@ def _mtw_trial(folder: Path, name: str, motion: _Motion, rng: np.random.Generato
         (folder / f"{name}_{ids_by_seg[seg].lower()}.csv").write_text("\n".join(head + rows) + "\n")
 
 
-def write_hipose_npz(path: Path, kind: str, truth: dict[str, TrueTrial], trim_s: float = 5.0) -> Path:
-    """Write what the original parser would output for the known truth (hipose conventions, 60 Hz, trimmed).
+def write_hipose_npz(path: Path, kind: str, truth: dict[str, TrueTrial], trim_s: float = 5.0,
+                     pickled: bool = False) -> Path:  # fmt: skip
+    """Write what the original parser would output for the known truth (hipose conventions, 60 Hz, trimmed),
+    in the pickle-free layout imubench reads (``pickled=True``: the parser's own pickled nested dicts).
 
     hipose stores the accelerometer as the gravity vector (-1 g along world up at rest).
     """
@@ -233,8 +235,13 @@ def write_hipose_npz(path: Path, kind: str, truth: dict[str, TrueTrial], trim_s:
         for key, arr in arrays.items():
             tables[key].setdefault(tt.subject, {}).setdefault(tt.sequence, {})[tt.repetition] = arr.astype(np.float32)
     meta = {"dataset": kind, "freq": FS_GT, "ref_angles": "tpose", "n_segments": len(_segments(kind))}
-    obj = {k: np.array(v, dtype=object) for k, v in tables.items()}
-    np.savez(path, metadata=np.array(meta, dtype=object), **obj)
+    if pickled:
+        obj = {k: np.array(v, dtype=object) for k, v in tables.items()}
+        np.savez(path, metadata=np.array(meta, dtype=object), **obj)
+        return path
+    flat = {f"{k}/{s}/{q}/{r}": a for k, t in tables.items() for s, qs in t.items() for q, rs in qs.items()
+            for r, a in rs.items()}  # fmt: skip
+    np.savez(path, metadata=np.array(json.dumps(meta)), **flat)
     return path
 
 

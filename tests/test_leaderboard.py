@@ -110,13 +110,16 @@ def test_write_entry_conflicts_and_overwrite(two: tuple[Dataset, Dataset], tmp_p
     assert p.read_bytes() != before
 
 
-def test_invalid_entry_file_is_named(two: tuple[Dataset, Dataset], tmp_path: Path) -> None:
+def test_invalid_entry_file_is_named_and_skipped(two: tuple[Dataset, Dataset], tmp_path: Path) -> None:
     d = tmp_path / "lb"
     p = lb.write_entry(_named(_res(two[0], 0.0, tmp_path), "ok"), directory=d)
     shutil.copy(p, p.with_name("broken__1.json"))
     p.with_name("broken__1.json").write_text('{"schema_version": 1}')
-    with pytest.raises(Exception, match="broken__1.json"):
-        lb.load_rows(d)
+    skipped: list[str] = []
+    with pytest.warns(UserWarning, match="broken__1.json"):
+        rows = lb.load_rows(d, skipped=skipped)
+    assert [r.name for r in rows] == ["ok"]  # the good entry still renders
+    assert len(skipped) == 1 and "broken__1.json" in skipped[0]
 
 
 def test_overview_has_the_paper_shape() -> None:

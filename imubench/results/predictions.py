@@ -148,8 +148,13 @@ def read_predictions(path: str | os.PathLike[str], dataset: Any = None, split: s
 
 def _read_arrays(group: h5py.Group, want: Mapping[str, tuple[int, ...]] | None,
                  problems: list[str]) -> dict[str, NDArray[Any]]:  # fmt: skip
-    """Arrays of ``group`` whose declared dtype and shape pass, read only after every check passed."""
-    ok: list[str] = []
+    """Arrays of ``group``, each read only after its declared dtype and size passed.
+
+    With ``want`` (the dataset's shapes), an array of another shape, or of a trial the split does not have,
+    is never read: a zero-stride stand-in of the declared shape takes its place, so the scorer still lists
+    it with every other problem, and no memory is spent on it.
+    """
+    out: dict[str, NDArray[Any]] = {}
     total = 0
     for tid, obj in group.items():
         if not isinstance(obj, h5py.Dataset):
@@ -158,22 +163,21 @@ def _read_arrays(group: h5py.Group, want: Mapping[str, tuple[int, ...]] | None,
         if obj.dtype.kind not in "fiu":
             problems.append(f"trial {tid!r}: dtype {obj.dtype} is not numeric (expected float quaternions)")
             continue
-        if want is not None:
-            if tid in want and obj.shape != want[tid]:
-                problems.append(f"trial {tid!r}: shape {obj.shape}, expected {want[tid]} (T, S, 4 = w, x, y, z)")
-                continue
-            if tid not in want:
-                continue  # an extra trial: reported by the scorer, never read
+        if want is not None and want.get(tid) != obj.shape:
+            out[tid] = np.broadcast_to(np.float32(np.nan), obj.shape)
+            continue
         total += int(np.prod(obj.shape, dtype=np.int64)) * 4
-        ok.append(tid)
-    if want is None and total > MAX_PREDICTIONS_BYTES:
-        problems.append(f"the arrays declare {total / 2**30:.1f} GiB (float32), more than the "
-                        f"{MAX_PREDICTIONS_BYTES / 2**30:.0f} GiB limit; pass the dataset to check shapes instead")
-        return {}
+        if want is None and total > MAX_PREDICTIONS_BYTES:
+            problems.append(f"the arrays declare more than the {MAX_PREDICTIONS_BYTES / 2**30:.0f} GiB (float32) "
+                            "read without a dataset; pass the dataset so shapes are checked against it")
+            return {}
+        out[tid] = None  # type: ignore[assignment]  # read below, once every declared size passed
     if problems:
         return {}
-    out = {tid: group[tid][()] for tid in ok}
-    if want is not None:
-        # Extra trials are not read, but the scorer must still list them: a zero-size placeholder stands in.
-        out.update({tid: np.empty((0, 0, 4), PREDICTIONS_DTYPE) for tid in group if tid not in want})
-    return out
+    for tid, arr in out.items():
+        if arr is None:
+            try:
+                out[tid] = group[tid][()]
+            except (OSError, RuntimeError, ValueError) as err:  # truncated or damaged chunks
+                problems.append(f"trial {tid!r}: the array cannot be read ({err})")
+    return {} if problems else out

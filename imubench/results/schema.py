@@ -44,7 +44,7 @@ _SCHEMA: dict[str, Any] = {
     "schema_version": int, "suite_version": str, "date": str, "wall_s": _OPT_NUM,
     "dataset": {"name": str, "version": str, "sha256": str, "scale": _OPT_NUM},
     "split": {"name": str, "trials_sha256": str, "n_trials": int},
-    "estimator": {"name": str, "version": str, "family": str, "params": dict, "trained_on": list},
+    "estimator": {"name": str, "version": str, "family": str, "params": dict, "trained_on": [str]},
     "summary": {"qad_mean_deg": _OPT_NUM, "qad_std_deg": _OPT_NUM, "qad_rmse_deg": _OPT_NUM,
                 "heading_rmse_deg": _OPT_NUM, "inclination_rmse_deg": _OPT_NUM,
                 "latency_ms_median": _OPT_NUM, "latency_ms_std": _OPT_NUM},

@@ -70,15 +70,32 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+#: The longest trial a BROAD file may declare (two hours at 285.7 Hz; BROAD's longest is a few minutes):
+#: declared shapes are checked against it before any array is read.
+MAX_SAMPLES = int(2 * 3600 * 285.7)
+
+
 def _read_hdf5(path: Path) -> dict[str, Any]:
     import h5py
 
-    with h5py.File(path, "r") as f:
-        missing = [k for k in VARIABLES if k not in f]
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise BroadFormatError(f"{path}: not a readable HDF5 file ({err})") from None
+    with f:
+        missing = [k for k in VARIABLES if k not in f or not isinstance(f[k], h5py.Dataset)]
         if missing:
             raise BroadFormatError(f"{path}: missing dataset(s) {missing}; a BROAD trial has {list(VARIABLES)}")
-        out: dict[str, Any] = {k: f[k][()] for k in VARIABLES}
-        out["sampling_rate"] = f.attrs.get("sampling_rate", None)
+        for k in VARIABLES:
+            shape, dtype = f[k].shape, f[k].dtype
+            if dtype.kind not in "fiub" or len(shape) > 2 or (shape and shape[0] > MAX_SAMPLES):
+                raise BroadFormatError(f"{path}: {k} is {dtype} {shape}; expected a numeric (N, C) array with N <= "
+                                       f"{MAX_SAMPLES}")  # fmt: skip
+        try:
+            out: dict[str, Any] = {k: f[k][()] for k in VARIABLES}
+            out["sampling_rate"] = f.attrs.get("sampling_rate", None)
+        except (OSError, RuntimeError, ValueError) as err:  # truncated or damaged chunks
+            raise BroadFormatError(f"{path}: damaged HDF5 data ({err})") from None
     return out
 
 
@@ -86,8 +103,11 @@ def _read_mat(path: Path) -> dict[str, Any]:
     try:
         import scipy.io
     except ImportError as err:  # scipy is only a test extra
-        raise ImportError(f"reading BROAD .mat files needs scipy (pip install scipy); file: {path}") from err
-    m = scipy.io.loadmat(path)
+        raise BroadFormatError(f"reading BROAD .mat files needs scipy (pip install scipy); file: {path}") from err
+    try:
+        m = scipy.io.loadmat(path)  # MAT v5 holds plain arrays; loadmat never unpickles
+    except (ValueError, TypeError, OSError, NotImplementedError) as err:
+        raise BroadFormatError(f"{path}: not a readable MAT v5 file ({type(err).__name__}: {err})") from None
     missing = [k for k in VARIABLES if k not in m]
     if missing:
         raise BroadFormatError(f"{path}: missing variable(s) {missing}; a BROAD trial has {list(VARIABLES)}")
@@ -100,6 +120,9 @@ def read_broad_file(path: str | Path) -> BroadRecording:
     """Read one BROAD trial (``.hdf5``/``.h5`` or ``.mat``) without converting anything."""
     p = Path(path)
     raw = _read_mat(p) if p.suffix.lower() == ".mat" else _read_hdf5(p)
+    if np.ndim(raw["imu_acc"]) != 2 or not 2 <= np.shape(raw["imu_acc"])[0] <= MAX_SAMPLES:
+        raise BroadFormatError(f"{p}: imu_acc must be (N, 3) with 2 <= N <= {MAX_SAMPLES}, got "
+                               f"{np.shape(raw['imu_acc'])}")  # fmt: skip
     n = np.asarray(raw["imu_acc"]).shape[0]
     arrays = {}
     for key, width in (("imu_acc", 3), ("imu_gyr", 3), ("imu_mag", 3), ("opt_quat", 4)):
@@ -110,6 +133,7 @@ def read_broad_file(path: str | Path) -> BroadRecording:
     for key in ("imu_acc", "imu_gyr", "imu_mag"):
         if not np.all(np.isfinite(arrays[key])):
             raise BroadFormatError(f"{p}: {key} contains non-finite values; BROAD IMU data must be finite")
+    _check_reference(p, arrays["opt_quat"])
     movement = np.asarray(raw["movement"]).reshape(-1).astype(bool)
     if movement.shape != (n,):
         raise BroadFormatError(f"{p}: movement must have {n} entries, got {movement.shape}")
@@ -120,6 +144,24 @@ def read_broad_file(path: str | Path) -> BroadRecording:
         name=p.stem, fs=fs, acc=arrays["imu_acc"], gyr=arrays["imu_gyr"], mag=arrays["imu_mag"],
         quat_enu=arrays["opt_quat"], movement=movement, sha256=_sha256(p),
     )  # fmt: skip
+
+
+#: Stored optical reference quaternions must be unit to this tolerance (NaN rows mark lost tracking).
+UNIT_TOLERANCE = 1e-2
+
+
+def _check_reference(path: Path, q: NDArray[np.float64]) -> None:
+    """Refuse a reference that cannot score anything: no valid row, or rows that are not unit quaternions."""
+    valid = np.isfinite(q).all(axis=-1)
+    if not valid.any():
+        raise BroadFormatError(f"{path}: opt_quat has no finite row; expected unit quaternions (NaN where "
+                               "optical tracking was lost)")  # fmt: skip
+    off = valid & (np.abs(np.linalg.norm(np.where(valid[:, None], q, 1.0), axis=-1) - 1.0) > UNIT_TOLERANCE)
+    if off.any():
+        k = int(np.argmax(off))
+        raise BroadFormatError(f"{path}: opt_quat row {k} has norm {np.linalg.norm(q[k]):.3g} ({int(off.sum())} rows "
+                               f"off unit by > {UNIT_TOLERANCE:g}); expected unit quaternions (NaN where optical "
+                               "tracking was lost)")  # fmt: skip
 
 
 def enu_to_nwu(q_enu: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -1,7 +1,12 @@
 """Reader of the parsed CIP files of the original authors' parser (``ErgowearDataset.npz`` / ``MTwAwindaDataset.npz``).
 
-Each key holds a 0-d object array with a nested dict ``{subject: {sequence: {repetition: (N, S, C)}}}``,
-already calibrated, segment-aligned (T-pose frames), trimmed and resampled to 60 Hz (cip-format.md §3).
+The parser stores each key as a pickled nested dict ``{subject: {sequence: {repetition: (N, S, C)}}}``;
+unpickling runs whatever code the file names, so imubench refuses such a file (one line naming it) and reads
+the same content in a pickle-free layout instead: one plain array per trial under the key
+``<field>/<subject>/<sequence>/<repetition>`` and ``metadata`` as a JSON string (``docs/cip-npz.md`` shows
+the three-line conversion to run once, where the file is trusted). Every member's declared array size is
+checked against its stored size before it is read. The data are already calibrated,
+segment-aligned (T-pose frames), trimmed and resampled to 60 Hz (cip-format.md §3).
 The only convention that differs from the suite is the accelerometer sign: hipose stores the gravity
 vector (a resting sensor reads -1 g along world up), the suite the specific force, so acc is negated.
 Quaternions are already ``(w, x, y, z)`` segment→NWU world.
@@ -36,35 +41,73 @@ class NpzTrial:
     quat: Array
 
 
-def _nested(path: Path, data: Any, key: str) -> dict[str, dict[str, dict[str, Any]]]:
-    if key not in data.files:
-        raise CIPFormatError(path, f"missing key {key!r}; expected keys {NPZ_KEYS} (hipose parser output)")
-    obj = data[key]
-    value = obj.item() if isinstance(obj, np.ndarray) and obj.dtype == object and obj.ndim == 0 else obj
-    if not isinstance(value, dict):
-        raise CIPFormatError(path, f"key {key!r} is not a nested dict {{subject: {{sequence: {{repetition: array}}}}}}")
-    return value
+def _check_members(path: Path) -> None:
+    """Refuse members whose header declares more bytes than the member holds (a forged header would make
+    numpy allocate the declared size before reading) and members that hold pickled objects."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            for item in z.infolist():
+                if not item.filename.endswith(".npy"):
+                    continue
+                with z.open(item) as fh:
+                    major, _ = np.lib.format.read_magic(fh)
+                    read_header = np.lib.format.read_array_header_1_0 if major == 1 else \
+                        np.lib.format.read_array_header_2_0
+                    shape, _, dtype = read_header(fh)  # the header only, no data
+                key = item.filename[:-4]
+                if dtype.hasobject:
+                    raise CIPFormatError(path, f"key {key!r} holds pickled Python objects; imubench never unpickles an "
+                                         "input file (it can run arbitrary code). Convert the parser's npz once to the "
+                                         "pickle-free layout (docs/cip-npz.md)")  # fmt: skip
+                declared = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+                if declared > item.file_size:
+                    raise CIPFormatError(path, f"key {key!r} declares {declared} bytes of {dtype} {shape} but holds "
+                                         f"{item.file_size}: the file is damaged or forged")  # fmt: skip
+    except (zipfile.BadZipFile, OSError, ValueError) as err:
+        raise CIPFormatError(path, f"cannot read as an .npz file ({type(err).__name__}: {err})") from None
+
+
+def _tables(path: Path, data: Any) -> dict[str, dict[str, dict[str, dict[str, str]]]]:
+    """``{field: {subject: {sequence: {repetition: npz key}}}}`` from the flat keys."""
+    tables: dict[str, dict[str, dict[str, dict[str, str]]]] = {k: {} for k in NPZ_KEYS}
+    for key in data.files:
+        parts = key.split("/")
+        if len(parts) == 4 and parts[0] in tables:
+            tables[parts[0]].setdefault(parts[1], {}).setdefault(parts[2], {})[parts[3]] = key
+    for k in NPZ_KEYS:
+        if not tables[k]:
+            raise CIPFormatError(path, f"no key {k + '/<subject>/<sequence>/<repetition>'!r}; expected the pickle-free "
+                                 f"layout of the parser's output with fields {NPZ_KEYS} (docs/cip-npz.md)")  # fmt: skip
+    return tables
 
 
 def read_npz(path: Path, kind: str) -> tuple[dict[str, Any], Iterator[NpzTrial]]:
-    """Open a parsed CIP npz; returns ``(metadata dict, iterator of NpzTrial in sorted order)``.
+    """Open a parsed CIP npz (pickle-free layout); returns ``(metadata dict, iterator of NpzTrial in sorted order)``.
 
-    Raises :class:`CIPFormatError` naming the file if keys are missing, the rate is not 60 Hz or
-    the segment count does not match ``kind`` (9 Ergowear, 17 MTw).
+    Raises :class:`CIPFormatError` naming the file if it holds pickled objects, declares more data than it
+    holds, lacks keys, the rate is not 60 Hz or the segment count does not match ``kind`` (9 Ergowear, 17 MTw).
     """
+    import json
+
+    _check_members(path)
     try:
-        data = np.load(path, allow_pickle=True)  # the parser stores nested dicts as pickled objects
+        data = np.load(path, allow_pickle=False)
     except Exception as err:
         raise CIPFormatError(path, f"cannot read as an .npz file ({type(err).__name__}: {err})") from None
-    tables = {k: _nested(path, data, k) for k in NPZ_KEYS}
+    tables = _tables(path, data)
     meta: dict[str, Any] = {}
     if "metadata" in data.files:
         m = data["metadata"]
-        meta = m.item() if isinstance(m, np.ndarray) and m.dtype == object else {}
+        try:
+            meta = json.loads(str(m.item())) if m.dtype.kind == "U" and m.ndim == 0 else {}
+        except ValueError:
+            raise CIPFormatError(path, "key 'metadata' is not a JSON string") from None
         meta = meta if isinstance(meta, dict) else {}
     freq = meta.get("freq")
-    if freq is not None and abs(float(freq) - FS_OUT) > 1e-6:
-        raise CIPFormatError(path, f"metadata freq is {freq} Hz; expected {FS_OUT} Hz (the parser default)")
+    if freq is not None and not (isinstance(freq, int | float) and abs(float(freq) - FS_OUT) <= 1e-6):
+        raise CIPFormatError(path, f"metadata freq is {freq!r} Hz; expected {FS_OUT} Hz (the parser default)")
     n_seg = N_SEGMENTS[kind]
 
     def trials() -> Iterator[NpzTrial]:
@@ -74,7 +117,7 @@ def read_npz(path: Path, kind: str) -> tuple[dict[str, Any], Iterator[NpzTrial]]
                     arrays = {}
                     for k in NPZ_KEYS:
                         try:
-                            arrays[k] = np.asarray(tables[k][subject][sequence][rep], dtype=np.float64)
+                            arrays[k] = np.asarray(data[tables[k][subject][sequence][rep]], dtype=np.float64)
                         except KeyError:
                             raise CIPFormatError(path, f"{k!r} lacks trial {subject}/{sequence}/{rep}") from None
                     where = f"trial {subject}/{sequence}/{rep}"

@@ -115,8 +115,23 @@ def unwrap_counter(counter: NDArray[np.int64], modulus: int | None, path: Path) 
     return unwrapped
 
 
-def _reindex(packets: NDArray[np.int64], values: Array, lo: int, hi: int) -> Array:
-    """Place ``values`` (rows keyed by unique increasing ``packets``) on the grid ``lo..hi``, NaN elsewhere."""
+#: A packet grid may be at most this many times longer than the rows actually present (plus a margin): a
+#: larger span means a corrupt counter, and allocating it could take terabytes.
+MAX_GRID_FACTOR = 4
+GRID_MARGIN = 10_000
+
+
+def _reindex(packets: NDArray[np.int64], values: Array, lo: int, hi: int, where: Path | None = None) -> Array:
+    """Place ``values`` (rows keyed by unique increasing ``packets``) on the grid ``lo..hi``, NaN elsewhere.
+
+    The grid size is checked against the rows present before it is allocated.
+    """
+    n = hi - lo + 1
+    if n > MAX_GRID_FACTOR * len(packets) + GRID_MARGIN:
+        jump = int(np.argmax(np.diff(packets))) if len(packets) > 1 else 0
+        raise CIPFormatError(where or Path("."), f"packet counters span {n} packets for {len(packets)} rows (largest "
+                             f"jump {int(packets[jump])} -> {int(packets[min(jump + 1, len(packets) - 1)])}); "
+                             f"expected at most {MAX_GRID_FACTOR}x as many packets as rows: a corrupt packet counter")
     out = np.full((hi - lo + 1, *values.shape[1:]), np.nan)
     keep = (packets >= lo) & (packets <= hi)
     out[packets[keep] - lo] = values[keep]
@@ -210,7 +225,7 @@ def parse_ergowear_trial(folder: Path) -> RawImu:
     imu = data[:, 1:-1].reshape(len(data), N_ERGOWEAR_IMUS, n_ch)[:, :, :9]
     imu = np.where(imu == 0.0, np.nan, imu)  # the garment writes 0 for a value it lost
     lo, hi = int(packets[0]), int(packets[-1])
-    grid = _reindex(packets, imu, lo, hi)
+    grid = _reindex(packets, imu, lo, hi, folder)
     if hi - lo + 1 < MIN_RAW_SAMPLES:
         raise CIPFormatError(folder, f"only {hi - lo + 1} samples; expected more than {MIN_RAW_SAMPLES}")
     all_packets = np.arange(lo, hi + 1)
@@ -353,7 +368,7 @@ def parse_mtw_trial(folder: Path, expected_rate: float = 60.0) -> RawImu:
     stacked = []
     for f, u in zip(files, unwrapped, strict=True):
         keep = _dedupe(u)
-        stacked.append(_reindex(u[keep], f.values[keep], lo, hi))
+        stacked.append(_reindex(u[keep], f.values[keep], lo, hi, f.path))
     grid = np.stack(stacked, axis=1)  # (N, 17, 9)
     fs = rate or expected_rate
     packets = np.arange(lo, hi + 1)
