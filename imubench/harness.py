@@ -25,8 +25,9 @@ import os
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -34,16 +35,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench import causality as causality_mod
 from imubench._version import __version__
 from imubench.errors import ImubenchError, InputError, ParameterError
 from imubench.estimators import TrialSpec, estimator_info, get_params, make_estimator, run_trial
 from imubench.io import atomic_path, atomic_write_json
-from imubench.paths import cache_dir, results_dir
+from imubench.paths import cache_dir, results_dir, safe_name
 from imubench.results import Result, dataset_record, predictions_sha256, split_record, write_predictions
 from imubench.scoring import PREDICTIONS_DTYPE, PredictionsError, quaternion_problems, score_predictions
 from imubench.sysinfo import environment
 
-STREAM_CHECK_SAMPLES = 300
+#: Samples of the probe trial stepped and compared with ``estimate`` (None: the whole trial).
+STREAM_CHECK_SAMPLES: int | None = None
 STREAM_CHECK_ATOL = 1e-6
 LATENCY_WARMUP = 20
 LATENCY_STEPS = 200
@@ -188,6 +191,7 @@ class JobOutput:
     error: str | None = None
     traceback: str = ""
     cached: bool = False
+    prefix: dict[str, Any] = field(default_factory=lambda: {"checked": False})
 
 
 def _trial_spec(dataset: Any, trial: Any) -> TrialSpec:
@@ -199,44 +203,83 @@ def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
             np.asarray(trial.mag, np.float64), trial.dt())  # fmt: skip
 
 
-def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str) -> JobOutput:
-    """Run one estimator over one trial (in whatever process this is called); never raises."""
+def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = True) -> JobOutput:
+    """Run one estimator over one trial (in whatever process this is called); never raises.
+
+    With ``causality`` and an ``estimate`` fast path, the whole-trial prefix check of
+    :mod:`imubench.causality` runs at a seeded cut point of this trial; a look-ahead fails the job.
+    """
     try:
         trial = dataset.trial(trial_id)
         est = spec.build()
         acc, gyr, mag, dt = _inputs(trial)
+        ts = _trial_spec(dataset, trial)
         t0 = time.perf_counter()
-        q = run_trial(est, acc, gyr, mag, dt, _trial_spec(dataset, trial))
+        q = run_trial(est, acc, gyr, mag, dt, ts)
         compute = time.perf_counter() - t0
         problems = quaternion_problems(trial_id, q, (trial.n_samples, trial.n_segments, 4))
         if problems:
             raise InputError("estimator returned " + "; ".join(problems))
-        return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute)
+        prefix: dict[str, Any] = {"checked": False}
+        if causality and callable(getattr(est, "estimate", None)):
+            t1 = time.perf_counter()
+            cuts = causality_mod.cut_points(trial.n_samples, f"{spec.key}:{trial_id}")
+            prefix = causality_mod.prefix_check(
+                lambda k: run_trial(spec.build(), acc[:k], gyr[:k], mag[:k], dt[:k], ts), q, cuts,
+                f"estimator {spec.name!r} on trial {trial_id!r}")  # fmt: skip
+            prefix.update(checked=True, extra_s=time.perf_counter() - t1)
+        return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute, prefix=prefix)
     except Exception as err:  # noqa: BLE001 - a failing job is reported, the others go on
         return JobOutput(spec.key, dataset.sha256, trial_id, None, 0.0, f"{type(err).__name__}: {err}",
                          traceback.format_exc())
 
 
 def _job_cache_path(spec: EstimatorSpec, dataset: Any, trial_id: str) -> Path:
-    folder = f"{spec.name}__{spec.version}__{spec.key[:16]}"
-    return cache_dir() / "jobs" / f"v{__version__}" / dataset.sha256[:16] / folder / f"{trial_id}.npz"
+    folder = f"{safe_name(spec.name)}__{safe_name(spec.version)}__{spec.key[:16]}"
+    return cache_dir() / "jobs" / f"v{__version__}" / dataset.sha256[:16] / folder / f"{safe_name(trial_id)}.npz"
+
+
+def _q_sha256(q: NDArray[Any], compute_s: float) -> str:
+    h = hashlib.sha256(f"{q.dtype.str}:{q.shape}:{compute_s!r}".encode())
+    h.update(np.ascontiguousarray(q).tobytes())
+    return h.hexdigest()
 
 
 def _load_cached(path: Path, spec: EstimatorSpec, dataset: Any, trial_id: str) -> JobOutput | None:
+    """The stored job, or None when it is absent; a damaged entry (truncated, not a zip, altered values: its
+    checksum fails) is reported with a warning, removed, and recomputed."""
+    if not path.exists():
+        return None
     try:
-        with np.load(path) as z:
-            return JobOutput(spec.key, dataset.sha256, trial_id, z["q"].astype(PREDICTIONS_DTYPE),
-                             float(z["compute_s"]), cached=True)
-    except (OSError, KeyError, ValueError):
-        return None  # missing or corrupt: recompute
+        with np.load(path, allow_pickle=False) as z:
+            q, compute_s, stored = z["q"], float(z["compute_s"]), str(z["sha256"])
+            prefix = json.loads(str(z["prefix"]))
+        if q.dtype != PREDICTIONS_DTYPE or q.ndim != 3 or q.shape[-1] != 4 or _q_sha256(q, compute_s) != stored:
+            raise ValueError("checksum mismatch")
+        if not isinstance(prefix, dict):
+            raise ValueError("prefix record is not an object")
+        return JobOutput(spec.key, dataset.sha256, trial_id, q, compute_s, cached=True, prefix=prefix)
+    except Exception as err:  # noqa: BLE001 - any damage (BadZipFile, EOFError, KeyError, ...) means recompute
+        warnings.warn(f"imubench: damaged job cache entry {path} ({type(err).__name__}: {err}); recomputing it",
+                      stacklevel=2)  # fmt: skip
+        with contextlib.suppress(OSError):
+            path.unlink()
+        return None
 
 
 def _save_cached(path: Path, out: JobOutput) -> None:
+    assert out.q is not None
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s))
+        np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s), sha256=np.array(_q_sha256(out.q, out.compute_s)),
+                 prefix=np.array(json.dumps(out.prefix)))
 
 
-def _iter_local(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int) -> Iterator[JobOutput]:
+def _has_estimate(spec: EstimatorSpec) -> bool:
+    est = spec.instance if spec.instance is not None else spec.factory
+    return callable(getattr(est, "estimate", None))
+
+
+def _iter_local(calls: list[tuple[EstimatorSpec, Any, str, bool]], jobs: int) -> Iterator[JobOutput]:
     if jobs == 1 or len(calls) <= 1:
         for c in calls:
             yield run_job(*c)
@@ -247,7 +290,7 @@ def _iter_local(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int) -> Itera
     yield from par(delayed(run_job)(*c) for c in calls)
 
 
-def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str]], scheduler: Any) -> Iterator[JobOutput]:
+def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str, bool]], scheduler: Any) -> Iterator[JobOutput]:
     try:
         from distributed import Client, as_completed
     except ImportError as err:
@@ -274,21 +317,27 @@ class _Stats:
 
 
 def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: str, scheduler: Any,
-             progress: bool, cache: bool, stats: _Stats) -> dict[tuple[str, str, str], JobOutput]:  # fmt: skip
-    """Run ``calls`` (spec, dataset, trial), reusing and filling the job cache; keyed by (spec, sha, trial)."""
+             progress: bool, cache: bool, stats: _Stats,
+             causality: bool = True) -> dict[tuple[str, str, str], JobOutput]:  # fmt: skip
+    """Run ``calls`` (spec, dataset, trial), reusing and filling the job cache; keyed by (spec, sha, trial).
+
+    A cached job is reused only when it passed every check asked for now (a job stored without the
+    causality check is recomputed when the check is on)."""
     from tqdm.auto import tqdm
 
     done: dict[tuple[str, str, str], JobOutput] = {}
     todo = []
     for spec, ds, tid in calls:
         out = _load_cached(_job_cache_path(spec, ds, tid), spec, ds, tid) if cache else None
+        if out is not None and causality and not out.prefix.get("checked") and _has_estimate(spec):
+            out = None
         if out is not None:
             done[(spec.key, ds.sha256, tid)] = out
         else:
-            todo.append((spec, ds, tid))
+            todo.append((spec, ds, tid, causality))
     stats.n_jobs += len(calls)
     stats.n_cached += len(calls) - len(todo)
-    by_key = {(s.key, d.sha256, t): (s, d) for s, d, t in todo}
+    by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, _ in todo}
     if backend == "local":
         it = _iter_local(todo, max(1, int(jobs)))
     elif backend == "dask":
@@ -313,16 +362,17 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
 # ----------------------------------------------------------------------------------------------------
 
 
-def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int = STREAM_CHECK_SAMPLES,
+def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int | None = STREAM_CHECK_SAMPLES,
                  atol: float = STREAM_CHECK_ATOL) -> dict[str, Any]:  # fmt: skip
-    """Compare ``estimate`` with stepping on the first ``n`` samples; raise :class:`StreamMismatchError` if off.
+    """Compare ``estimate`` with stepping on the first ``n`` samples (None: the whole trial); raise
+    :class:`StreamMismatchError` if off. (Look-ahead anywhere in every trial is the jobs' prefix check.)
 
     Quaternions are compared up to sign (q and -q are the same rotation), max abs component difference.
     """
     est = spec.build()
     if not callable(getattr(est, "estimate", None)):
         return {"checked": False, "reason": "no estimate() fast path; stepping is the only path"}
-    k = min(n, trial.n_samples)
+    k = trial.n_samples if n is None else min(n, trial.n_samples)
     acc, gyr, mag, dt = (x[:k] for x in _inputs(trial))
     ts = _trial_spec(dataset, trial)
     fast = run_trial(est, acc, gyr, mag, dt, ts, stream=False)
@@ -341,8 +391,8 @@ def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int 
                     warmup: int = LATENCY_WARMUP) -> dict[str, Any]:  # fmt: skip
     """Per-sample full-body ``step`` latency in ms (median, std, p95) over ``n_steps`` steps after ``warmup``.
 
-    The steps are the first samples of ``trial`` (wrapping around a shorter trial); garbage collection is
-    paused while timing.
+    The steps are the first samples of ``trial``; a shorter trial starts again with a fresh ``reset`` (outside
+    the timing), so the estimator never steps past the end of a trial. Garbage collection is paused while timing.
     """
     est = spec.build()
     est.reset(_trial_spec(dataset, trial))
@@ -354,6 +404,8 @@ def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int 
     try:
         for i in range(warmup + n_steps):
             k = i % t
+            if k == 0 and i:
+                est.reset(_trial_spec(dataset, trial))
             a, g, m, d = acc[k], gyr[k], mag[k], float(dt[k])
             t0 = time.perf_counter_ns()
             est.step(a, g, m, d)
@@ -370,14 +422,16 @@ def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int 
 def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool) -> dict[str, Any]:
     """Stream check + latency on the first trial of the split; cached with the jobs when ``cache``."""
     first = dataset.split(split)[0]
-    path = _job_cache_path(spec, dataset, first).with_name(f"_probe__{split}.json")
+    path = _job_cache_path(spec, dataset, first).with_name(f"_probe__{safe_name(split)}.json")
     if cache and path.exists():
         try:
             probe = json.loads(path.read_text())
-            if probe.get("stream", {}).get("checked") or not stream_check:
+            lat, stream = probe["latency"], probe["stream"]
+            ok = isinstance(lat.get("latency_ms_median"), float) and isinstance(stream.get("checked"), bool)
+            if ok and (stream["checked"] or not stream_check):
                 return probe
-        except (OSError, json.JSONDecodeError):
-            pass
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
+            pass  # damaged: measured again below
     trial = dataset.trial(first)
     stream = check_stream(spec, dataset, trial) if stream_check else {"checked": False, "reason": "disabled"}
     probe = {"stream": stream, "latency": measure_latency(spec, dataset, trial)}
@@ -398,8 +452,22 @@ def _resolve_dataset(dataset: Any, scale: Any = None) -> Any:
 
 
 def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
-    """File stem ``<estimator>__<version>__<dataset>-<sha12>__<split>`` of result and predictions files."""
-    return f"{spec.name}__{spec.version}__{dataset.name}-{dataset.sha256[:12]}__{split}"
+    """File stem ``<estimator>__<version>__p<params8>__<dataset>-<sha12>__<split>`` of result and predictions files.
+
+    Every part is a safe file-name component (:func:`imubench.paths.safe_name`), so no name can write outside
+    the results folder; ``params8`` is the start of the estimator's key (name, version and parameters), so
+    evaluating other parameters never overwrites an earlier result.
+    """
+    return (f"{safe_name(spec.name)}__{safe_name(spec.version)}__p{spec.key[:8]}__{safe_name(dataset.name)}-"
+            f"{dataset.sha256[:12]}__{safe_name(split)}")
+
+
+def _prefix_summary(outputs: dict[str, JobOutput]) -> dict[str, Any]:
+    """How the whole-trial causality check went over a split's jobs: trials checked, worst difference, cost."""
+    checked = [o.prefix for o in outputs.values() if o.prefix.get("checked")]
+    return {"n_trials_checked": len(checked), "n_trials": len(outputs),
+            "max_abs_diff": max((p["max_abs_diff"] for p in checked), default=None),
+            "extra_compute_s": sum(p.get("extra_s", 0.0) for p in checked)}  # fmt: skip
 
 
 def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput],
@@ -421,7 +489,8 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
         environment=environment(), date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s,
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
-                    "weights_sha256": spec.weights_sha256, "stream_check": probe["stream"],
+                    "weights_sha256": spec.weights_sha256, "stream_check": {**probe["stream"],
+                                                                            "prefix": _prefix_summary(outputs)},
                     "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions"},
         timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
                 "n_cached": sum(o.cached for o in outputs.values())},
@@ -448,15 +517,18 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     for spec, ds in specs_and_datasets:
         try:
             probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
-        except Exception as err:  # noqa: BLE001
-            if strict:
+        except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
+            failure = JobFailure(spec.name, ds.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
+                                 traceback.format_exc())  # fmt: skip
+            if strict and isinstance(err, ImubenchError):
                 raise
-            failures.append(JobFailure(spec.name, ds.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
-                                       traceback.format_exc()))  # fmt: skip
+            if strict:
+                raise EvaluationError([failure]) from err
+            failures.append(failure)
             continue
         calls += [(spec, ds, tid) for tid in ds.split(split)]
     stats = _Stats()
-    done = _execute(calls, jobs, backend, scheduler, progress, cache, stats)
+    done = _execute(calls, jobs, backend, scheduler, progress, cache, stats, causality=stream_check)
     results = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
@@ -466,7 +538,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
         if bad:
             failures += bad
             continue
-        folder = Path(out_dir) if out_dir is not None else results_dir() / ds.name
+        folder = Path(out_dir) if out_dir is not None else results_dir() / safe_name(ds.name)
         try:
             results.append(_build_result(spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder,
                                          time.perf_counter() - t0))  # fmt: skip

@@ -39,7 +39,7 @@ from typing import Any
 
 from imubench.errors import InputError, ProblemsError
 from imubench.io import atomic_write_json, atomic_write_text, file_lock
-from imubench.paths import data_home
+from imubench.paths import data_home, safe_name
 from imubench.results import (
     PredictionsError,
     Result,
@@ -84,7 +84,7 @@ def leaderboard_dir(directory: str | os.PathLike[str] | None = None) -> Path:
 
 
 def _safe(part: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+-]", "_", part)
+    return safe_name(part)
 
 
 def entry_path(directory: Path, dataset: dict[str, Any], name: str, version: str) -> Path:

@@ -7,6 +7,7 @@ directory (``platformdirs.user_data_dir("imubench")``). Nothing generated is wri
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import platformdirs
@@ -52,3 +53,23 @@ def results_dir() -> Path:
 def cache_dir() -> Path:
     """Directory for resumable job outputs and other caches (``<home>/cache``)."""
     return _sub("cache")
+
+
+#: Characters a name keeps when it becomes part of a file name; anything else becomes ``_``.
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
+#: Longest part of a file name made from a user's name (file systems allow 255 bytes for the whole name).
+MAX_NAME_PART = 64
+
+
+def safe_name(part: object) -> str:
+    """``part`` as one safe file-name component: no separator, no ``..``, no leading dot, at most
+    :data:`MAX_NAME_PART` characters. A name that had to change gets a short hash of the original, so two
+    different names never map to the same file (``"1/../x"`` -> ``"1_.._x-3f2a9c1b"``)."""
+    import hashlib
+
+    text = str(part)
+    out = _UNSAFE.sub("_", text).lstrip(".") or "_"
+    if out != text or len(out) > MAX_NAME_PART:
+        digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        out = f"{out[:MAX_NAME_PART - 9]}-{digest}"
+    return out

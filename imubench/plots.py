@@ -109,20 +109,20 @@ def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathL
     ``out_dir`` defaults to the folder of the result file (or ``results_dir()/plots``).
     """
     from imubench.io import atomic_path
-    from imubench.paths import results_dir
+    from imubench.paths import results_dir, safe_name
 
     r = _as_result(result)
     if out_dir is None:
         res = r.files.get("result") or (str(result) if not isinstance(result, Result) else None)
         out_dir = Path(res).parent if res else results_dir() / "plots"
     out = Path(out_dir)
-    stem = f"{r.name}__{r.estimator['version']}__{r.dataset['name']}-{r.dataset['sha256'][:12]}__{r.split['name']}"
+    stem = "__".join(safe_name(x) for x in (r.name, r.estimator["version"],
+                                             f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"]))
     figs = [(out / f"{stem}__qad_box.png", boxplot_figure(r))]
     if r.files.get("predictions") or trial is not None:
         trial = trial or r.per_trial[0]["trial"]
         fig = qad_time_figure(r, trial=trial, dataset=dataset)
-        name = trial.replace("/", "_")
-        figs.append((out / f"{stem}__qad_time__{name}.png", fig))
+        figs.append((out / f"{stem}__qad_time__{safe_name(trial)}.png", fig))
     paths = []
     for path, fig in figs:
         with atomic_path(path, suffix=".png") as tmp:

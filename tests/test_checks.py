@@ -16,7 +16,7 @@ from imubench.data import Dataset
 from imubench.estimators import TrialSpec, register_estimator, unregister_estimator
 
 CHECKS = ["interface", "step_output", "estimate_output", "estimate_matches_step", "causality_step",
-          "causality_estimate", "reset_determinism", "no_magnetometer", "no_reference"]  # fmt: skip
+          "causality_estimate", "causality_prefix", "reset_determinism", "no_magnetometer", "no_reference"]  # fmt: skip
 
 
 class GyroIntegrator:
@@ -49,6 +49,20 @@ class Acausal(GyroIntegrator):
     def estimate(self, acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray, dt: Any) -> np.ndarray:
         q = rot.from_acc_mag(acc.mean(axis=0), mag.mean(axis=0))
         return np.broadcast_to(q, (acc.shape[0], *q.shape)).copy()
+
+
+class LateLookAhead(GyroIntegrator):
+    """``estimate`` equals stepping until sample ``start``, then each output peeks 5 samples ahead (a look-ahead
+    a short-prefix check never sees)."""
+
+    start = 900
+
+    def estimate(self, acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray, dt: Any) -> np.ndarray:
+        q = super().estimate(acc, gyr, mag, dt)
+        ahead = np.minimum(np.arange(q.shape[0]) + 5, q.shape[0] - 1)
+        late = np.arange(q.shape[0]) >= self.start
+        q[late] = q[ahead[late]]
+        return q
 
 
 class Unseeded(GyroIntegrator):
@@ -127,7 +141,7 @@ def test_an_estimator_without_estimate_skips_those_checks() -> None:
     report = check_estimator(StepOnly(), max_samples=100)
     assert report.passed
     skipped = {r.name for r in report.results if r.skipped}
-    assert skipped == {"estimate_output", "estimate_matches_step", "causality_estimate"}
+    assert skipped == {"estimate_output", "estimate_matches_step", "causality_estimate", "causality_prefix"}
 
 
 def test_acausal_estimate_is_caught() -> None:
@@ -199,3 +213,20 @@ def test_an_estimator_that_needs_the_magnetometer_is_caught_alone() -> None:
     report = check_estimator(NeedsMagnetometer(), raise_on_failure=False)
     assert {r.name for r in report.failures} == {"no_magnetometer"}
     assert "TRIAD" in report["no_magnetometer"].detail
+
+
+def test_a_look_ahead_starting_late_in_the_recording_is_caught() -> None:
+    report = check_estimator(LateLookAhead(), raise_on_failure=False)  # the whole built-in recording
+    assert failed(report) >= {"causality_prefix"}
+    assert "cut after sample" in report["causality_prefix"].detail
+
+
+def test_checks_run_one_by_one_or_skipped_by_name() -> None:
+    from imubench import checks
+
+    ctx = checks.CheckContext(GyroIntegrator(), list(checks._recordings(None, None, 1, 200)))
+    assert checks.run_check("causality_prefix", ctx).passed
+    report = check_estimator(GyroIntegrator(), max_samples=200, skip=["no_magnetometer"])
+    assert report["no_magnetometer"].skipped and report.passed
+    with pytest.raises(KeyError, match="Did you mean 'no_reference'"):
+        check_estimator(GyroIntegrator(), max_samples=200, skip=["no_refrence"])

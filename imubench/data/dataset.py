@@ -12,7 +12,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-from imubench.data.format import DatasetMeta, read_meta, read_trial, trial_ids, verify
+from imubench.data.format import DatasetMeta, check_trial_hashes, read_meta, read_trial, trial_ids, verify
 from imubench.data.trial import Trial
 from imubench.errors import UnknownNameError, did_you_mean
 
@@ -23,6 +23,7 @@ class Dataset:
     def __init__(self, path: str | os.PathLike[str], scale: float | None = None, seed: int | None = None):
         self.path = Path(path)
         self.meta: DatasetMeta = read_meta(self.path)
+        check_trial_hashes(self.path, self.meta)  # then every trial read checks its data against its hash
         self.scale = scale if scale is not None else self.meta.provenance.get("scale")
         self.seed = seed if seed is not None else self.meta.provenance.get("seed")
 

@@ -229,8 +229,14 @@ def trial_ids(path: str | os.PathLike[str]) -> list[str]:
         return list(f["trials"].keys())
 
 
-def read_trial(path: str | os.PathLike[str], trial_id: str, segments: tuple[str, ...] | None = None) -> Trial:
-    """Read one trial and validate it; errors name the file, the trial and the field."""
+def read_trial(path: str | os.PathLike[str], trial_id: str, segments: tuple[str, ...] | None = None,
+               verify_hash: bool = True) -> Trial:  # fmt: skip
+    """Read one trial and validate it; errors name the file, the trial and the field.
+
+    With ``verify_hash`` the trial's content is hashed and compared with the ``sha256`` stored beside it (which
+    the dataset's content hash covers, see :func:`check_trial_hashes`), so data altered or damaged on disk is
+    refused instead of scored. The cost is one SHA-256 pass over the trial's bytes (reported in the README).
+    """
     with _open(path) as f:
         if trial_id not in f["trials"]:
             raise UnknownNameError(f"{path}: no trial {trial_id!r}")
@@ -251,6 +257,7 @@ def read_trial(path: str | os.PathLike[str], trial_id: str, segments: tuple[str,
         for key in ("subject", "sequence", "repetition", "fs"):
             if key not in g.attrs:
                 raise DatasetFormatError(f"{path}: trial {trial_id!r}, attribute {key!r}: missing")
+        stored = g.attrs.get("sha256")
         trial = Trial(
             id=trial_id,
             subject=str(g.attrs["subject"]),
@@ -261,15 +268,29 @@ def read_trial(path: str | os.PathLike[str], trial_id: str, segments: tuple[str,
             **arrays,
         )
     try:
-        return trial.validate()
+        trial.validate()
     except TrialValidationError as err:
         raise DatasetFormatError(f"{path}: {err}") from err
+    if verify_hash and stored is not None and trial_hash(trial) != str(stored):
+        raise DatasetFormatError(f"{path}: trial {trial_id!r}: its data do not match the sha256 stored with it; the "
+                                 "file was modified or damaged: regenerate or re-import the dataset")  # fmt: skip
+    return trial
+
+
+def check_trial_hashes(path: str | os.PathLike[str], meta: DatasetMeta) -> None:
+    """Check that the per-trial hashes stored in the file combine to its content hash (attributes only, no
+    data read), so a trial's data cannot be changed together with its stored hash unnoticed."""
+    with _open(path) as f:
+        hashes = {tid: str(g.attrs.get("sha256", "")) for tid, g in f["trials"].items()}
+    if content_hash(meta, hashes) != meta.content_sha256:
+        raise DatasetFormatError(f"{path}: the per-trial hashes do not add up to the content hash "
+                                 f"{meta.content_sha256[:12]}; the file was modified: regenerate or re-import it")
 
 
 def verify(path: str | os.PathLike[str]) -> str:
     """Recompute the content hash from the stored data; raise if it differs from the recorded one."""
     meta = read_meta(path)
-    hashes = {tid: trial_hash(read_trial(path, tid, meta.segments)) for tid in trial_ids(path)}
+    hashes = {tid: trial_hash(read_trial(path, tid, meta.segments, verify_hash=False)) for tid in trial_ids(path)}
     digest = content_hash(meta, hashes)
     if digest != meta.content_sha256:
         raise DatasetFormatError(f"{path}: content hash mismatch (file says {meta.content_sha256}, data is {digest})")
