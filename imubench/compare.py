@@ -127,6 +127,8 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
 
     Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` resamples of trials (seeded).
     """
+    if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
+        raise InputError(f"n_boot must be a positive number of bootstrap resamples, got {n_boot!r}")
     ra, rb = resolve_pair(a, b, dataset, directory)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])

@@ -203,12 +203,36 @@ def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
             np.asarray(trial.mag, np.float64), trial.dt())  # fmt: skip
 
 
-def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = True) -> JobOutput:
+_WATCHING: list[int] = []
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """In a worker process: exit as soon as ``parent_pid`` is gone, so killing ``imubench`` (even with -9) never
+    leaves workers computing for minutes. One daemon thread per process polls the parent id twice a second."""
+    import threading
+
+    if _WATCHING or os.getpid() == parent_pid:
+        return
+    _WATCHING.append(parent_pid)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="imubench-parent-watch", daemon=True).start()
+
+
+def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = True,
+            parent_pid: int | None = None) -> JobOutput:  # fmt: skip
     """Run one estimator over one trial (in whatever process this is called); never raises.
 
     With ``causality`` and an ``estimate`` fast path, the whole-trial prefix check of
     :mod:`imubench.causality` runs at a seeded cut point of this trial; a look-ahead fails the job.
+    ``parent_pid`` (local worker processes): the worker exits when that process dies.
     """
+    if parent_pid is not None:
+        _exit_with_parent(parent_pid)
     try:
         trial = dataset.trial(trial_id)
         est = spec.build()
@@ -274,6 +298,19 @@ def _save_cached(path: Path, out: JobOutput) -> None:
                  prefix=np.array(json.dumps(out.prefix)))
 
 
+def resolve_jobs(jobs: Any, note: Any = None) -> int:
+    """The worker count to use: ``jobs`` must be an integer >= 1 (else :class:`InputError`); above the CPU count it
+    is capped to it, with a note (``note(text)``, default a warning), since oversubscribed workers only slow down."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int | np.integer) or jobs < 1:
+        raise InputError(f"jobs must be an integer >= 1 (worker processes), got {jobs!r}")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if jobs > cores:
+        msg = f"note: --jobs {jobs} capped to {cores}, the CPU cores available (more only slows every worker down)"
+        (note or (lambda m: warnings.warn(m, stacklevel=3)))(msg)
+        return cores
+    return int(jobs)
+
+
 def _has_estimate(spec: EstimatorSpec) -> bool:
     est = spec.instance if spec.instance is not None else spec.factory
     return callable(getattr(est, "estimate", None))
@@ -287,7 +324,7 @@ def _iter_local(calls: list[tuple[EstimatorSpec, Any, str, bool]], jobs: int) ->
     from joblib import Parallel, delayed
 
     par = Parallel(n_jobs=jobs, return_as="generator_unordered")
-    yield from par(delayed(run_job)(*c) for c in calls)
+    yield from par(delayed(run_job)(*c, parent_pid=os.getpid()) for c in calls)
 
 
 def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str, bool]], scheduler: Any) -> Iterator[JobOutput]:
@@ -339,7 +376,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     stats.n_cached += len(calls) - len(todo)
     by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, _ in todo}
     if backend == "local":
-        it = _iter_local(todo, max(1, int(jobs)))
+        it = _iter_local(todo, resolve_jobs(jobs))
     elif backend == "dask":
         it = _iter_dask(todo, scheduler)
     else:

@@ -85,10 +85,10 @@ def parse_grid(specs: str | Sequence[str]) -> dict[str, list[float]]:
     return grid
 
 
-def _dataset(dataset: Any) -> Any:
+def _dataset(dataset: Any, scale: Any = None) -> Any:
     from imubench.data.catalog import open_dataset
 
-    return open_dataset(dataset)
+    return open_dataset(dataset, scale=scale)
 
 
 def trial_errors(q_est: Any, q_ref: Any, mask: Any | None) -> dict[str, float]:
@@ -123,7 +123,8 @@ def _point(estimator: str, params: dict[str, float], dataset: Any, split: str,
     return df
 
 
-def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[float]], jobs: int = 1) -> TuneResult:
+def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[float]], jobs: int = 1,
+         scale: Any = None) -> TuneResult:  # fmt: skip
     """Grid-search one parameter set minimising the mean per-trial total RMSE over ``split``.
 
     ``dataset`` is a :class:`~imubench.data.dataset.Dataset` or a name. ``grid`` maps constructor keywords
@@ -132,8 +133,15 @@ def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[f
     """
     from imubench.estimators import estimator_info
 
-    ds = _dataset(dataset)
     info = estimator_info(estimator)
+    # The grid is checked before the dataset is opened (which may generate it: minutes at full scale).
+    if not grid or any(len(v) == 0 for v in grid.values()):
+        raise InputError("grid must name at least one parameter with at least one value")
+    known = info.default_params()
+    unknown = [k for k in grid if k not in known]
+    if unknown:
+        raise InputError(f"estimator {estimator!r} has no parameter(s) {unknown}; parameters: {sorted(known)}")
+    ds = _dataset(dataset, scale)
     splits = dict(ds.splits)
     if split not in splits:
         raise InputError(f"dataset {ds.name!r} has no split {split!r}; splits: {sorted(splits)}")
@@ -145,12 +153,6 @@ def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[f
                 f"refusing to tune on 'test' of {ds.name!r}: tune on {others} instead (no tuning on test trials)"
             )
         label = TEST_LABEL
-    if not grid or any(len(v) == 0 for v in grid.values()):
-        raise InputError("grid must name at least one parameter with at least one value")
-    known = info.default_params()
-    unknown = [k for k in grid if k not in known]
-    if unknown:
-        raise InputError(f"estimator {estimator!r} has no parameter(s) {unknown}; parameters: {sorted(known)}")
     names = list(grid)
     points = [dict(zip(names, map(float, combo), strict=True)) for combo in itertools.product(*grid.values())]
 

@@ -40,11 +40,20 @@ def _jsonable(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def table(rows: list[dict[str, Any]], headers: str | list[str] = "keys", floatfmt: str = ".2f") -> str:
+def table(rows: list[dict[str, Any]], headers: str | list[str] = "keys", floatfmt: str = ".2f",
+          disable_numparse: bool = False) -> str:  # fmt: skip
     """A GitHub-style text table of ``rows`` (list of dicts)."""
     if not rows:
         return "(none)"
-    return tabulate(rows, headers=headers, tablefmt="github", floatfmt=floatfmt)
+    return tabulate(rows, headers=headers, tablefmt="github", floatfmt=floatfmt, disable_numparse=disable_numparse)
+
+
+def resolve_jobs(jobs: int) -> int:
+    """A ``--jobs`` value: refused below 1, capped at the CPU count with a note (more processes than cores
+    only slow every one of them down)."""
+    from imubench.harness import resolve_jobs as resolve
+
+    return resolve(jobs, note=info)
 
 
 def info(msg: str) -> None:

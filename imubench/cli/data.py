@@ -8,7 +8,7 @@ from typing import Any
 import typer
 
 from imubench.cli import app
-from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, table
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, resolve_jobs, table
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset
 from imubench.data.dataset import Dataset
 from imubench.paths import datasets_dir
@@ -82,9 +82,9 @@ def datasets(
                     "scale": "" if r["scale"] is None else f"{r['scale']:g}",
                     "seed": "" if r["seed"] is None else r["seed"], "hardware": r["hardware"] or "",
                     "sha256": r["sha256"][:12],
-                    "MB": r["size_mb"], "train": cell("train"), "val": cell("val"), "test": cell("test"),
+                    "MB": f"{r['size_mb']:.2f}", "train": cell("train"), "val": cell("val"), "test": cell("test"),
                     "how to get": ""})  # fmt: skip
-    typer.echo(table(out))
+    typer.echo(table(out, disable_numparse=True))  # cells are formatted already: 0.005 must not print as 0.01
 
 
 def _print_stats(name: str, scale: float | str | None, fmt: Format) -> None:
@@ -121,11 +121,13 @@ def generate(
     if catalog_info(name).kind != "synthetic":
         fail(f"{name!r} is not a synthetic dataset; use `imubench import` for real recordings")
     s = parse_scale(scale)
+    if jobs is not None:
+        jobs = resolve_jobs(jobs)  # every argument is validated before anything is deleted
+    if seed < 0:
+        fail(f"--seed must be a non-negative integer, got {seed}")
     path = dataset_path(name, s, seed, hardware)
     if path.exists() and force:
         path.unlink()
-    if jobs is not None and jobs < 1:
-        fail(f"--jobs must be at least 1, got {jobs}")
     if not path.exists():
         variant = "" if hardware == "profile" else f", {hardware} hardware"
         info(f"generating {name} (scale {synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s):g}, "

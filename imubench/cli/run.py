@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from imubench.cli import app
-from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale, resolve_jobs
 
 BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
 
@@ -26,8 +26,8 @@ def evaluate(
     from imubench.harness import evaluate as run_evaluate
     from imubench.results import format_result
 
-    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=jobs, backend=backend,
-                          scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))  # fmt: skip
+    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=resolve_jobs(jobs),
+                          backend=backend, scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:
@@ -47,8 +47,8 @@ def run_baselines(
     """Every registered baseline on the test split of each dataset; leaderboard entries and LEADERBOARD.md."""
     from imubench.suite import run_baselines as run
 
-    report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None, jobs=jobs,
-                 progress=fmt is Format.table, backend=backend, scheduler=scheduler)  # fmt: skip
+    report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None,
+                 jobs=resolve_jobs(jobs), progress=fmt is Format.table, backend=backend, scheduler=scheduler)
     if fmt is Format.json:
         emit_json({"ok": report.ok, "n_jobs": report.n_jobs, "n_computed": report.n_computed,
                    "n_cached": report.n_cached, "wall_s": report.wall_s,
@@ -82,8 +82,8 @@ def reproduce(
     """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
     from imubench import reproduce as repro
 
-    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table,
-                         hardware=hardware)
+    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=resolve_jobs(jobs),
+                         progress=fmt is Format.table, hardware=hardware)
     if fmt is Format.json:
         emit_json(df.to_dict(orient="records"))
     else:
@@ -97,13 +97,15 @@ def tune(
     split: str = typer.Option("val", help="split to tune on (test is refused unless it is the only split)"),
     grid: list[str] = typer.Option(..., "--grid", "-g", help="name=start:stop:n (repeatable)"),
     jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     top: int = typer.Option(20, help="rows of the table to print"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Trial-agnostic tuning: one parameter set minimising the mean per-trial error on a non-test split."""
     from imubench import tune as tuning
 
-    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=jobs)
+    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs),
+                         scale=parse_scale(scale))
     if fmt is Format.json:
         emit_json(result.as_dict())
     else:
