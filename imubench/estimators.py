@@ -35,6 +35,9 @@ ENTRY_POINT_GROUP = "imubench.estimators"
 # The approaches of the Deep Inertial Pose study, plus peers (other libraries) and users.
 FAMILIES = ("classical", "peer", "model-free", "hybrid-complementary", "hybrid-cff", "user")
 LEARNED_FAMILIES = ("model-free", "hybrid-complementary", "hybrid-cff")
+#: Families whose estimators ``imubench run-baselines`` runs unless a registration says otherwise
+#: (``register_estimator(..., baseline=...)``; e.g. a slow optional peer opts out, a learned model opts in).
+BASELINE_FAMILIES = ("classical", "peer")
 
 
 @dataclass(frozen=True)
@@ -156,6 +159,7 @@ class EstimatorInfo:
     description: str = ""
     trained_on: tuple[str, ...] = ()  # "dataset:split" entries the estimator was trained or tuned on
     params: dict[str, Any] = field(default_factory=dict)
+    baseline: bool = False  # run by `imubench run-baselines` (and the reference board)
 
     def load(self) -> Callable[..., Any]:
         """The factory (class or function); lazy string targets are imported now."""
@@ -217,10 +221,13 @@ def register_estimator(
     trained_on: tuple[str, ...] | list[str] = (),
     params: dict[str, Any] | None = None,
     overwrite: bool = False,
+    baseline: bool | None = None,
 ) -> Any:
     """Register an estimator under ``name``: as a decorator, or with a class or ``"module:attr"`` string.
 
     ``params`` overrides constructor defaults (e.g. one class registered twice with different settings).
+    ``baseline``: whether ``imubench run-baselines`` runs it (default: its family is in
+    :data:`BASELINE_FAMILIES`).
     Re-registering a name with a different target raises ``ValueError`` unless ``overwrite=True``;
     registering the same target again (a module imported twice) is a no-op.
     """
@@ -236,6 +243,7 @@ def register_estimator(
         info = EstimatorInfo(
             name=name, target=obj, version=str(version), family=family, reference=reference,
             description=summary, trained_on=tuple(trained_on), params=dict(params or {}),
+            baseline=family in BASELINE_FAMILIES if baseline is None else bool(baseline),
         )  # fmt: skip
         old = _REGISTRY.get(name)
         if old is not None and not overwrite:

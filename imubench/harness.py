@@ -311,6 +311,14 @@ def resolve_jobs(jobs: Any, note: Any = None) -> int:
     return int(jobs)
 
 
+def default_jobs(jobs: int | None) -> int:
+    """``jobs`` (checked and capped by :func:`resolve_jobs`) or, when None, the cores available to this process
+    (results do not depend on it)."""
+    from imubench.sysinfo import available_cores
+
+    return available_cores() if jobs is None else resolve_jobs(jobs)
+
+
 def _has_estimate(spec: EstimatorSpec) -> bool:
     est = spec.instance if spec.instance is not None else spec.factory
     return callable(getattr(est, "estimate", None))
@@ -376,7 +384,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     stats.n_cached += len(calls) - len(todo)
     by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, _ in todo}
     if backend == "local":
-        it = _iter_local(todo, resolve_jobs(jobs))
+        it = _iter_local(todo, default_jobs(jobs))
     elif backend == "dask":
         it = _iter_dask(todo, scheduler)
     else:
@@ -543,16 +551,23 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
-def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int, backend: str,
+def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int | None, backend: str,
               scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
-              strict: bool) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+              strict: bool, phases: dict[str, float] | None = None,
+              ) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
     """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
-    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``."""
+    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``.
+    ``phases`` (if given) receives the wall time of each phase in seconds."""
+    from tqdm.auto import tqdm
+
     t0 = time.perf_counter()
+    phases = {} if phases is None else phases
     failures: list[JobFailure] = []
     probes: dict[tuple[str, str], dict[str, Any]] = {}
     calls = []
-    for spec, ds in specs_and_datasets:
+    # Stream check and latency per estimator and dataset (numba kernels compile here on first use).
+    for spec, ds in tqdm(specs_and_datasets, desc="stream check + latency", unit="estimator", leave=False,
+                         disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr):  # fmt: skip
         try:
             probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
         except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
@@ -565,8 +580,12 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
             failures.append(failure)
             continue
         calls += [(spec, ds, tid) for tid in ds.split(split)]
+    phases["stream check + latency"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
     stats = _Stats()
     done = _execute(calls, jobs, backend, scheduler, progress, cache, stats, causality=stream_check)
+    phases["jobs"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
     results = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
@@ -582,6 +601,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
                                          time.perf_counter() - t0))  # fmt: skip
         except PredictionsError as err:
             failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+    phases["scoring + files"] = time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
     return results, failures, stats
@@ -592,7 +612,7 @@ def evaluate(
     dataset: Any,
     split: str = "test",
     params: dict[str, Any] | None = None,
-    jobs: int = 1,
+    jobs: int | None = 1,
     backend: str = "local",
     scheduler: Any = None,
     stream_check: bool = True,
