@@ -222,12 +222,13 @@ def verify_dataset(dataset: Any, progress: bool = False) -> ReleaseCheck:
     """
     from tqdm.auto import tqdm
 
-    from imubench.data.format import content_hash, trial_hash
+    from imubench.data.format import content_hash, read_trial, trial_hash
 
     hashes, trials = {}, {}
     for tid in tqdm(dataset.trial_ids, desc=f"verifying {dataset.name}", unit="trial", disable=not progress,
                     leave=False):  # fmt: skip
-        trial = dataset.trial(tid)
+        # Read without the per-trial hash check: this function hashes the data itself and reports a mismatch.
+        trial = read_trial(dataset.path, tid, dataset.segments, verify_hash=False)
         hashes[tid] = trial_hash(trial)
         trials[tid] = trial_fingerprint(trial)
     digest = content_hash(dataset.meta, hashes)
