@@ -112,7 +112,10 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
 
 def result_stem(r: Result) -> str:
     """File-name stem shared by every picture of one result: estimator, version, dataset and its hash, split."""
-    return f"{r.name}__{r.estimator['version']}__{r.dataset['name']}-{r.dataset['sha256'][:12]}__{r.split['name']}"
+    from imubench.paths import safe_name  # every part safe: no name can write outside the plots folder
+
+    return "__".join(safe_name(x) for x in (r.name, r.estimator["version"],
+                                             f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"]))
 
 
 def default_dir(result: Result | str | os.PathLike[str]) -> Path:
@@ -142,7 +145,9 @@ def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathL
     if r.files.get("predictions") or trial is not None:
         trial = trial or r.per_trial[0]["trial"]
         fig = qad_time_figure(r, trial=trial, dataset=dataset)
-        name = trial.replace("/", "_")
+        from imubench.paths import safe_name
+
+        name = safe_name(trial)
         figs.append((out / f"{stem}__qad_time__{name}.png", fig))
         if skeleton:
             from imubench.plots_skeleton import skeleton_figure

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from imubench.cli import app
-from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale, resolve_jobs
 
 BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
 JOBS_HELP = "parallel worker processes (default: the available CPU cores; the results do not depend on it)"
@@ -29,8 +29,7 @@ def evaluate(
     from imubench.results import format_result
 
     result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=default_jobs(jobs),
-                          backend=backend,
-                          scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))  # fmt: skip
+                          backend=backend, scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:
@@ -56,7 +55,8 @@ def run_baselines(
 
     if reference and scale is not None and parse_scale(scale) not in (None, 1.0, "1.0", "1"):
         fail("--reference holds the default releases only (scale 1.0); drop --scale")
-    report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None, jobs=jobs,
+    report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None,
+                 jobs=None if jobs is None else resolve_jobs(jobs),
                  progress=fmt is Format.table, backend=backend, scheduler=scheduler,
                  reference=reference)  # fmt: skip
     if fmt is Format.json:
@@ -99,13 +99,15 @@ def reproduce(
     from imubench import reproduce_nn
 
     if budget:
-        bf = repro.budget(scale=parse_scale(scale), seed=seed[0], jobs=jobs, progress=fmt is Format.table)
+        workers = None if jobs is None else resolve_jobs(jobs)
+        bf = repro.budget(scale=parse_scale(scale), seed=seed[0], jobs=workers, progress=fmt is Format.table)
         if fmt is Format.json:
             emit_json({"rows": bf.to_dict(orient="records"), "floor": bf.attrs["floor"]})
         else:
             typer.echo(repro.format_budget(bf))
         return
-    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table,
+    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=None if jobs is None else resolve_jobs(jobs),
+                         progress=fmt is Format.table,
                          hardware=hardware)
     nets = reproduce_nn.reproduce_nn(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs,
                                      progress=fmt is Format.table) if nn and hardware == "profile" else None
@@ -125,13 +127,15 @@ def tune(
     split: str = typer.Option("val", help="split to tune on (test is refused unless it is the only split)"),
     grid: list[str] = typer.Option(..., "--grid", "-g", help="name=start:stop:n (repeatable)"),
     jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     top: int = typer.Option(20, help="rows of the table to print"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Trial-agnostic tuning: one parameter set minimising the mean per-trial error on a non-test split."""
     from imubench import tune as tuning
 
-    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=jobs)
+    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs),
+                         scale=parse_scale(scale))
     if fmt is Format.json:
         emit_json(result.as_dict())
     else:
