@@ -29,7 +29,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from imubench.errors import InputError, ParameterError, UnknownNameError
+from imubench.errors import ImubenchError, InputError, ParameterError, UnknownNameError
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 # The approaches of the Deep Inertial Pose study, plus peers (other libraries) and users.
@@ -312,7 +312,13 @@ def make_estimator(name: str, **params: Any) -> Any:
     unknown = [k for k in merged if k not in known]
     if unknown and not accepts_kwargs:
         raise ParameterError(f"estimator {name!r} has no parameter(s) {unknown}; parameters: {known}")
-    est = factory(**merged)
+    try:
+        est = factory(**merged)
+    except (TypeError, ValueError) as err:
+        if isinstance(err, ImubenchError):
+            raise
+        # A constructor that refuses a value is refusing the user's parameter, not failing.
+        raise ParameterError(f"estimator {name!r} refused its parameters {params}: {err}") from err
     # Tag the instance so results can name it without guessing.
     with contextlib.suppress(AttributeError):
         est.registry_name = name

@@ -29,6 +29,7 @@ ties broken by the larger content hash. Rows whose estimator was trained or tune
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -37,13 +38,14 @@ import math
 import os
 import re
 import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from imubench.errors import InputError, ProblemsError
-from imubench.io import atomic_write_json, atomic_write_text, file_lock
+from imubench.io import atomic_write_json, atomic_write_text, clean_stale_tmp, file_lock
 from imubench.paths import data_home, safe_name
 from imubench.results import (
     PredictionsError,
@@ -138,8 +140,12 @@ def _entry_dict(result: Result | dict[str, Any], kind: str, meta: dict[str, Any]
     return d
 
 
-def _lock(directory: Path) -> Any:
-    return file_lock(directory / "entries" / ".lock")
+@contextlib.contextmanager
+def _lock(directory: Path) -> Iterator[None]:
+    """The board's write lock; temporary files an interrupted writer left behind are removed under it."""
+    with file_lock(directory / "entries" / ".lock"):
+        clean_stale_tmp(directory)
+        yield
 
 
 def write_entry(result: Result | dict[str, Any], kind: str = "baseline", meta: dict[str, Any] | None = None,

@@ -442,7 +442,8 @@ def import_cip(kind: str, src: Path, dest: Path | None = None, progress: bool = 
             meta.splits = {k: sorted(v) for k, v in col.splits.items()}
             meta.subject_splits = {k: sorted(v) for k, v in col.subjects.items()}
     except CIPFormatError:
-        atomic_write_json(dest.with_suffix(".import-report.json"), report.to_dict())
+        if report.skipped:  # a report of every skipped trial helps; a refused input file leaves nothing behind
+            atomic_write_json(dest.with_suffix(".import-report.json"), report.to_dict())
         raise
     report.sha256 = writer.sha256
     report.splits = {k: len(v) for k, v in meta.splits.items()}

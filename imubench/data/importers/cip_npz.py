@@ -65,7 +65,9 @@ def _check_members(path: Path) -> None:
                 if declared > item.file_size:
                     raise CIPFormatError(path, f"key {key!r} declares {declared} bytes of {dtype} {shape} but holds "
                                          f"{item.file_size}: the file is damaged or forged")  # fmt: skip
-    except (zipfile.BadZipFile, OSError, ValueError) as err:
+    except CIPFormatError:
+        raise
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
         raise CIPFormatError(path, f"cannot read as an .npz file ({type(err).__name__}: {err})") from None
 
 
