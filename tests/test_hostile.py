@@ -431,3 +431,17 @@ def test_10_an_estimator_raising_in_the_probe_is_a_job_failure_report(toy: Datas
         with pytest.raises(EvaluationError, match="boom in step") as e:
             evaluate(_RaisesInStep(), toy, progress=False, out_dir=tmp_path / "r")
     assert "(stream check / latency)" in one_line(e.value)
+
+
+def test_6_a_full_disk_is_refused_before_generating(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import shutil
+    from collections import namedtuple
+
+    from imubench.data import load_dataset
+
+    monkeypatch.setenv("IMUBENCH_HOME", str(tmp_path / "home"))
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda _: usage(10**9, 10**9 - 1000, 1000))
+    with pytest.raises(errors.StorageError, match="not enough free space"):
+        load_dataset("synth-ergowear", scale="small")
+    assert not list((tmp_path / "home").rglob("*.h5"))

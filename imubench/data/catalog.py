@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from imubench.data.dataset import Dataset
-from imubench.errors import InputError, MissingFileError, ParameterError, UnknownNameError, did_you_mean
+from imubench.errors import InputError, MissingFileError, ParameterError, StorageError, UnknownNameError, did_you_mean
 from imubench.io import file_lock
 from imubench.paths import datasets_dir
 
@@ -113,6 +113,25 @@ def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bo
     return dataset_path(name, scale, seed).exists()
 
 
+#: Size of each synthetic dataset file at scale 1.0 (generator 1.5/1.6), for the free-space check.
+FULL_SCALE_BYTES = {"synth-ergowear": 641_000_000, "synth-mtwawinda": 808_000_000}
+
+
+def check_free_space(name: str, path: Path, scale: float | None) -> None:
+    """Refuse to generate when the disk cannot hold the file (plus 10 %): a full disk in the middle of an HDF5
+    write can crash the HDF5 library itself instead of raising an error."""
+    import shutil
+
+    need = int(1.1 * FULL_SCALE_BYTES.get(name, 0) * (scale or 1.0))
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise StorageError(f"not enough free space to generate {name} (scale {scale:g}) in {path.parent}: it needs "
+                           f"about {need / 1e6:.0f} MB, {free / 1e6:.0f} MB are free")
+
+
 def load_dataset(
     name: str, scale: float | str | None = None, seed: int = 0, generate: bool = True, progress: bool = False,
     jobs: int | None = None, hardware: str = "profile",
@@ -131,6 +150,7 @@ def load_dataset(
             raise DatasetNotFoundError(f"dataset {name!r} is not present at {path}. To get it: {row.obtain}")
         from imubench.data import synth
 
+        check_free_space(name, path, resolve_scale(name, scale))
         # A lock, so two processes asking for the same dataset generate it once.
         with file_lock(path.with_suffix(".lock")):
             if not path.exists():
