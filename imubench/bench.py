@@ -22,7 +22,7 @@ import pandas as pd
 
 from imubench import rotations as rot
 from imubench.errors import InputError
-from imubench.paper import AHRS_PEERS, BENCH_FILTERS, VQF_PAIRS
+from imubench.paper import AHRS_PEERS, BENCH_FILTERS, BENCH_REGISTERED_PEERS, VQF_PAIRS
 
 #: The baselines timed, and the ahrs / VQF peer each one is compared with (declared in imubench.paper).
 BASELINES = BENCH_FILTERS
@@ -144,12 +144,13 @@ def _vqf_rows(sig: dict[str, np.ndarray], fs: float, repeats: int, stream_sample
 def run_bench(
     segments: int = 17, seconds: float = 60.0, fs: float = 100.0, repeats: int = 3,
     full_body: Sequence[int] = (9, 17), ahrs_samples: int = 500, peers: bool = True,
-    filters: Sequence[str] = BASELINES, seed: int = 0,
+    filters: Sequence[str] = BASELINES, seed: int = 0, peer_samples: int = 2000,
 ) -> pd.DataFrame:  # fmt: skip
     """Time every baseline (stream and batch) and the installed peers on one synthetic signal.
 
     ``segments`` for the per-segment figures, ``seconds`` × ``fs`` samples, ``full_body`` segment counts
-    for the ms-per-sample streaming figure, ``ahrs_samples`` for the slow pure-Python ahrs filters.
+    for the ms-per-sample streaming figure, ``ahrs_samples`` for the slow pure-Python ahrs filters,
+    ``peer_samples`` for registered peers such as RIANN (:data:`imubench.paper.BENCH_REGISTERED_PEERS`).
     Returns one row per (filter, impl, mode, segments) with ``COLUMNS``.
     """
     from imubench.estimators import load_plugins, make_estimator
@@ -174,7 +175,29 @@ def run_bench(
         rows.extend(_ahrs_rows(short, fs, repeats))
     if peers and importlib.util.find_spec("vqf") is not None:
         rows.extend(_vqf_rows(sig_s, fs, repeats, stream_samples=n))
+    if peers:
+        rows.extend(_registered_peer_rows(sig_s, fs, repeats, peer_samples))
     return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def _registered_peer_rows(sig: dict[str, np.ndarray], fs: float, repeats: int, samples: int) -> list[dict[str, Any]]:
+    """Registered peers (e.g. RIANN's ONNX GRU): batch ``estimate`` on ``samples`` samples, streaming ``step``
+    on a tenth of them (they are far slower than the numba filters, so the signal is short)."""
+    from imubench.estimators import list_estimators, make_estimator
+
+    known = {i.name for i in list_estimators()}
+    rows = []
+    s = sig["acc"].shape[1]
+    for name in BENCH_REGISTERED_PEERS:
+        if name not in known:
+            continue
+        m = max(2, min(samples, sig["acc"].shape[0]))
+        short = {k: np.ascontiguousarray(v[:m]) for k, v in sig.items()}
+        rows.append(_row(name, "peer", "batch", s, m, _time_batch(make_estimator(name), short, fs, repeats)))
+        k = max(2, m // 10)
+        tiny = {key: np.ascontiguousarray(v[:k]) for key, v in sig.items()}
+        rows.append(_row(name, "peer", "stream", s, k, _time_stream(make_estimator(name), tiny, fs, 1)))
+    return rows
 
 
 def _us(df: pd.DataFrame, name: str, impl: str, mode: str, segments: int | None = None) -> float:

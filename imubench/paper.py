@@ -85,3 +85,5 @@ VQF_PAIRS: tuple[tuple[str, str, str, str, str, str], ...] = (
 
 #: Peers that ``imubench reproduce --budget`` adds to the paper's six filters (when installed).
 BUDGET_PEERS: tuple[str, ...] = ("vqf-9d", "vqf-6d")
+#: Registered peers that ``imubench bench`` times through the registry when installed (slow: short signals).
+BENCH_REGISTERED_PEERS: tuple[str, ...] = ("riann",)

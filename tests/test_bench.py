@@ -34,3 +34,7 @@ def test_bench_table_structure() -> None:
         assert row["speedup"] == peer / mine
     text = format_bench(df, segments=3)
     assert "speed-ups" in text and "stream ms/sample, 2 seg" in text
+    from imubench.estimators import list_estimators
+
+    if "riann" in {i.name for i in list_estimators()}:  # the learned peer is timed through the registry
+        assert set(df[df["filter"] == "riann"]["mode"]) == {"batch", "stream"}

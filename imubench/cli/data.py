@@ -53,12 +53,13 @@ def dataset_rows() -> list[dict[str, Any]]:
 @app.command()
 def datasets(
     stats: str | None = typer.Option(None, "--stats", help="print descriptive statistics and splits of NAME"),
-    scale: str | None = typer.Option(None, help="scale of the synthetic dataset for --stats"),
+    scale: str | None = typer.Option(None, help="scale of the synthetic dataset for --stats and "
+                                     "--write-fingerprints"),
     verify: bool = typer.Option(False, "--verify", help="read every file: check its content hash and its "
                                 "release fingerprint (within the stated tolerance)"),
     write_fingerprints: bool = typer.Option(False, "--write-fingerprints", help="maintainers: commit the "
-                                            "fingerprint of every present scale-1 synthetic file as its "
-                                            "release's reference (imubench/data/releases/)"),
+                                            "fingerprint of every present synthetic file at --scale (default 1) "
+                                            "as its release's reference (imubench/data/releases/)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """List the known datasets: presence, release, hash, size and subjects/trials/samples per split."""
@@ -66,7 +67,9 @@ def datasets(
         _print_stats(stats, parse_scale(scale), fmt)
         return
     if verify or write_fingerprints:
-        _verify(write_fingerprints, fmt)
+        from imubench.data import synth
+
+        _verify(write_fingerprints, fmt, synth.resolve_scale(parse_scale(scale)))
         return
     rows = dataset_rows()
     if fmt is Format.json:
@@ -96,7 +99,7 @@ def datasets(
     typer.echo(table(out))
 
 
-def _verify(write: bool, fmt: Format) -> None:
+def _verify(write: bool, fmt: Format, scale: float) -> None:
     from imubench.data import release
 
     out, bad = [], False
@@ -105,7 +108,7 @@ def _verify(write: bool, fmt: Format) -> None:
             continue
         ds = Dataset(r["path"])
         if write:
-            if ds.scale != 1.0 or r["kind"] != "synthetic":
+            if ds.scale != scale or r["kind"] != "synthetic":
                 continue
             path = release.write_reference(ds, progress=fmt is Format.table)
             out.append({"file": r["path"], "release": ds.release, "sha256": ds.sha256, "written": str(path)})
