@@ -156,6 +156,29 @@ def write_entry(result: Result | dict[str, Any], kind: str = "baseline", meta: d
     return path
 
 
+def prune_superseded(written: list[Path], directory: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Remove entries of ``directory`` that ``written`` entries supersede: the same release, split, estimator
+    and version at another path (e.g. the layout before releases). Returns the removed paths."""
+    lb = leaderboard_dir(directory)
+
+    def key(d: dict[str, Any]) -> tuple[str, ...]:
+        return (release_key(d["dataset"])[0], d["split"]["trials_sha256"], d["estimator"]["name"],
+                str(d["estimator"]["version"]))  # fmt: skip
+
+    keep = {p.resolve() for p in written}
+    new = {key(d) for p in written if (d := _read_entry(p)) is not None}
+    removed = []
+    with _lock(lb):
+        for path in sorted((lb / "entries").glob("*/*/*.json")):
+            d = _read_entry(path)
+            if d is not None and path.resolve() not in keep and key(d) in new:
+                path.unlink()
+                removed.append(path)
+                if not any(path.parent.iterdir()):
+                    path.parent.rmdir()
+    return removed
+
+
 def _write_locked(path: Path, d: dict[str, Any], overwrite: bool) -> None:
     if path.exists():
         old = _read_entry(path)

@@ -122,6 +122,8 @@ def run_baselines(
     t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
     entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
+    if reference:  # the regenerated rows replace the ones they supersede (e.g. an older entry layout)
+        leaderboard.prune_superseded(entries, directory=lb_dir)
     md = leaderboard.write_markdown(directory=lb_dir)
     table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
                                                            datasets=sorted({d.name for d in dsets})))  # fmt: skip

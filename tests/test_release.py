@@ -216,3 +216,15 @@ def test_baselines_are_data_driven_and_include_vqf() -> None:
     names = baseline_names()
     assert {"vqf-9d", "vqf-6d", "madgwick-marg", "integral"} <= set(names)
     assert "riann" not in names  # an optional, slow peer: evaluated on request
+
+
+def test_regenerated_reference_entries_replace_the_old_layout(ergo_small: Dataset, tmp_path: Path) -> None:
+    board = tmp_path / "board"
+    d = _entry(ergo_small, "filt", 0.0, tmp_path)
+    old = board / "entries" / d["dataset"]["name"] / f"1.5.0-{d['dataset']['sha256'][:12]}" / "filt__1.json"
+    old.parent.mkdir(parents=True)
+    old.write_text(json.dumps({**d, "entry": {"kind": "baseline"}}))  # an entry in the pre-release layout
+    assert len(lb.load_rows(board)) == 1  # still read: a release change does not orphan it
+    new = lb.write_entry(d, directory=board)
+    assert lb.prune_superseded([new], directory=board) == [old]
+    assert not old.exists() and new.exists() and len(lb.load_rows(board)) == 1
