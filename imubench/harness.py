@@ -448,6 +448,15 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
+def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput], probe: dict[str, Any],
+                out_dir: Path | None, wall_s: float) -> Result | str:
+    """:func:`_build_result` in whatever process this runs; a predictions problem comes back as its message."""
+    try:
+        return _build_result(spec, dataset, split, outputs, probe, out_dir, wall_s)
+    except PredictionsError as err:
+        return str(err)
+
+
 def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int | None, backend: str,
               scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
               strict: bool, phases: dict[str, float] | None = None,
@@ -480,7 +489,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     done = _execute(calls, jobs, backend, scheduler, progress, cache, stats)
     phases["jobs"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    results = []
+    tasks = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
             continue
@@ -490,11 +499,22 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
             failures += bad
             continue
         folder = Path(out_dir) if out_dir is not None else results_dir() / ds.name
-        try:
-            results.append(_build_result(spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder,
-                                         time.perf_counter() - t0))  # fmt: skip
-        except PredictionsError as err:
-            failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+        tasks.append((spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder, time.perf_counter() - t0))
+    # Scoring (QAD, heading/inclination, position error through the kinematic model) and writing the files
+    # take seconds per result: spread them over the workers too (each result is independent).
+    n = default_jobs(jobs) if backend == "local" else 1
+    if n > 1 and len(tasks) > 1:
+        from joblib import Parallel, delayed
+
+        built = Parallel(n_jobs=n)(delayed(_score_task)(*t) for t in tasks)
+    else:
+        built = [_score_task(*t) for t in tasks]
+    results = []
+    for (spec, ds, *_), out in zip(tasks, built, strict=True):
+        if isinstance(out, str):
+            failures.append(JobFailure(spec.name, ds.name, "(scoring)", out))
+        else:
+            results.append(out)
     phases["scoring + files"] = time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
