@@ -407,10 +407,10 @@ def load_entries(directory: str | os.PathLike[str] | None = None,
 def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[tuple[Path, str]]:
     """(path, board) pairs to read: the reference board (when asked and present) and the local one."""
     local = leaderboard_dir(directory)
-    ref = reference_dir() if reference else None
+    ref = reference_dir()
     if ref is not None and ref.resolve() == local.resolve():
-        return [(ref, REFERENCE)]
-    out = [(ref, REFERENCE)] if ref is not None and (ref / "entries").is_dir() else []
+        return [(ref, REFERENCE)]  # the directory asked for is the reference board itself
+    out = [(ref, REFERENCE)] if reference and ref is not None and (ref / "entries").is_dir() else []
     return [*out, (local, LOCAL)]
 
 

@@ -228,3 +228,13 @@ def test_regenerated_reference_entries_replace_the_old_layout(ergo_small: Datase
     new = lb.write_entry(d, directory=board)
     assert lb.prune_superseded([new], directory=board) == [old]
     assert not old.exists() and new.exists() and len(lb.load_rows(board)) == 1
+
+
+def test_the_reference_boards_own_page_shows_reference_rows(ergo_small: Dataset, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    ref = tmp_path / "ref"
+    monkeypatch.setenv(lb.REFERENCE_ENV_VAR, str(ref))
+    lb.write_entry(_entry(ergo_small, "filt", 0.0, tmp_path), directory=ref)
+    assert {r.board for r in lb.load_rows(ref)} == {lb.REFERENCE}
+    page = lb.write_markdown(ref).read_text()
+    assert "filt" in page and "*(local)*" not in page
