@@ -200,7 +200,9 @@ class JobOutput:
 
 
 def _trial_spec(dataset: Any, trial: Any) -> TrialSpec:
-    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name)
+    # A dataset view may withhold the magnetometer (the robustness study's mag-off level): say so to estimators.
+    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name,
+                     use_magnetometer=bool(getattr(dataset, "use_magnetometer", True)))
 
 
 def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
@@ -247,18 +249,20 @@ def _save_cached(path: Path, out: JobOutput) -> None:
         np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s))
 
 
-def _iter_local(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int) -> Iterator[JobOutput]:
+def _iter_local(calls: list[tuple[Any, ...]], jobs: int, fn: Any = run_job) -> Iterator[Any]:
+    """``fn(*call)`` for every call, in this process (``jobs=1``) or in ``jobs`` local processes, as they finish."""
     if jobs == 1 or len(calls) <= 1:
         for c in calls:
-            yield run_job(*c)
+            yield fn(*c)
         return
     from joblib import Parallel, delayed
 
     par = Parallel(n_jobs=jobs, return_as="generator_unordered")
-    yield from par(delayed(run_job)(*c) for c in calls)
+    yield from par(delayed(fn)(*c) for c in calls)
 
 
-def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str]], scheduler: Any) -> Iterator[JobOutput]:
+def _iter_dask(calls: list[tuple[Any, ...]], scheduler: Any, fn: Any = run_job) -> Iterator[Any]:
+    """``fn(*call)`` for every call on a Dask cluster (an address or a ``Client``), as they finish."""
     try:
         from distributed import Client, as_completed
     except ImportError as err:
@@ -268,7 +272,7 @@ def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str]], scheduler: Any) -> I
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     try:
-        futures = [client.submit(run_job, *c, pure=False) for c in calls]
+        futures = [client.submit(fn, *c, pure=False) for c in calls]
         for fut in as_completed(futures):
             yield fut.result()
             fut.release()

@@ -481,11 +481,20 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
                 directory: str | os.PathLike[str] | None = None) -> str:  # fmt: skip
     """The rendered leaderboard (optionally for one dataset name or a list of them)."""
     names = [dataset] if isinstance(dataset, str) else dataset
-    return render(load_rows(directory, names), fmt)
+    text = render(load_rows(directory, names), fmt)
+    return _with_sections(text, leaderboard_dir(directory), names) if fmt == "md" else text
+
+
+def _with_sections(text: str, lb: Path, datasets: list[str] | None = None) -> str:
+    """The markdown page plus the study sections stored beside the entries (robustness)."""
+    from imubench.studies.board import robustness_markdown
+
+    extra = robustness_markdown(lb, datasets)
+    return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 
 
 def _write_markdown_locked(lb: Path) -> Path:
-    return atomic_write_text(lb / "LEADERBOARD.md", render(load_rows(lb), "md"))
+    return atomic_write_text(lb / "LEADERBOARD.md", _with_sections(render(load_rows(lb), "md"), lb))
 
 
 def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:

@@ -18,7 +18,7 @@ app = typer.Typer(
 
 def _load_commands() -> None:
     # Imported for their @app.command side effects; each module owns one command group.
-    from imubench.cli import board, data, estimators_cmd, run  # noqa: F401
+    from imubench.cli import board, data, estimators_cmd, run, study  # noqa: F401
 
 
 _load_commands()

@@ -1,0 +1,112 @@
+"""The robustness section of the leaderboard: one JSON file per dataset release, rendered into markdown.
+
+Files live beside the entries, ``<leaderboard>/robustness/<dataset>-<sha12>.json``, written atomically by
+``imubench study robustness --leaderboard``; the leaderboard's markdown page appends the section they
+render (nothing when there are none). Rows are ranked by the mean QAD increase over the graded levels
+(magnetic disturbance, sensor dropout, gyroscope bias); degrees throughout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from imubench._version import __version__
+from imubench.io import atomic_write_json
+
+SCHEMA_VERSION = 1
+FOLDER = "robustness"
+
+
+def _safe(part: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._+-]", "_", part)[:80]
+
+
+def board_record(study: Any, dataset: str) -> dict[str, Any]:
+    """The leaderboard record of ``dataset`` in ``study``: identity, levels, and the summary rows."""
+    from imubench.studies.robustness import GRADED_KINDS, _finite
+
+    meta = next(d for d in study.datasets if d["name"] == dataset)
+    levels = {lv.id: lv.describe() for lv in study.levels}
+    per_level = {r["estimator"]: {lv: getattr(study.cell(dataset, r["estimator"], lv), "qad_mean_deg", None)
+                                  for lv in levels} for r in study.summary(dataset)}  # fmt: skip
+    return _finite({
+        "schema_version": SCHEMA_VERSION, "suite_version": __version__,
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "dataset": meta, "split": study.split, "n_trials": study.n_trials[dataset], "seed": study.seed,
+        "graded_kinds": list(GRADED_KINDS), "levels": list(levels.values()),
+        "rows": study.summary(dataset), "qad_mean_deg": per_level,
+    })  # fmt: skip
+
+
+def write_board(study: Any, directory: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Write one record per dataset of ``study`` into the leaderboard (see the module docs); returns the paths."""
+    from imubench.leaderboard import leaderboard_dir
+
+    lb = leaderboard_dir(directory)
+    paths = []
+    for name in study.dataset_names():
+        meta = next(d for d in study.datasets if d["name"] == name)
+        path = lb / FOLDER / f"{_safe(name)}-{str(meta['sha256'])[:12]}.json"
+        paths.append(atomic_write_json(path, board_record(study, name)))
+    return paths
+
+
+def _cell(x: Any, signed: bool = False) -> str:
+    if not isinstance(x, int | float):
+        return "—"
+    return f"{x:+.2f}" if signed else f"{x:.2f}"
+
+
+def _text(x: Any) -> str:
+    # Cells come from files on disk: never let one break the table (pipes, newlines).
+    return str(x).replace("|", "\\|").replace("\n", " ").replace("\r", " ")
+
+
+def robustness_markdown(directory: str | os.PathLike[str], datasets: list[str] | None = None) -> str:
+    """The ``## Robustness`` section rendered from ``<directory>/robustness/*.json`` ("" when none).
+
+    An unreadable or malformed file is named in a note and skipped, never fatal to the page.
+    """
+    from tabulate import tabulate
+
+    folder = Path(directory) / FOLDER
+    files = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    parts, notes = [], []
+    for path in files:
+        try:
+            rec = json.loads(path.read_text())
+            name, sha = str(rec["dataset"]["name"]), str(rec["dataset"]["sha256"])
+            if datasets is not None and name not in datasets:
+                continue
+            rows = [r for r in rec["rows"] if isinstance(r, dict)]
+            graded = ", ".join(_text(k) for k in rec.get("graded_kinds", []))
+            levels = "; ".join(_text(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
+            ranked = sorted(rows, key=lambda r: (not isinstance(r.get("graded_qad_deg"), int | float),
+                                                 r.get("graded_qad_deg") or 0.0, str(r.get("estimator"))))  # fmt: skip
+            body = [[i + 1, _text(r.get("estimator")), _text(r.get("family")), _cell(r.get("clean_qad_deg")),
+                     _cell(r.get("graded_qad_deg")), _cell(r.get("mean_increase_deg"), True),
+                     _cell(r.get("magnetic_increase_deg"), True), _cell(r.get("dropout_increase_deg"), True),
+                     _cell(r.get("gyro-bias_increase_deg"), True), _cell(r.get("mag-off_increase_deg"), True)]
+                    for i, r in enumerate(ranked)]  # fmt: skip
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+            notes.append(f"- skipped `{_text(path.name)}`: {_text(type(err).__name__)}")
+            continue
+        heads = ["rank", "estimator", "family", "clean QAD (°)", "perturbed QAD (°)", "mean Δ", "Δ magnetic",
+                 "Δ dropout", "Δ gyro bias", "Δ mag off"]  # fmt: skip
+        parts.append(f"### {_text(name)} · sha256 `{_text(sha[:12])}` · split {_text(rec.get('split'))} "
+                     f"({_text(rec.get('n_trials'))} trials) · seed {_text(rec.get('seed'))}\n\n"
+                     f"Levels: {levels}. Ranked by the perturbed QAD: the mean QAD over every level of the "
+                     f"graded kinds ({graded}); mean Δ is its increase over the clean score.\n\n"
+                     + tabulate(body, headers=heads, tablefmt="github", disable_numparse=True))  # fmt: skip
+    if not parts and not notes:
+        return ""
+    intro = ("## Robustness\n\nQAD (°) under seeded perturbations of the test split and its increase (Δ) over "
+             "the clean score, each Δ the mean over that kind's levels (`imubench study robustness`; "
+             "docs/studies.md). Without a magnetometer the absolute heading is unobservable, so mag-off is "
+             "shown apart from the graded mean.")  # fmt: skip
+    return "\n\n".join([intro, *parts, *(["\n".join(notes)] if notes else [])])
