@@ -8,6 +8,7 @@ renders entries), so neither imports the other: data -> env -> estimator -> harn
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -15,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from imubench import leaderboard
-from imubench.data.catalog import open_dataset
+from imubench.data.catalog import DATASETS, dataset_path, load_dataset, open_dataset
 from imubench.errors import ImubenchError
 from imubench.estimators import list_estimators
-from imubench.harness import JobFailure, resolve_estimator, run_pairs
+from imubench.harness import JobFailure, default_jobs, resolve_estimator, run_pairs
 from imubench.paper import DATASET_FOR
 from imubench.results import Result
 
@@ -28,7 +29,7 @@ DEFAULT_DATASETS = tuple(DATASET_FOR.values())
 
 @dataclass
 class RunReport:
-    """Outcome of :func:`run_baselines`: results, failures, job counts and the files written."""
+    """Outcome of :func:`run_baselines`: results, failures, job counts, the files written, time per phase."""
 
     results: list[Result]
     failures: list[JobFailure]
@@ -39,16 +40,20 @@ class RunReport:
     entries: list[Path] = field(default_factory=list)
     leaderboard_md: Path | None = None
     table: str = ""
+    phases: dict[str, float] = field(default_factory=dict)
+    workers: int = 1
 
     @property
     def ok(self) -> bool:
         return not self.failures
 
     def format(self) -> str:
-        """The printed report: the leaderboard table, job counts, and every failure."""
+        """The printed report: the leaderboard table, job counts, time per phase, and every failure."""
         lines = [self.table, "",
                  f"{len(self.results)} result(s); jobs: {self.n_jobs} total, {self.n_computed} computed, "
-                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s"]  # fmt: skip
+                 f"{self.n_cached} reused from cache; {self.wall_s:.1f} s on {self.workers} worker(s)"]  # fmt: skip
+        if self.phases:
+            lines.append("time per phase: " + ", ".join(f"{k} {v:.1f} s" for k, v in self.phases.items()))
         if self.leaderboard_md:
             lines.append(f"rendered {self.leaderboard_md}")
         if self.failures:
@@ -57,42 +62,79 @@ class RunReport:
         return "\n".join(lines)
 
 
-def baseline_names(families: Sequence[str] = ("classical",)) -> list[str]:
-    """Registered estimators of ``families`` (sorted): the baseline suite."""
-    return [i.name for i in list_estimators() if i.family in families]
+def baseline_names(families: Sequence[str] | None = None) -> list[str]:
+    """The baseline suite (sorted): every registered estimator flagged ``baseline`` (by default the families
+    in :data:`imubench.estimators.BASELINE_FAMILIES`), or every estimator of ``families``."""
+    return [i.name for i in list_estimators() if (i.baseline if families is None else i.family in families)]
 
 
 def run_baselines(
     datasets: Sequence[Any] | None = None,
     scale: Any = None,
     estimators: Sequence[str] | None = None,
-    jobs: int = 1,
+    jobs: int | None = None,
     progress: bool = True,
     backend: str = "local",
     scheduler: Any = None,
     split: str = "test",
     leaderboard_dir: str | os.PathLike[str] | None = None,
     cache: bool = True,
+    reference: bool = False,
 ) -> RunReport:
-    """Every baseline (family ``classical``) on ``split`` of each dataset; entries written, table rendered.
+    """Every baseline (:func:`baseline_names`) on ``split`` of each dataset; entries written, table rendered.
 
-    ``datasets``: names (generated on first use at ``scale``) or Dataset objects; default both synthetic
-    datasets. Jobs are cached (see module docs), so an interrupted run resumes. Failures are collected in
-    the report (``report.ok`` is False), never raised, so the other jobs go on.
+    ``datasets``: names (generated on first use at ``scale``, with progress) or Dataset objects; default both
+    synthetic datasets. ``jobs``: worker processes (default: the available cores; the results do not depend
+    on it). Entries go to the local board (``leaderboard_dir`` or :func:`imubench.leaderboard.leaderboard_dir`);
+    ``reference=True`` is the maintainer's regeneration of the committed reference board (a checkout's
+    ``leaderboard/``): it refuses a dataset that does not match its release fingerprint. Jobs are cached
+    (see :mod:`imubench.harness`), so an interrupted run resumes. Failures are collected in the report
+    (``report.ok`` is False), never raised, so the other jobs go on. ``report.phases``: wall time per phase (s).
     """
+    from imubench.data.release import check_release
+
     t0 = time.perf_counter()
-    dsets = [open_dataset(d, scale=scale) for d in (datasets or DEFAULT_DATASETS)]
+    phases: dict[str, float] = {}
+    n_workers = default_jobs(jobs)
+    if reference:
+        ref = leaderboard.reference_dir()
+        if ref is None:
+            raise ImubenchError("no reference board: --reference regenerates a checkout's committed leaderboard/ "
+                                "(or $IMUBENCH_REFERENCE_LEADERBOARD)")
+        leaderboard_dir = ref
     names = list(estimators) if estimators is not None else baseline_names()
     if not names:
         raise ImubenchError("no baseline estimators are registered (is the 'baselines' package installed?)")
     specs = [resolve_estimator(n) for n in names]
+    dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
+    phases["datasets"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    for d in dsets:
+        check = check_release(d, progress=progress)
+        if progress:
+            print(check.describe(), file=sys.stderr)
+        if reference and not check.ok:
+            raise ImubenchError(f"refusing to write the reference board from {d.path}: {check.describe()}")
+    phases["release check"] = time.perf_counter() - t1
     pairs = [(s, d) for d in dsets for s in specs]
-    results, failures, stats = run_pairs(pairs, split, jobs, backend, scheduler, True, progress, cache, None,
-                                    strict=False)  # fmt: skip
+    results, failures, stats = run_pairs(pairs, split, n_workers, backend, scheduler, True, progress, cache, None,
+                                         strict=False, phases=phases)  # fmt: skip
+    t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
     entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
     md = leaderboard.write_markdown(directory=lb_dir)
     table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
                                                            datasets=sorted({d.name for d in dsets})))  # fmt: skip
+    phases["leaderboard"] = time.perf_counter() - t2
     return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
-                     time.perf_counter() - t0, entries, md, table)  # fmt: skip
+                     time.perf_counter() - t0, entries, md, table, phases, n_workers)  # fmt: skip
+
+
+def _open_with_progress(dataset: Any, scale: Any, jobs: int, progress: bool) -> Any:
+    """A Dataset; a synthetic one that is absent is generated now with ``jobs`` workers and a progress bar."""
+    if isinstance(dataset, str) and dataset in DATASETS and DATASETS[dataset].kind == "synthetic":
+        path = dataset_path(dataset, scale)
+        if progress and not path.exists():
+            print(f"{dataset} is not in the data home yet: generating it (first use only) -> {path}", file=sys.stderr)
+        return load_dataset(dataset, scale=scale, progress=progress, jobs=jobs)
+    return open_dataset(dataset, scale=scale)

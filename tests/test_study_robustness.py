@@ -105,7 +105,8 @@ def test_board_section_renders_and_survives_a_bad_file(toy, tmp_path: Path) -> N
     study = run_robustness(["integral", "madgwick-imu"], [toy], [CLEAN, gyro_bias(4.0)], progress=False)
     lb = tmp_path / "board"
     paths = board.write_board(study, lb)
-    assert [p.parent.name for p in paths] == ["robustness"]
+    assert [p.parent.name for p in paths[:-1]] == ["robustness"] and paths[-1].name == "LEADERBOARD.md"
+    assert "## Robustness" in paths[-1].read_text()
     page = leaderboard.leaderboard(directory=lb)
     assert "## Robustness" in page and "| integral" in page.replace("|   ", "| ")
     section = page[page.index("## Robustness"):]
@@ -113,7 +114,8 @@ def test_board_section_renders_and_survives_a_bad_file(toy, tmp_path: Path) -> N
     assert section.index("madgwick-imu") < section.index("integral")
     (lb / "robustness" / "broken.json").write_text("[1, 2")
     page = leaderboard.leaderboard(directory=lb)
-    assert "skipped `broken.json`" in page and "madgwick-imu" in page
+    assert "skipped `broken.json` (local board)" in page and "madgwick-imu" in page
+    assert "· local board" in page  # the study wrote the local board, and the page says so
 
 
 def test_select_estimators_by_family_and_name() -> None:

@@ -8,7 +8,7 @@ import typer
 
 from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale
-from imubench.cli.run import BACKEND_HELP
+from imubench.cli.run import BACKEND_HELP, JOBS_HELP
 
 study_app = typer.Typer(help="Studies as one command: robustness under perturbations, the paper's ablations.",
                         no_args_is_help=True)  # fmt: skip
@@ -31,12 +31,15 @@ def robustness(
     seed: int = typer.Option(0, help="perturbation seed (every estimator sees the same perturbed readings)"),
     trials: int | None = typer.Option(None, help="only the first N trials of the test split (default all)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="parallel worker processes"),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
     out: Path | None = typer.Option(None, help="folder for robustness.json/.md and the plots "
                                                "(default <data home>/studies/robustness)"),
-    board: bool = typer.Option(False, "--leaderboard", help="also write the robustness section of the leaderboard"),
+    board: bool = typer.Option(False, "--leaderboard", help="also write the robustness section of your local "
+                               "leaderboard (data home)"),
+    reference: bool = typer.Option(False, "--reference", help="maintainers: write the robustness section of the "
+                                   "committed reference board (the checkout's leaderboard/) instead"),
     cache: bool = typer.Option(True, help="reuse finished cells (and clean jobs) from the cache"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
@@ -56,12 +59,10 @@ def robustness(
                            scheduler=scheduler, progress=fmt is Format.table, cache=cache)  # fmt: skip
     folder = out if out is not None else data_home() / "studies" / "robustness"
     paths = study.save(folder)
-    if board:
-        from imubench.leaderboard import write_markdown
+    if board or reference:
         from imubench.studies.board import write_board
 
-        paths += write_board(study)
-        paths.append(write_markdown())
+        paths += write_board(study, reference=reference)
     if fmt is Format.json:
         emit_json({**study.to_dict(), "files": [str(p) for p in paths]})
     else:

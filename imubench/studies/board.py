@@ -1,9 +1,10 @@
 """The robustness section of the leaderboard: one JSON file per dataset release, rendered into markdown.
 
-Files live beside the entries, ``<leaderboard>/robustness/<dataset>-<sha12>.json``, written atomically by
-``imubench study robustness --leaderboard``; the leaderboard's markdown page appends the section they
-render (nothing when there are none). Rows are ranked by the mean QAD increase over the graded levels
-(magnetic disturbance, sensor dropout, gyroscope bias); degrees throughout.
+Files live beside a board's entries, ``<board>/robustness/<dataset>-<release folder>.json``, written atomically
+by ``imubench study robustness --leaderboard`` (your local board in the data home) or ``--reference`` (the
+maintainer's regeneration of the committed board); the board's markdown page appends the section they render
+(nothing when there are none). Rows are ranked by the perturbed QAD (the mean over the graded levels:
+magnetic disturbance, sensor dropout, gyroscope bias); degrees throughout.
 """
 
 from __future__ import annotations
@@ -43,16 +44,26 @@ def board_record(study: Any, dataset: str) -> dict[str, Any]:
     })  # fmt: skip
 
 
-def write_board(study: Any, directory: str | os.PathLike[str] | None = None) -> list[Path]:
-    """Write one record per dataset of ``study`` into the leaderboard (see the module docs); returns the paths."""
-    from imubench.leaderboard import leaderboard_dir
+def write_board(study: Any, directory: str | os.PathLike[str] | None = None, reference: bool = False) -> list[Path]:
+    """Write one record per dataset of ``study`` into the local board (``directory`` or the default) or, with
+    ``reference``, into the committed reference board; re-renders that board's LEADERBOARD.md. Returns the paths."""
+    from imubench import leaderboard
+    from imubench.data.release import release_folder, release_of_record
+    from imubench.errors import ImubenchError
 
-    lb = leaderboard_dir(directory)
+    if reference:
+        ref = leaderboard.reference_dir()
+        if ref is None:
+            raise ImubenchError("no reference board: --reference writes a checkout's committed leaderboard/ "
+                                "(or $IMUBENCH_REFERENCE_LEADERBOARD)")  # fmt: skip
+        directory = ref
+    lb = leaderboard.leaderboard_dir(directory)
     paths = []
     for name in study.dataset_names():
         meta = next(d for d in study.datasets if d["name"] == name)
-        path = lb / FOLDER / f"{_safe(name)}-{str(meta['sha256'])[:12]}.json"
-        paths.append(atomic_write_json(path, board_record(study, name)))
+        folder = release_folder(meta.get("release") or release_of_record(meta))
+        paths.append(atomic_write_json(lb / FOLDER / f"{_safe(name)}-{_safe(folder)}.json", board_record(study, name)))
+    paths.append(leaderboard.write_markdown(lb))
     return paths
 
 
@@ -67,42 +78,47 @@ def _text(x: Any) -> str:
     return str(x).replace("|", "\\|").replace("\n", " ").replace("\r", " ")
 
 
-def robustness_markdown(directory: str | os.PathLike[str], datasets: list[str] | None = None) -> str:
-    """The ``## Robustness`` section rendered from ``<directory>/robustness/*.json`` ("" when none).
+def robustness_markdown(boards: list[tuple[Path, str]] | str | os.PathLike[str],
+                        datasets: list[str] | None = None) -> str:  # fmt: skip
+    """The ``## Robustness`` section rendered from each board's ``robustness/*.json`` ("" when none).
 
-    An unreadable or malformed file is named in a note and skipped, never fatal to the page.
+    ``boards``: ``(folder, "reference" | "local")`` pairs, or one folder (a reference board). A local record is
+    titled as such. An unreadable or malformed file is named in a note and skipped, never fatal to the page.
     """
     from tabulate import tabulate
 
-    folder = Path(directory) / FOLDER
-    files = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    pairs = [(Path(boards), "reference")] if isinstance(boards, str | os.PathLike) else list(boards)
     parts, notes = [], []
-    for path in files:
-        try:
-            rec = json.loads(path.read_text())
-            name, sha = str(rec["dataset"]["name"]), str(rec["dataset"]["sha256"])
-            if datasets is not None and name not in datasets:
+    for folder, board in pairs:
+        files = sorted((Path(folder) / FOLDER).glob("*.json")) if (Path(folder) / FOLDER).is_dir() else []
+        for path in files:
+            try:
+                rec = json.loads(path.read_text())
+                name, sha = str(rec["dataset"]["name"]), str(rec["dataset"]["sha256"])
+                release = rec["dataset"].get("release") or f"{name} sha256 {sha[:12]}"
+                if datasets is not None and name not in datasets:
+                    continue
+                rows = [r for r in rec["rows"] if isinstance(r, dict)]
+                graded = ", ".join(_text(k) for k in rec.get("graded_kinds", []))
+                levels = "; ".join(_text(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
+                ranked = sorted(rows, key=lambda r: (not isinstance(r.get("graded_qad_deg"), int | float),
+                                                     r.get("graded_qad_deg") or 0.0, str(r.get("estimator"))))
+                body = [[i + 1, _text(r.get("estimator")), _text(r.get("family")), _cell(r.get("clean_qad_deg")),
+                         _cell(r.get("graded_qad_deg")), _cell(r.get("mean_increase_deg"), True),
+                         _cell(r.get("magnetic_increase_deg"), True), _cell(r.get("dropout_increase_deg"), True),
+                         _cell(r.get("gyro-bias_increase_deg"), True), _cell(r.get("mag-off_increase_deg"), True)]
+                        for i, r in enumerate(ranked)]  # fmt: skip
+            except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+                notes.append(f"- skipped `{_text(path.name)}` ({_text(board)} board): {_text(type(err).__name__)}")
                 continue
-            rows = [r for r in rec["rows"] if isinstance(r, dict)]
-            graded = ", ".join(_text(k) for k in rec.get("graded_kinds", []))
-            levels = "; ".join(_text(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
-            ranked = sorted(rows, key=lambda r: (not isinstance(r.get("graded_qad_deg"), int | float),
-                                                 r.get("graded_qad_deg") or 0.0, str(r.get("estimator"))))  # fmt: skip
-            body = [[i + 1, _text(r.get("estimator")), _text(r.get("family")), _cell(r.get("clean_qad_deg")),
-                     _cell(r.get("graded_qad_deg")), _cell(r.get("mean_increase_deg"), True),
-                     _cell(r.get("magnetic_increase_deg"), True), _cell(r.get("dropout_increase_deg"), True),
-                     _cell(r.get("gyro-bias_increase_deg"), True), _cell(r.get("mag-off_increase_deg"), True)]
-                    for i, r in enumerate(ranked)]  # fmt: skip
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
-            notes.append(f"- skipped `{_text(path.name)}`: {_text(type(err).__name__)}")
-            continue
-        heads = ["rank", "estimator", "family", "clean QAD (°)", "perturbed QAD (°)", "mean Δ", "Δ magnetic",
-                 "Δ dropout", "Δ gyro bias", "Δ mag off"]  # fmt: skip
-        parts.append(f"### {_text(name)} · sha256 `{_text(sha[:12])}` · split {_text(rec.get('split'))} "
-                     f"({_text(rec.get('n_trials'))} trials) · seed {_text(rec.get('seed'))}\n\n"
-                     f"Levels: {levels}. Ranked by the perturbed QAD: the mean QAD over every level of the "
-                     f"graded kinds ({graded}); mean Δ is its increase over the clean score.\n\n"
-                     + tabulate(body, headers=heads, tablefmt="github", disable_numparse=True))  # fmt: skip
+            heads = ["rank", "estimator", "family", "clean QAD (°)", "perturbed QAD (°)", "mean Δ", "Δ magnetic",
+                     "Δ dropout", "Δ gyro bias", "Δ mag off"]  # fmt: skip
+            where = " · local board" if board == "local" else ""
+            parts.append(f"### {_text(release)}{where} · split {_text(rec.get('split'))} "
+                         f"({_text(rec.get('n_trials'))} trials) · perturbation seed {_text(rec.get('seed'))}\n\n"
+                         f"Levels: {levels}. Ranked by the perturbed QAD: the mean QAD over every level of the "
+                         f"graded kinds ({graded}); mean Δ is its increase over the clean score.\n\n"
+                         + tabulate(body, headers=heads, tablefmt="github", disable_numparse=True))  # fmt: skip
     if not parts and not notes:
         return ""
     intro = ("## Robustness\n\nQAD (°) under seeded perturbations of the test split and its increase (Δ) over "

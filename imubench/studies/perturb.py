@@ -160,7 +160,8 @@ class PerturbedDataset:
 
     def __init__(self, base: Any, level: Level, seed: int = 0, split: str = "test"):
         base.split(split)  # unknown split: clear error now
-        self.base, self.level, self.seed, self.split_name = base, level, int(seed), split
+        # ``seed`` stays the dataset's own (generation) seed, as on a Dataset; the perturbation's is apart.
+        self.base, self.level, self.perturbation_seed, self.split_name = base, level, int(seed), split
 
     name = property(lambda self: self.base.name)
     version = property(lambda self: self.base.version)
@@ -169,6 +170,13 @@ class PerturbedDataset:
     splits = property(lambda self: self.base.splits)
     scale = property(lambda self: self.base.scale)
     path = property(lambda self: self.base.path)
+    seed = property(lambda self: getattr(self.base, "seed", None))
+    release = property(lambda self: getattr(self.base, "release", None))
+    hardware = property(lambda self: getattr(self.base, "hardware", None))
+
+    def describe(self) -> dict[str, Any]:
+        """The base dataset's identity record plus the perturbation (level and seed)."""
+        return {**self.base.describe(), "perturbation": {**self.level.describe(), "seed": self.perturbation_seed}}
 
     @property
     def use_magnetometer(self) -> bool:
@@ -177,7 +185,7 @@ class PerturbedDataset:
 
     @property
     def sha256(self) -> str:
-        blob = f"{self.base.sha256}/{self.level.key}/{self.seed}/{self.split_name}"
+        blob = f"{self.base.sha256}/{self.level.key}/{self.perturbation_seed}/{self.split_name}"
         return hashlib.sha256(blob.encode()).hexdigest()
 
     def split(self, name: str) -> list[str]:
@@ -185,10 +193,10 @@ class PerturbedDataset:
 
     def trial(self, trial_id: str) -> Trial:
         """The perturbed trial (readings float32, as the env emits them; references from the dataset)."""
-        key = (self.base.sha256, self.level.key, self.seed, trial_id)
+        key = (self.base.sha256, self.level.key, self.perturbation_seed, trial_id)
         hit = _ROLLOUTS.get(key)
         if hit is None:
-            hit = rollout(self.base, self.split_name, trial_id, self.level, self.seed)
+            hit = rollout(self.base, self.split_name, trial_id, self.level, self.perturbation_seed)
             _ROLLOUTS[key] = hit
             while len(_ROLLOUTS) > _ROLLOUTS_MAX:
                 _ROLLOUTS.popitem(last=False)
@@ -197,8 +205,8 @@ class PerturbedDataset:
         return hit
 
     def __repr__(self) -> str:
-        return f"PerturbedDataset({self.name!r}, level={self.level.id!r}, seed={self.seed})"
+        return f"PerturbedDataset({self.name!r}, level={self.level.id!r}, seed={self.perturbation_seed})"
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (PerturbedDataset, (self.base, self.level, self.seed, self.split_name))
+        return (PerturbedDataset, (self.base, self.level, self.perturbation_seed, self.split_name))
 

@@ -358,7 +358,7 @@ def run_robustness(
     split: str = "test",
     trials: int | None = None,
     scale: Any = None,
-    jobs: int = 1,
+    jobs: int | None = None,
     backend: str = "local",
     scheduler: Any = None,
     progress: bool = True,
@@ -369,16 +369,19 @@ def run_robustness(
     ``estimators``: names and/or families (default: every registered one but ``user``); ``datasets``: names
     or Dataset objects (default both synthetic ones, at ``scale``); ``levels``: default
     :func:`~imubench.studies.perturb.default_levels` (the clean level is added first when missing, since
-    every increase is measured from it); ``trials``: only the first ``n`` trials of ``split``. A failing
-    estimator becomes a failed cell and a line in ``failures``; the other cells go on.
+    every increase is measured from it); ``trials``: only the first ``n`` trials of ``split``; ``jobs``: local
+    worker processes (default: the available cores). A failing estimator becomes a failed cell and a line in
+    ``failures``; the other cells go on.
     """
     from imubench import harness
+    from imubench.suite import DEFAULT_DATASETS
 
     t0 = time.perf_counter()
     names = select_estimators(estimators)
     if not names:
         raise RuntimeError("no estimators are registered (is the 'baselines' package installed?)")
-    dsets = [harness._resolve_dataset(d, scale) for d in (datasets or harness.DEFAULT_DATASETS)]
+    jobs = harness.default_jobs(jobs)
+    dsets = [harness._resolve_dataset(d, scale) for d in (datasets or DEFAULT_DATASETS)]
     lvls = list(levels) if levels else default_levels()
     if not any(lv.is_clean for lv in lvls):
         lvls.insert(0, Level("clean", 0.0, ""))
@@ -386,13 +389,18 @@ def run_robustness(
         raise ValueError(f"levels must have distinct ids, got {[lv.id for lv in lvls]}")
     if trials is not None and trials < 1:
         raise ValueError(f"trials must be a positive count, got {trials}")
-    specs = [harness.resolve_estimator(n) for n in names]
+    specs, unbuildable = [], []
+    for n in names:
+        try:
+            specs.append(harness.resolve_estimator(n))
+        except Exception as err:  # noqa: BLE001 - e.g. a peer whose optional package is missing
+            unbuildable.append(f"{n}: cannot be built: {type(err).__name__}: {err}")
     client, own_client = scheduler, False
     if backend == "dask" and isinstance(scheduler, str):
         from distributed import Client
 
         client, own_client = Client(scheduler), True
-    study = RobustnessStudy([], lvls, [], names, int(seed), split, {})
+    study = RobustnessStudy([], lvls, [], [s.name for s in specs], int(seed), split, {}, failures=unbuildable)
     stats = harness._Stats()
     try:
         for ds in dsets:
