@@ -115,13 +115,19 @@ def _load(path: Path) -> dict[str, Any] | None:
 
 
 def run_cell(model: str, variant: str, dataset: Any, budget: Budget, root: str | Path,
-             trainer: Callable[..., Any] | None = None, threads: int | None = None) -> dict[str, Any]:  # fmt: skip
+             trainer: Callable[..., Any] | None = None, threads: int | None = None,
+             parent_pid: int | None = None) -> dict[str, Any]:  # fmt: skip
     """Train and evaluate one cell (in whatever process this is called) and write its record; never raises.
 
     ``dataset``: a name (opened at ``budget.scale``), a path or a Dataset. ``trainer`` defaults to
     :func:`imubench.training.train` (same signature). A record already on disk is returned as it is
-    (``cached: True``). On failure the record has ``error`` (and nothing is written).
+    (``cached: True``). On failure the record has ``error`` (and nothing is written). ``parent_pid`` (local
+    worker processes): the worker exits when that process dies, as the harness's jobs do.
     """
+    if parent_pid is not None:
+        from imubench.harness import _exit_with_parent
+
+        _exit_with_parent(parent_pid)
     t0 = time.perf_counter()
     head = {"model": model, "variant": variant, "budget": budget.record()}
     try:

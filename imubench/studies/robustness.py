@@ -110,13 +110,16 @@ def _load_cell(path: Path) -> Cell | None:
         return None  # missing or damaged: recompute
 
 
-def scored_job(spec: Any, dataset: Any, trial_id: str) -> tuple[str, str, str, Any, float, str | None]:
+def scored_job(spec: Any, dataset: Any, trial_id: str,
+               parent_pid: int | None = None) -> tuple[str, str, str, Any, float, str | None]:  # fmt: skip
     """One harness job (:func:`imubench.harness.run_job`) scored where it ran: ``(estimator key, dataset
     sha256, trial, QAD (T, S) in degrees or None, compute seconds, error or None)``. Only the errors travel
-    back, and the scoring runs in parallel with the other jobs instead of in the main process."""
+    back, and the scoring runs in parallel with the other jobs instead of in the main process. The harness's
+    whole-trial causality check ran on the clean jobs of the same estimator; it is not repeated per level
+    (it would double the study's cost)."""
     from imubench import harness, metrics
 
-    out = harness.run_job(spec, dataset, trial_id)
+    out = harness.run_job(spec, dataset, trial_id, causality=False, parent_pid=parent_pid)
     if out.error is not None:
         return out.key, out.dataset_sha256, trial_id, None, 0.0, out.error
     ref = np.asarray(dataset.trial(trial_id).quat, np.float64)  # a perturbed view keeps the references
