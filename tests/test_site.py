@@ -113,8 +113,7 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     # Families and sources to filter by come from the entries.
     section = _section(index, "synth-ergowear")
     assert re.findall(r'name="family" value="([^"]+)"', section) == ["classical", "model-free", "user"]
-    local = "local " if hasattr(lb, "LOCAL") else ""  # a board with a reference part marks the user's rows
-    assert re.findall(r'name="source" value="([^"]+)"', section) == [f"{local}baseline", f"{local}submission"]
+    assert re.findall(r'name="source" value="([^"]+)"', section) == ["local baseline", "local submission"]
     # The scatter plots rows with a latency only; the fastest and the most accurate are on the front.
     scatter = re.search(r'<svg[^>]*class="scatter".*?</svg>', section, re.S)
     assert scatter is not None
@@ -341,3 +340,13 @@ def test_an_unwritable_out_is_one_clear_error(tmp_path: Path) -> None:
     with pytest.raises(SiteError, match="cannot write there"):
         build_site(blocker / "site", stats=False)
     assert blocker.read_text() == "x"
+
+
+def test_a_malformed_entry_file_is_named_and_left_out(tmp_path: Path) -> None:
+    path = _add(make_result("good", 10.0, 0.01))
+    bad = path.with_name("broken__1.0.json")
+    bad.write_text('{"not": "an entry"}')
+    with pytest.warns(UserWarning, match="broken__1.0.json"):
+        site = build_site(tmp_path / "site", stats=False).out
+    index = (site / "index.html").read_text()
+    assert 'id="skipped"' in index and "broken__1.0.json" in index and 'data-name="good"' in index

@@ -60,7 +60,7 @@ def leaderboard(
         if out is None:
             fail("--format html writes a folder: give it with --out DIR")
         try:
-            report = build_site(out, datasets=dataset or None, stats=stats)
+            report = build_site(out, datasets=dataset or None, stats=stats, board=board)
         except SiteError as err:
             fail(str(err))
         typer.echo(f"wrote {report.out / 'index.html'}: {report.n_rows} rows, {report.n_files} files, "

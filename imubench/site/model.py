@@ -47,22 +47,14 @@ def flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
 def release_id(dataset: dict[str, Any]) -> str:
     """The dataset release of a result's ``dataset`` record (``name@version:scale-S:seed-N:hardware``, or
     ``name@version:sha-…`` for an imported dataset), as :mod:`imubench.data.release` names it where present."""
-    try:
-        from imubench.data.release import release_of_record
-    except ImportError:  # an imubench without release ids: the same form, from the record's own fields
-        name, version, scale = dataset.get("name"), dataset.get("version"), dataset.get("scale")
-        if dataset.get("release"):
-            return str(dataset["release"])
-        if scale is None:
-            return f"{name}@{version}:sha-{str(dataset.get('sha256', ''))[:12]}"
-        return f"{name}@{version}:scale-{float(scale):g}:seed-{int(dataset.get('seed') or 0)}:" \
-               f"{dataset.get('hardware') or 'profile'}"  # fmt: skip
+    from imubench.data.release import release_of_record
+
     return release_of_record(dataset)
 
 
 def position_cm(row: lb.Row, entry: dict[str, Any]) -> float | None:
     """Mean keypoint position error (cm) of a row: the board's ``pos_mean_cm``, else the entry's summary."""
-    v = getattr(row, "pos_mean_cm", None)
+    v = row.pos_mean_cm
     if v is None:
         v = entry.get("summary", {}).get("pos_mean_cm")
     return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and v == v else None
@@ -155,19 +147,15 @@ def order_families(families: set[str]) -> list[str]:
 
 
 def group_key(r: lb.Row) -> tuple[str, ...]:
-    """The key the board ranks within: the row's dataset release and split where the board gives a release
-    (rows of one release from different machines share a table), else dataset version and content hash."""
-    release = getattr(r, "release", "")
-    if release:
-        return (r.dataset, release, r.split, r.split_sha256)
-    return (r.dataset, r.dataset_version, r.dataset_sha256, r.split, r.split_sha256)
+    """The key the board ranks within: dataset, release and split (rows of one release from different
+    machines share a table)."""
+    return (r.dataset, r.release, r.split, r.split_sha256)
 
 
 def _origin(row: lb.Row, entry: dict[str, Any]) -> str:
     """The row's source: its kind (baseline, submission), after "reference"/"local" where the board says which."""
     kind = str(entry.get("entry", {}).get("kind") or row.kind)
-    board = next((v for a in ("origin", "board") if isinstance(v := getattr(row, a, None), str) and v), "")
-    return f"{board} {kind}".strip()
+    return f"{row.board} {kind}".strip()
 
 
 def median_trial(entry: dict[str, Any]) -> str | None:
@@ -186,6 +174,7 @@ class Board:
 
     groups: list[Group]
     overview: list[tuple[str, ...]]  # imubench.leaderboard.overview_key of each line, in the overview's order
+    skipped: list[str] = field(default_factory=list)  # one line per malformed entry file left out
 
     @property
     def rows(self) -> list[SiteRow]:
@@ -193,16 +182,14 @@ class Board:
 
 
 def _entries(directory: str | Path | None, datasets: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
-    """``{(board, content hash): entry}`` of every board the rows come from."""
-    boards: list[tuple[Any, str]] = [(directory, getattr(lb, "LOCAL", ""))]
-    if hasattr(lb, "reference_dir"):  # a reference board beside the local one
-        ref = lb.reference_dir()
-        if ref is not None and (ref / "entries").is_dir():
-            boards.insert(0, (ref, lb.REFERENCE))
+    """``{(board, content hash): entry}`` of the reference board (when present) and the local one."""
+    boards: list[tuple[Any, str]] = [(directory, lb.LOCAL)]
+    ref = lb.reference_dir()
+    if ref is not None and (ref / "entries").is_dir():
+        boards.insert(0, (ref, lb.REFERENCE))
     out: dict[tuple[str, str], dict[str, Any]] = {}
     for path, board in boards:
-        found = lb.load_entries(path, datasets, board=board) if board else lb.load_entries(path, datasets)
-        for e in found:
+        for e in lb.load_entries(path, datasets, board=board, skipped=[]):  # load_rows reports the skips
             out.setdefault((board, e["entry"].get("content_sha256", "")), e)
     return out
 
@@ -211,25 +198,24 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
     """Rows (as :func:`imubench.leaderboard.load_rows` ranks them: reference and local boards together) and
     their entries, grouped by release; ``directory`` is the local board (its default when None); ``board``
     "reference" or "local" keeps only that board's rows."""
+    skipped: list[str] = []
+    rows = lb.load_rows(directory, datasets, reference=board != lb.LOCAL, local=board != lb.REFERENCE,
+                        skipped=skipped)  # fmt: skip
     entries = _entries(directory, datasets)
-    if board == "all":
-        rows = lb.load_rows(directory, datasets)
-    else:
-        rows = lb.load_rows(directory, datasets, reference=board != "local", local=board != "reference")
     groups: dict[tuple[str, ...], Group] = {}
     paper_cache: dict[str, dict[str, Any]] = {}
     for r in rows:
-        e = entries.get((getattr(r, "board", ""), r.content_sha256)) or {}
+        e = entries.get((r.board, r.content_sha256)) or {}
         k = group_key(r)
         if k not in groups:
             ds = dict(e.get("dataset") or {"name": r.dataset, "version": r.dataset_version,
                                             "sha256": r.dataset_sha256, "scale": r.scale})  # fmt: skip
-            release = getattr(r, "release", "") or release_id(ds)
+            release = r.release or release_id(ds)
             # Readable, and unique per table even where two keys look alike once made file-safe.
             tag = hashlib.sha256(json.dumps(k).encode()).hexdigest()[:8]
             slug = f"{safe(r.dataset)}-{safe(release.split('@')[-1])[:40]}-{safe(r.split)}-{tag}"
             groups[k] = Group(k, slug, release, ds, r.split, r.split_sha256, r.n_trials,
-                              release_ok=bool(getattr(r, "release_ok", True)))  # fmt: skip
+                              release_ok=r.release_ok)  # fmt: skip
         g = groups[k]
         paper = paper_cache.setdefault(r.dataset, _paper_for(r.dataset)).get(r.name)
         stem = f"{safe(r.name)}__{safe(r.version)}__{r.content_sha256[:8]}"
@@ -237,4 +223,4 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
             row=r, entry=e, row_id=f"{g.slug}--{stem}", href=f"e/{g.slug}/{stem}.html",
             release=g.release, origin=_origin(r, e), paper=paper,
             position=position_cm(r, e)))  # fmt: skip
-    return Board(list(groups.values()), lb.overview_order(rows))
+    return Board(list(groups.values()), lb.overview_order(rows), skipped)
