@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from baselines.filters.madgwick import MadgwickIMU, MadgwickMARG, _Madgwick
 from imubench import rotations as rot
+from imubench.errors import InputError
 from imubench.estimators import BaseEstimator, TrialSpec, register_estimator
 
 CORRECTIONS = Path(__file__).resolve().parent.parent / "corrections"
@@ -44,8 +45,8 @@ SCHEMA = "imubench.corrections/1"
 SIDES = ("body", "world")
 
 
-class CorrectionsError(ValueError):
-    """A corrections file is missing, malformed, or fitted for other segments or another dataset."""
+class CorrectionsError(InputError):
+    """A corrections file is missing, malformed, or fitted for other segments or another dataset (a user error)."""
 
 
 def corrections_path(estimator: str, dataset: str) -> Path:

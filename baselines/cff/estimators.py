@@ -1,0 +1,119 @@
+"""Estimator classes of the filter-hybrid (CFF) networks: hyperparameters as constructor keywords.
+
+The filter is Madgwick's MARG filter (``filter_beta`` rad/s, the suite's default 0.041), started by TRIAD on the
+first sample exactly as ``madgwick-marg``. The detached variants run the numba filter in :meth:`prepare` (a whole
+trial, also what the training pipeline feeds them) and in :meth:`prepare_step` (streaming, one sample), so
+``step`` equals ``estimate``. The feedback variants run the torch twin inside the network. Hidden sizes are
+small on purpose: the recipe has to train on 2 shared CPU cores (docs/learned.md has the timings).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from torch import nn
+
+from baselines.cff.networks import DetachedLSTM, DetachedTGCN, FeedbackCFF
+from baselines.filters._base import initial_orientation
+from baselines.filters.madgwick import MadgwickMARG, madgwick
+from imubench.estimators import TrialSpec
+from imubench.training import TorchEstimator, TrainConfig, segment_set
+
+WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
+
+
+class _Detached(TorchEstimator):
+    """Madgwick's filter on its own, its output corrected by a network (``q_filter ⊗ exp(r)``)."""
+
+    weights_root = WEIGHTS
+
+    def prepare(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """``q_filter`` ``(T, S, 4)``: the numba Madgwick MARG filter over the trial, from its TRIAD start."""
+        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
+        q0 = initial_orientation(acc[0], mag[0], True)  # a zero field (magnetometer off) gives tilt only
+        return {"q_filter": madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta))}
+
+    def reset(self, spec: TrialSpec) -> None:
+        super().reset(spec)
+        self._stream = MadgwickMARG(beta=float(self.filter_beta))
+        self._stream.reset(spec)
+
+    def prepare_step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                     dt: float) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """``q_filter`` ``(S, 4)`` of one sample, from the streaming twin of :meth:`prepare`."""
+        return {"q_filter": self._stream.step(np.asarray(acc, np.float64), np.asarray(gyr, np.float64),
+                                              np.asarray(mag, np.float64), dt)}  # fmt: skip
+
+
+class LSTM_MG_DETACH(_Detached):  # noqa: N801 - named as the estimator it registers
+    """LSTM-MG-detach: an LSTM over all segments' MARG and filter orientations corrects Madgwick's output."""
+
+    name = "lstm-mg-detach"
+
+    def __init__(self, hidden: int = 32, layers: int = 1, filter_beta: float = 0.041, weights: str | None = None,
+                 allow_other_dataset: bool = False):  # fmt: skip
+        self.hidden, self.layers, self.filter_beta = hidden, layers, filter_beta
+        self.weights, self.allow_other_dataset = weights, allow_other_dataset
+
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        return DetachedLSTM(len(segments), int(self.hidden), int(self.layers), config.dropout)
+
+
+class TGCN_MG_DETACH(_Detached):  # noqa: N801
+    """TGCN-MG-detach: graph convolutions and a per-segment GRU correct Madgwick's output."""
+
+    name = "tgcn-mg-detach"
+
+    def __init__(self, graph_hidden: int = 16, hidden: int = 16, filter_beta: float = 0.041,
+                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        self.graph_hidden, self.hidden, self.filter_beta = graph_hidden, hidden, filter_beta
+        self.weights, self.allow_other_dataset = weights, allow_other_dataset
+
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        return DetachedTGCN(segment_set(segments).parents, int(self.graph_hidden), int(self.hidden), config.dropout)
+
+
+class _Feedback(TorchEstimator):
+    """The corrected orientation is the filter's state at the next step; filter and network trained together.
+
+    Stabilisers (constructor keywords): ``max_angle_deg`` bounds each residual component (None: unbounded),
+    ``tbptt`` truncates back-propagation through the state every that many samples (None: never),
+    ``learn_gain`` trains the filter gain ``beta`` with the network (started at ``filter_beta``).
+    """
+
+    weights_root = WEIGHTS
+    kind = "lstm"
+
+    def __init__(self, hidden: int = 32, graph_hidden: int = 16, filter_beta: float = 0.041,
+                 learn_gain: bool = True, max_angle_deg: float | None = 5.0, tbptt: int | None = 20,
+                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        self.hidden, self.graph_hidden, self.filter_beta = hidden, graph_hidden, filter_beta
+        self.learn_gain, self.max_angle_deg, self.tbptt = learn_gain, max_angle_deg, tbptt
+        self.weights, self.allow_other_dataset = weights, allow_other_dataset
+
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        max_angle = None if self.max_angle_deg is None else math.radians(float(self.max_angle_deg))
+        return FeedbackCFF(self.kind, len(segments), segment_set(segments).parents, int(self.hidden),
+                           int(self.graph_hidden), config.dropout, float(self.filter_beta), bool(self.learn_gain),
+                           max_angle, None if self.tbptt is None else int(self.tbptt),
+                           config.use_magnetometer)  # fmt: skip
+
+
+class LSTM_MG_FEEDBACK(_Feedback):  # noqa: N801
+    """LSTM-MG-feedback: the LSTM's corrected orientation is fed back into Madgwick's state every step."""
+
+    name, kind = "lstm-mg-feedback", "lstm"
+
+
+class TGCN_MG_FEEDBACK(_Feedback):  # noqa: N801
+    """TGCN-MG-feedback: the T-GCN's corrected orientation is fed back into Madgwick's state every step."""
+
+    name, kind = "tgcn-mg-feedback", "tgcn"
+
+
+CFF = ("lstm-mg-detach", "tgcn-mg-detach", "lstm-mg-feedback", "tgcn-mg-feedback")

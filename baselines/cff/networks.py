@@ -1,0 +1,205 @@
+"""The filter-hybrid (CFF) networks of the Deep Inertial Pose study: Madgwick's filter plus a learned residual.
+
+``forward(inputs, state=None) -> (quat (B, T, S, 4), state)`` as every network of the training pipeline
+(:mod:`imubench.training`): ``inputs`` holds ``acc``, ``gyr``, ``mag`` ``(B, T, S, 3)`` (g, rad/s, normalised;
+segment frames), ``dt`` ``(B, T)`` s, ``valid`` ``(B, T)``; the detached networks also take ``q_filter``
+``(B, T, S, 4)``, Madgwick's output computed beforehand. Quaternions are ``(w, x, y, z)``, segment→NWU world.
+
+The residual: the network's output layer gives a rotation vector ``r`` (rad) per segment, plus a learned constant
+per segment (:class:`SegmentOffset`, detached variants), and the estimate is ``q_filter ⊗ exp(r)``, a correction
+in the segment frame (the side on which the constant-correction baseline acts). That layer's weights and bias and
+the constants start at exactly zero, so an untrained network outputs ``r = 0`` and the estimate *is* the filter's
+output (the gradient still reaches that layer and the constants from the first step). The network
+sees each segment's MARG readings and the filter's orientation in the 6D representation (its rotation matrix's
+first two columns: continuous, unlike a quaternion's sign).
+
+- :class:`DetachedLSTM`, :class:`DetachedTGCN`: the filter runs on its own; the network only corrects it.
+- :class:`FeedbackCFF`: the corrected orientation replaces the filter's state at every step, so the network
+  and the (differentiable) filter run together through time; stabilisers: ``max_angle`` bounds the residual,
+  ``tbptt`` truncates back-propagation, ``learn_gain`` makes the filter's ``beta`` a parameter.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from baselines.filters.madgwick_torch import madgwick_step
+from imubench import rotations_torch as rt
+from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent, initial_orientation, normalized_adjacency
+
+#: Per-segment input channels: acc, gyr, mag (9) and the filter's orientation as 6D (6).
+CHANNELS = 15
+
+
+def cff_features(inputs: dict[str, Tensor], q_filter: Tensor) -> Tensor:
+    """``(..., S, 15)``: the MARG readings and the filter's orientation (6D) of each segment."""
+    return torch.cat([inputs["acc"], inputs["gyr"], inputs["mag"], rt.to_6d(q_filter)], dim=-1)
+
+
+def residual_head(n_in: int, n_out: int) -> nn.Linear:
+    """The output layer (rotation vectors, rad), all zeros: an untrained network leaves the filter unchanged."""
+    head = nn.Linear(n_in, n_out)
+    nn.init.zeros_(head.weight)
+    nn.init.zeros_(head.bias)
+    return head
+
+
+def bound(r: Tensor, max_angle: float | None) -> Tensor:
+    """``max_angle · tanh(r / max_angle)`` per component (rad; identity slope at 0), or ``r`` when unbounded."""
+    return r if max_angle is None else max_angle * torch.tanh(r / max_angle)
+
+
+#: Step-size multiplier of the per-segment constant part of the residual (see :class:`SegmentOffset`).
+OFFSET_GAIN = 10.0
+
+
+class SegmentOffset(nn.Module):
+    """A constant residual per segment, ``OFFSET_GAIN · b_s`` (rad), ``b`` starting at zero.
+
+    The constant-correction baseline shows that most of what a correction gains on the simulated MTw data is
+    one fixed rotation per segment (up to ~9°). The output layer's bias could learn it, but Adam moves each
+    parameter by about the learning rate per step (2e-3 rad), ~75 steps for 9°, while the input-dependent part
+    starts to fit the training subjects within an epoch; the gain makes the constant part ten times faster.
+    """
+
+    def __init__(self, n_segments: int):
+        super().__init__()
+        self.b = nn.Parameter(torch.zeros(n_segments, 3))
+
+    def forward(self) -> Tensor:
+        return OFFSET_GAIN * self.b
+
+
+def correct(q_filter: Tensor, r: Tensor) -> Tensor:
+    """``q_filter ⊗ exp(r)``: the residual rotation ``r`` ``(..., 3)`` (rad) applied in the segment frame."""
+    return rt.multiply(q_filter, rt.from_rotvec(r))
+
+
+class DetachedLSTM(nn.Module):
+    """LSTM-MG-detach: all segments' readings and filter orientations in, one residual per segment out."""
+
+    def __init__(self, n_segments: int, hidden: int, layers: int, dropout: float):
+        super().__init__()
+        self.n_segments = n_segments
+        self.input = Dense(n_segments * CHANNELS, hidden, dropout)
+        self.rnn = Recurrent("lstm", hidden, hidden, layers, dropout)
+        self.head = residual_head(hidden, n_segments * 3)
+        self.offset = SegmentOffset(n_segments)
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        q_f = inputs["q_filter"]
+        x = cff_features(inputs, q_f)
+        b, t, s, _ = x.shape
+        valid = inputs["valid"]
+        h, state = self.rnn(self.input(x.reshape(b, t, s * CHANNELS), valid), valid, state)
+        return correct(q_f, self.head(h).reshape(b, t, s, 3) + self.offset()), state
+
+
+class DetachedTGCN(nn.Module):
+    """TGCN-MG-detach: two graph convolutions over the skeleton, a per-segment GRU (shared weights), a residual."""
+
+    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float):
+        super().__init__()
+        adjacency = normalized_adjacency(parents)
+        self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
+        self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
+        self.rnn = Recurrent("gru", graph_hidden, hidden, 1, dropout)
+        self.head = residual_head(hidden, 3)
+        self.offset = SegmentOffset(len(parents))
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        q_f = inputs["q_filter"]
+        valid = inputs["valid"]
+        g = self.gc2(self.gc1(cff_features(inputs, q_f), valid), valid)  # (B, T, S, G)
+        b, t, s, f = g.shape
+        nodes = g.permute(0, 2, 1, 3).reshape(b * s, t, f)  # one sequence per (trial, segment)
+        h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
+        r = self.head(h).reshape(b, s, t, 3).permute(0, 2, 1, 3) + self.offset()
+        return correct(q_f, r), state
+
+
+class FeedbackCFF(nn.Module):
+    """LSTM/TGCN-MG-feedback: ``q_t = f(q_{t-1}, MARG_t) ⊗ exp(r_t)`` with ``f`` the torch Madgwick step.
+
+    ``kind="lstm"``: a dense layer over all segments and an LSTM cell; ``kind="tgcn"``: two graph convolutions
+    and a GRU cell per segment (shared weights). ``beta`` (rad/s) is the filter gain, a parameter (through its
+    logarithm, so it stays positive) when ``learn_gain``. ``max_angle`` (rad) bounds each residual component;
+    ``tbptt`` cuts the gradient through the state every that many steps (None: the whole sequence).
+    """
+
+    def __init__(self, kind: str, n_segments: int, parents: tuple[int, ...], hidden: int, graph_hidden: int,
+                 dropout: float, beta: float, learn_gain: bool, max_angle: float | None, tbptt: int | None,
+                 use_mag: bool = True):  # fmt: skip
+        super().__init__()
+        if kind not in ("lstm", "tgcn"):
+            raise ValueError(f"kind must be 'lstm' or 'tgcn', got {kind!r}")
+        self.kind, self.n_segments = kind, n_segments
+        self.max_angle, self.tbptt, self.use_mag = max_angle, tbptt, use_mag
+        log_beta = torch.tensor(math.log(beta))
+        if learn_gain:
+            self.log_beta = nn.Parameter(log_beta)
+        else:
+            self.register_buffer("log_beta", log_beta)
+        if kind == "lstm":
+            self.input = Dense(n_segments * CHANNELS, hidden, dropout)
+            self.cell: nn.Module = nn.LSTMCell(hidden, hidden)
+            self.post = NormAct(hidden, dropout)
+            self.head = residual_head(hidden, n_segments * 3)
+        else:
+            adjacency = normalized_adjacency(parents)
+            self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
+            self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
+            self.cell = nn.GRUCell(graph_hidden, hidden)
+            self.post = NormAct(hidden, dropout)
+            self.head = residual_head(hidden, 3)
+
+    @property
+    def beta(self) -> Tensor:
+        return self.log_beta.exp()
+
+    def _residual(self, x: Tensor, valid: Tensor, h: Any) -> tuple[Tensor, Any]:
+        """One step of the network: features ``(B, S, 15)`` -> residual ``(B, S, 3)`` and the new cell state."""
+        b, s, _ = x.shape
+        if self.kind == "lstm":
+            z = self.input(x.reshape(b, 1, s * CHANNELS), valid[:, None])[:, 0]
+            h = self.cell(z, h)
+            y = self.post(h[0][:, None], valid[:, None])[:, 0]
+            return self.head(y).reshape(b, s, 3), h
+        g = self.gc2(self.gc1(x[:, None], valid[:, None]), valid[:, None])[:, 0]  # (B, S, G)
+        h = self.cell(g.reshape(b * s, -1), h)
+        y = self.post(h.reshape(b, 1, s, -1), valid[:, None])[:, 0]
+        return self.head(y), h
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None, *,
+                record: list[dict[str, Tensor]] | None = None) -> tuple[Tensor, Any]:  # fmt: skip
+        """Run the filter and the network together; ``record`` (a list) collects each step's residual and state."""
+        acc, gyr, dt, valid = inputs["acc"], inputs["gyr"], inputs["dt"], inputs["valid"]
+        mag = inputs["mag"] if self.use_mag else None
+        if state is None:
+            q = initial_orientation(acc[:, 0], inputs["mag"][:, 0] if self.use_mag else torch.zeros_like(acc[:, 0]))
+            h = None
+        else:
+            q, h = state["q"], state["h"]
+        beta = self.beta.to(acc.dtype)
+        out = []
+        for t in range(acc.shape[1]):
+            m = None if mag is None else mag[:, t]
+            q_f = madgwick_step(q, acc[:, t], gyr[:, t], m, dt[:, t, None], beta)
+            x = torch.cat([acc[:, t], gyr[:, t], inputs["mag"][:, t], rt.to_6d(q_f)], dim=-1)
+            r, h = self._residual(x, valid[:, t], h)
+            r = bound(r, self.max_angle)
+            q = correct(q_f, r)
+            out.append(q)
+            if record is not None:
+                if q.requires_grad:
+                    q.retain_grad()  # the gradient reaching each step's state, for the divergence study
+                record.append({"q": q, "r": r})
+            if self.tbptt and (t + 1) % self.tbptt == 0:
+                # Truncated back-propagation: the next step starts from the same values, without their history.
+                q = q.detach()
+                h = tuple(v.detach() for v in h) if isinstance(h, tuple) else h.detach()
+        return torch.stack(out, dim=1), {"q": q, "h": h}
