@@ -55,30 +55,6 @@ PAPER_CLASSICAL: dict[str, dict[str, PaperRow]] = {
     },
 }
 
-#: The paper's Hybrid-CFF-NN rows (Table ``tab:table_NN_results``): ``PAPER_HYBRID_CFF[family][estimator]``; time in
-#: ms per full-body sample on the paper's machine. The two feedback variants "diverged" (no numbers).
-PAPER_HYBRID_CFF: dict[str, dict[str, PaperRow]] = {
-    "ergowear": {
-        "lstm-mg-detach": PaperRow(20.63, 16.45, 1.64, 0.02),
-        "tgcn-mg-detach": PaperRow(21.89, 17.00, 1.84, 0.02),
-    },
-    "mtwawinda": {
-        "lstm-mg-detach": PaperRow(8.08, 6.67, 1.63, 0.03),
-        "tgcn-mg-detach": PaperRow(7.96, 6.72, 1.85, 0.01),
-    },
-}
-#: The paper's rows of the hybrid-CFF table in its order: (label, our estimator).
-PAPER_HYBRID_CFF_ESTIMATORS: tuple[tuple[str, str], ...] = (
-    ("LSTM-MG-detach", "lstm-mg-detach"),
-    ("LSTM-MG-feedback", "lstm-mg-feedback"),
-    ("TGCN-MG-detach", "tgcn-mg-detach"),
-    ("TGCN-MG-feedback", "tgcn-mg-feedback"),
-)
-#: Rows the paper reports as "diverged" instead of a number.
-PAPER_DIVERGED = frozenset({"lstm-mg-feedback", "tgcn-mg-feedback"})
-#: The trivial learned baseline each hybrid is compared with (its own filter times one constant per segment).
-CONSTANT_CORRECTION_FOR = {"madgwick-marg": "madgwick-marg-const", "madgwick-imu": "madgwick-imu-const"}
-
 #: The paper's findings are stated about these groups of its filters.
 MAGNETOMETER_FILTERS = frozenset({"madgwick-marg", "madgwick-marg-reject", "ekf-marg"})
 NO_MAGNETOMETER_FILTERS = frozenset({"mahony-imu-ahrs03", "madgwick-imu"})
