@@ -29,20 +29,24 @@ ties broken by the larger content hash. Rows whose estimator was trained or tune
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
+import math
 import os
 import re
+import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from imubench.errors import InputError, ProblemsError
-from imubench.io import atomic_write_json, atomic_write_text, file_lock
-from imubench.paths import data_home
+from imubench.io import atomic_write_json, atomic_write_text, clean_stale_tmp, file_lock
+from imubench.paths import data_home, safe_name
 from imubench.results import (
     PredictionsError,
     Result,
@@ -99,7 +103,7 @@ def reference_dir() -> Path | None:
 
 
 def _safe(part: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+-]", "_", part)
+    return safe_name(part)
 
 
 def release_key(dataset: dict[str, Any]) -> tuple[str, bool]:
@@ -136,8 +140,12 @@ def _entry_dict(result: Result | dict[str, Any], kind: str, meta: dict[str, Any]
     return d
 
 
-def _lock(directory: Path) -> Any:
-    return file_lock(directory / "entries" / ".lock")
+@contextlib.contextmanager
+def _lock(directory: Path) -> Iterator[None]:
+    """The board's write lock; temporary files an interrupted writer left behind are removed under it."""
+    with file_lock(directory / "entries" / ".lock"):
+        clean_stale_tmp(directory)
+        yield
 
 
 def write_entry(result: Result | dict[str, Any], kind: str = "baseline", meta: dict[str, Any] | None = None,
@@ -175,19 +183,92 @@ def _conflict_message(path: Path, d: dict[str, Any]) -> str:
 
 def _read_entry(path: Path) -> dict[str, Any] | None:
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
         return None
+    return d if isinstance(d, dict) else None
 
 
 # ----------------------------------------------------------------------------------------------------
 # Submit
 # ----------------------------------------------------------------------------------------------------
 
-_META_TYPES: dict[str, type | tuple[type, ...]] = {
-    "version": (str, int, float), "family": str, "description": str, "reference": str, "url": str,
-    "authors": (str, list), "trained_on": list, "tuned_on": list, "params": dict, "weights_sha256": str,
+#: Submission metadata: key -> (accepted types, the longest text allowed). Every value is checked before
+#: anything is written, so a malformed file can neither break the board nor smuggle markup into it.
+_META_LIMITS: dict[str, tuple[type | tuple[type, ...], int]] = {
+    "version": ((str, int, float), 40), "family": (str, 40), "description": (str, 500), "reference": (str, 300),
+    "url": (str, 300), "authors": ((str, list), 300), "trained_on": (list, 120), "tuned_on": (list, 120),
+    "params": (dict, 200), "weights_sha256": (str, 64),
 }  # fmt: skip
+_MAX_LIST = 32
+_MAX_PARAMS = 64
+#: Control characters (newlines, tabs, escapes) and the table separator are never allowed in metadata text.
+_BAD_TEXT = re.compile(r"[\x00-\x1f\x7f|]")
+_USED_ON_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,79}(:[A-Za-z0-9*][A-Za-z0-9._+*-]{0,39})?$")
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _text_problem(key: str, value: str, limit: int) -> str | None:
+    if len(value) > limit:
+        return f"metadata {key!r} is {len(value)} characters long; at most {limit}"
+    if _BAD_TEXT.search(value):
+        return f"metadata {key!r} contains a control character or '|' ({value!r:.60}); use plain one-line text"
+    return None
+
+
+def validate_meta(meta: Any) -> list[str]:
+    """Every problem of submission metadata (types, lengths, characters); empty when it is valid."""
+    if not isinstance(meta, dict):
+        return [f"metadata must be a JSON object, got {type(meta).__name__}"]
+    problems = []
+    for key, (types, limit) in _META_LIMITS.items():
+        if key not in meta:
+            continue
+        v = meta[key]
+        if not isinstance(v, types) or isinstance(v, bool):
+            want = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
+            problems.append(f"metadata {key!r} must be {want}, got {type(v).__name__}")
+            continue
+        if isinstance(v, float) and not math.isfinite(v):
+            problems.append(f"metadata {key!r} must be finite, got {v}")
+        elif isinstance(v, str | int | float) and (p := _text_problem(key, str(v), limit)):
+            problems.append(p)
+        elif isinstance(v, list):
+            if len(v) > _MAX_LIST:
+                problems.append(f"metadata {key!r} has {len(v)} items; at most {_MAX_LIST}")
+            for i, item in enumerate(v[:_MAX_LIST]):
+                if not isinstance(item, str):
+                    problems.append(f"metadata {key}[{i}] must be a string, got {type(item).__name__}")
+                elif key in ("trained_on", "tuned_on") and not _USED_ON_RE.match(item):
+                    problems.append(f"metadata {key}[{i}] = {item!r:.60} must look like 'dataset' or 'dataset:split'")
+                elif p := _text_problem(f"{key}[{i}]", item, limit):
+                    problems.append(p)
+        elif isinstance(v, dict):
+            problems += _param_problems(v)
+    if isinstance(meta.get("weights_sha256"), str) and not _HEX64.match(meta["weights_sha256"]):
+        problems.append("metadata 'weights_sha256' must be 64 lowercase hex digits")
+    from imubench.estimators import FAMILIES
+
+    if isinstance(meta.get("family"), str) and meta["family"] not in FAMILIES:
+        problems.append(f"metadata 'family' must be one of {FAMILIES}, got {meta['family']!r:.60}")
+    return problems
+
+
+def _param_problems(params: dict[str, Any]) -> list[str]:
+    problems = []
+    if len(params) > _MAX_PARAMS:
+        problems.append(f"metadata 'params' has {len(params)} entries; at most {_MAX_PARAMS}")
+    for k, v in list(params.items())[:_MAX_PARAMS]:
+        if not _NAME_RE.match(str(k)):
+            problems.append(f"metadata params key {k!r:.60} must be 1-80 letters, digits or . _ + -")
+        vals = v if isinstance(v, list) else [v]
+        if len(vals) > _MAX_LIST or not all(x is None or isinstance(x, bool | int | float | str) for x in vals):
+            problems.append(f"metadata params[{k!r:.40}] must be a number, string, boolean, null or a short list "
+                            "of them")  # fmt: skip
+        elif any(isinstance(x, str) and _text_problem(f"params[{k}]", x, 200) for x in vals):
+            problems.append(f"metadata params[{k!r:.40}] holds over-long text, a control character or '|'")
+    return problems
+
 
 
 def _load_meta(meta: dict[str, Any] | str | os.PathLike[str] | None, problems: list[str]) -> dict[str, Any]:
@@ -195,35 +276,34 @@ def _load_meta(meta: dict[str, Any] | str | os.PathLike[str] | None, problems: l
         return {}
     if not isinstance(meta, dict):
         try:
+            if Path(meta).stat().st_size > 1_000_000:
+                problems.append(f"metadata file {meta}: larger than 1 MB; expected a small JSON object")
+                return {}
             meta = json.loads(Path(meta).read_text())
-        except (OSError, json.JSONDecodeError) as err:
+        except (OSError, UnicodeDecodeError, ValueError) as err:
             problems.append(f"metadata file {meta}: cannot be read as JSON ({err})")
             return {}
-    if not isinstance(meta, dict):
-        problems.append(f"metadata must be a JSON object, got {type(meta).__name__}")
-        return {}
-    for key, types in _META_TYPES.items():
-        if key in meta and not isinstance(meta[key], types):
-            want = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
-            problems.append(f"metadata {key!r} must be {want}, got {type(meta[key]).__name__}")
-    from imubench.estimators import FAMILIES
-
-    if isinstance(meta.get("family"), str) and meta["family"] not in FAMILIES:
-        problems.append(f"metadata 'family' must be one of {FAMILIES}, got {meta['family']!r}")
-    return meta
+    found = validate_meta(meta)
+    problems += found
+    return meta if not found else {}
 
 
 def _resolve_submission_dataset(ds_meta: dict[str, Any], problems: list[str]) -> Any:
     from imubench.data import DATASETS, DatasetNotFoundError, load_dataset
 
     name = ds_meta.get("name")
-    if name not in DATASETS:
+    if not isinstance(name, str) or name not in DATASETS:
         problems.append(f"unknown dataset {name!r} in the predictions file; known datasets: {', '.join(DATASETS)}")
         return None
     kind = DATASETS[name].kind
     try:
         if kind == "synthetic":
-            return load_dataset(name, scale=ds_meta.get("scale"), seed=int(ds_meta.get("seed") or 0), generate=False)
+            scale, seed = ds_meta.get("scale"), ds_meta.get("seed") or 0
+            if not (scale is None or isinstance(scale, int | float | str)) or not isinstance(seed, int):
+                problems.append(f"the predictions' dataset record has an invalid scale {scale!r:.40} or seed "
+                                f"{seed!r:.40}")  # fmt: skip
+                return None
+            return load_dataset(name, scale=scale, seed=seed, generate=False)
         return load_dataset(name, generate=False)
     except (DatasetNotFoundError, ValueError, KeyError) as err:
         problems.append(f"dataset {name!r} is not available to score against: {err}")
@@ -255,10 +335,12 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                         "(starting with a letter or digit)")  # fmt: skip
     m = _load_meta(meta, problems)
     try:
-        preds = read_predictions(predictions_path)
+        header = read_predictions(predictions_path, header_only=True)
+        ds = dataset if dataset is not None else _resolve_submission_dataset(header.dataset, problems)
+        # Array shapes are checked against the dataset's trials before any array is read.
+        preds = read_predictions(predictions_path, dataset=ds) if ds is not None else header
     except PredictionsError as err:
         raise SubmissionError(problems + err.problems) from None
-    ds = dataset if dataset is not None else _resolve_submission_dataset(preds.dataset, problems)
     version = str(m.get("version", "0"))
     scores = None
     if ds is not None:
@@ -273,10 +355,12 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                  "split": {"trials_sha256": split_sha256(ds.split(preds.split.get("name", "test")))
                            if preds.split.get("name", "test") in ds.splits else ""},
                  "estimator": {"name": name, "version": version, "params": m.get("params", {})},
-                 "provenance": {"predictions_sha256": preds.sha256}}  # fmt: skip
+                 "provenance": {"predictions_sha256": preds.sha256 if scores is not None else None}}  # fmt: skip
         path = entry_path(lb, probe["dataset"], name, version)
         old = _read_entry(path) if path.exists() else None
-        if path.exists() and (old is None or old.get("entry", {}).get("content_sha256") != content_sha256(probe)):
+        # Predictions that cannot be scored never equal an existing (scored) entry: no need to hash them.
+        if path.exists() and (old is None or scores is None
+                              or old.get("entry", {}).get("content_sha256") != content_sha256(probe)):
             problems.append(_conflict_message(path, probe))
     if problems or scores is None:
         raise SubmissionError(problems or ["predictions could not be scored"])
@@ -330,7 +414,7 @@ class Row:
     split: str
     split_sha256: str
     n_trials: int
-    rank: int
+    rank: int | None  # None: the entry has no score, so it is listed last and not ranked
     name: str
     version: str
     family: str
@@ -357,22 +441,33 @@ def _flagged(d: dict[str, Any]) -> bool:
     marks = {f"{ds}:{split}", ds, f"{ds}:*"}
     used = list(d["estimator"].get("trained_on", [])) + list(d["estimator"].get("tuned_on", []))
     used += list(d.get("provenance", {}).get("trained_on", [])) + list(d.get("provenance", {}).get("tuned_on", []))
-    return any(u in marks for u in used)
+    return any(isinstance(u, str) and u in marks for u in used)
 
 
-def load_entries(directory: str | os.PathLike[str] | None = None,
-                 datasets: list[str] | None = None, board: str = LOCAL) -> list[dict[str, Any]]:  # fmt: skip
-    """Every valid entry dict of one board (sorted by path); unreadable or invalid files raise naming the file.
+def load_entries(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+                 board: str = LOCAL, skipped: list[str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """Every valid entry dict of one board (sorted by path).
 
     ``directory`` None is the local board (:func:`leaderboard_dir`); each entry's ``entry.board`` says which.
+    A malformed entry file (not JSON, not the schema) is reported and skipped, never fatal: one bad file on
+    disk must not take the board down for everyone. Each skip is a warning and, when ``skipped`` is a
+    list, one line appended to it.
     """
     lb = leaderboard_dir(directory) if board == LOCAL or directory is None else Path(directory)
     out = []
     for path in sorted((lb / "entries").glob("*/*/*.json")):
         d = _read_entry(path)
-        if d is None:
-            raise ResultSchemaError(f"{path}: leaderboard entry is not valid JSON")
-        validate_result(d, source=str(path))
+        try:
+            if d is None:
+                raise ResultSchemaError("leaderboard entry is not valid JSON", str(path))
+            validate_result(d, source=str(path))
+        except ResultSchemaError as err:
+            line = f"skipped malformed leaderboard entry {path.relative_to(lb)}: {err.problems[0]}" + (
+                f" (+{len(err.problems) - 1} more)" if len(err.problems) > 1 else "")
+            warnings.warn(line, stacklevel=2)
+            if skipped is not None:
+                skipped.append(line)
+            continue
         if datasets and d["dataset"]["name"] not in datasets:
             continue
         d.setdefault("entry", {})["path"] = str(path.relative_to(lb))
@@ -392,14 +487,15 @@ def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[t
 
 
 def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
-              reference: bool = True, local: bool = True) -> list[Row]:  # fmt: skip
+              reference: bool = True, local: bool = True, skipped: list[str] | None = None) -> list[Row]:  # fmt: skip
     """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for
-    the rules), in deterministic order. ``reference``/``local`` False leave that board out."""
+    the rules), in deterministic order. ``reference``/``local`` False leave that board out; malformed entry
+    files are skipped (see :func:`load_entries`)."""
     best: dict[tuple[str, ...], dict[str, Any]] = {}
     for path, board in _boards(directory, reference):
         if board == LOCAL and not local:
             continue
-        for d in load_entries(path, datasets, board=board):
+        for d in load_entries(path, datasets, board=board, skipped=skipped):
             rel, _ = release_key(d["dataset"])
             key = (rel, d["split"]["trials_sha256"], d["estimator"]["name"], d["estimator"]["version"], board)
             old = best.get(key)
@@ -414,12 +510,13 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
     for g in sorted(groups):
         ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
                                               d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
+        scored = [d for d in ds if d["summary"].get("qad_mean_deg") is not None]
         for i, d in enumerate(ds, 1):
             s = d["summary"]
             rows.append(Row(
                 dataset=g[0], dataset_version=str(d["dataset"]["version"]), dataset_sha256=d["dataset"]["sha256"],
                 scale=d["dataset"].get("scale"), split=g[2], split_sha256=g[3], n_trials=d["split"]["n_trials"],
-                rank=i, name=d["estimator"]["name"], version=d["estimator"]["version"],
+                rank=i if i <= len(scored) else None, name=d["estimator"]["name"], version=d["estimator"]["version"],
                 family=d["estimator"]["family"], kind=d["entry"].get("kind", "baseline"),
                 qad_mean_deg=s.get("qad_mean_deg"), qad_std_deg=s.get("qad_std_deg"),
                 heading_rmse_deg=s.get("heading_rmse_deg"), inclination_rmse_deg=s.get("inclination_rmse_deg"),
@@ -430,6 +527,10 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 release_ok=release_key(d["dataset"])[1], board=d["entry"]["board"],
             ))  # fmt: skip
     return rows
+
+
+def _rank(r: Row) -> float:
+    return float("inf") if r.rank is None else float(r.rank)
 
 
 def _num(x: Any) -> float:
@@ -456,8 +557,16 @@ submissions (data home). Duplicates: one row per estimator, version and board; t
 """
 
 
+def md_cell(text: Any) -> str:
+    """``text`` safe inside one Markdown table cell: no line breaks or control characters, ``|`` and the
+    characters Markdown or HTML would interpret escaped. Every cell the renderers emit goes through it."""
+    t = re.sub(r"[\x00-\x1f\x7f]+", " ", str(text))
+    t = t.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
+    return t.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
 def _group_title(r: Row) -> str:
-    head = f"## {r.dataset} · release `{r.release}` · split {r.split} ({r.n_trials} trials)"
+    head = f"## {md_cell(r.dataset)} · release `{md_cell(r.release)}` · split {md_cell(r.split)} ({r.n_trials} trials)"
     if not r.release_ok:
         head += (f"\n\n**Not ranked with its release:** the dataset file (sha256 `{r.dataset_sha256[:12]}`) does "
                  "not match the release fingerprint (`imubench datasets --verify`).")
@@ -465,15 +574,15 @@ def _group_title(r: Row) -> str:
 
 
 def _label(r: Row) -> str:
-    return r.name + (" †" if r.flagged else "") + (" *(local)*" if r.board == LOCAL else "")
+    return md_cell(r.name) + (" †" if r.flagged else "") + (" *(local)*" if r.board == LOCAL else "")
 
 
 def _md_rows(rows: list[Row]) -> list[list[str]]:
-    return [[str(r.rank), _label(r), r.version, r.family,
+    return [["—" if r.rank is None else str(r.rank), _label(r), md_cell(r.version), md_cell(r.family),
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
              _f(r.pos_mean_cm),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
-             r.kind, r.board] for r in rows]  # fmt: skip
+             md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
@@ -503,9 +612,9 @@ def overview_key(r: Row) -> tuple[str, ...]:
 
 def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
     """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
-    ranks: dict[tuple[str, ...], list[int]] = {}
+    ranks: dict[tuple[str, ...], list[float]] = {}
     for r in rows:
-        ranks.setdefault(overview_key(r), []).append(r.rank)
+        ranks.setdefault(overview_key(r), []).append(_rank(r))
     return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
 
 
@@ -525,10 +634,11 @@ def format_overview(rows: list[Row]) -> str:
     names = overview_order(rows)
     headers = ["estimator"]
     for (ds, rel, split, _) in groups:
-        headers += [f"{ds} `{rel.split('@', 1)[-1]}` {split}: QAD (°)", "time (ms)"]
+        headers += [f"{md_cell(ds)} `{md_cell(rel.split('@', 1)[-1])}` {md_cell(split)}: QAD (°)", "time (ms)"]
     table = []
     for n in names:
-        line = [n[0] + ("" if n[1] in ("", "0") else f" {n[1]}") + (" *(local)*" if n[2] == LOCAL else "")]
+        line = [md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}")
+                + (" *(local)*" if n[2] == LOCAL else "")]
         for g in groups.values():
             r = g.get(n)
             if r is None:
