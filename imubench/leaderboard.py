@@ -29,6 +29,7 @@ ties broken by the larger content hash. Rows whose estimator was trained or tune
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -37,13 +38,14 @@ import math
 import os
 import re
 import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from imubench.errors import InputError, ProblemsError
-from imubench.io import atomic_write_json, atomic_write_text, file_lock
+from imubench.io import atomic_write_json, atomic_write_text, clean_stale_tmp, file_lock
 from imubench.paths import data_home, safe_name
 from imubench.results import (
     PredictionsError,
@@ -138,8 +140,12 @@ def _entry_dict(result: Result | dict[str, Any], kind: str, meta: dict[str, Any]
     return d
 
 
-def _lock(directory: Path) -> Any:
-    return file_lock(directory / "entries" / ".lock")
+@contextlib.contextmanager
+def _lock(directory: Path) -> Iterator[None]:
+    """The board's write lock; temporary files an interrupted writer left behind are removed under it."""
+    with file_lock(directory / "entries" / ".lock"):
+        clean_stale_tmp(directory)
+        yield
 
 
 def write_entry(result: Result | dict[str, Any], kind: str = "baseline", meta: dict[str, Any] | None = None,
@@ -693,14 +699,27 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
                 local: bool = True) -> str:  # fmt: skip
     """The rendered leaderboard, reference and local rows together (optionally for some dataset names)."""
     names = [dataset] if isinstance(dataset, str) else dataset
-    return render(load_rows(directory, names, reference=reference, local=local), fmt)
+    text = render(load_rows(directory, names, reference=reference, local=local), fmt)
+    if fmt != "md":
+        return text
+    return _with_sections(text, [(p, b) for p, b in _boards(directory, reference) if b != LOCAL or local], names)
+
+
+def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None) -> str:
+    """The markdown page plus the study sections stored beside the entries (robustness)."""
+    from imubench.studies.board import robustness_markdown
+
+    extra = robustness_markdown(boards, datasets)
+    return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 
 
 def _write_markdown_locked(lb: Path) -> Path:
     # The reference board's page shows only its own entries; a local board's page shows both boards.
     ref = reference_dir()
     only_ref = ref is not None and ref.resolve() == lb.resolve()
-    return atomic_write_text(lb / "LEADERBOARD.md", render(load_rows(lb, reference=not only_ref), "md"))
+    boards = [(lb, REFERENCE)] if only_ref else _boards(lb, True)
+    return atomic_write_text(lb / "LEADERBOARD.md", _with_sections(render(load_rows(lb, reference=not only_ref),
+                                                                          "md"), boards))  # fmt: skip
 
 
 def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:
