@@ -13,12 +13,13 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # usage errors print as plain lines, not a box
 )
 
 
 def _load_commands() -> None:
     # Imported for their @app.command side effects; each module owns one command group.
-    from imubench.cli import board, data, estimators_cmd, pose, run, train  # noqa: F401
+    from imubench.cli import board, data, estimators_cmd, pose, run, study, train  # noqa: F401
 
 
 _load_commands()
