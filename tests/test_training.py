@@ -398,3 +398,21 @@ def test_retrained_weights_at_the_same_path_are_not_served_from_the_job_cache(sm
         if src == first:
             before = res.summary["qad_mean_deg"]
     assert res.summary["qad_mean_deg"] != before
+# --- shipped weights --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("dataset", ["synth-ergowear", "synth-mtwawinda"])
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_shipped_weights_exist_load_and_say_how_they_were_trained(name, dataset):
+    from imubench.data.segments import SEGMENT_SETS
+
+    est = imubench.make_estimator(name)
+    path = est.weights_for(dataset)
+    assert path.stat().st_size < 2_000_000
+    state, prov = load_weights(path)  # hash-checked, weights_only
+    assert prov["model"]["name"] == name and prov["dataset"]["name"] == dataset
+    assert tuple(prov["segments"]) == SEGMENT_SETS[dataset.split("-")[1]].segments
+    assert prov["dataset"]["scale"] == 1.0 and prov["dataset"]["seed"] == 0
+    assert prov["recipe"] == TrainConfig().to_dict()  # the paper's recipe
+    t = prov["training"]
+    assert t["epochs_run"] == len(t["history"]) and t["complete"] == (t["epochs_run"] == 25)
+    assert prov["trained_on"] == [f"{dataset}:train"] and prov["command"].startswith(f"imubench train {name}")
+    est.reset(TrialSpec(tuple(prov["segments"]), 60.0, dataset))  # builds the network from the provenance
