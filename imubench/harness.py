@@ -195,7 +195,9 @@ class JobOutput:
 
 
 def _trial_spec(dataset: Any, trial: Any) -> TrialSpec:
-    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name)
+    # A dataset view may withhold the magnetometer (the robustness study's mag-off level): say so to estimators.
+    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name,
+                     use_magnetometer=bool(getattr(dataset, "use_magnetometer", True)))
 
 
 def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
@@ -324,18 +326,21 @@ def _has_estimate(spec: EstimatorSpec) -> bool:
     return callable(getattr(est, "estimate", None))
 
 
-def _iter_local(calls: list[tuple[EstimatorSpec, Any, str, bool]], jobs: int) -> Iterator[JobOutput]:
+def _iter_local(calls: list[tuple[Any, ...]], jobs: int, fn: Any = run_job) -> Iterator[Any]:
+    """``fn(*call)`` for every call, in this process (``jobs=1``) or in ``jobs`` local processes, as they finish.
+    ``fn`` takes a ``parent_pid`` keyword, as :func:`run_job` does (a worker exits when its parent dies)."""
     if jobs == 1 or len(calls) <= 1:
         for c in calls:
-            yield run_job(*c)
+            yield fn(*c)
         return
     from joblib import Parallel, delayed
 
     par = Parallel(n_jobs=jobs, return_as="generator_unordered")
-    yield from par(delayed(run_job)(*c, parent_pid=os.getpid()) for c in calls)
+    yield from par(delayed(fn)(*c, parent_pid=os.getpid()) for c in calls)
 
 
-def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str, bool]], scheduler: Any) -> Iterator[JobOutput]:
+def _iter_dask(calls: list[tuple[Any, ...]], scheduler: Any, fn: Any = run_job) -> Iterator[Any]:
+    """``fn(*call)`` for every call on a Dask cluster (an address or a ``Client``), as they finish."""
     try:
         from distributed import Client, as_completed
     except ImportError as err:
@@ -345,7 +350,7 @@ def _iter_dask(calls: list[tuple[EstimatorSpec, Any, str, bool]], scheduler: Any
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     try:
-        futures = [client.submit(run_job, *c, pure=False) for c in calls]
+        futures = [client.submit(fn, *c, pure=False) for c in calls]
         for fut in as_completed(futures):
             yield fut.result()
             fut.release()
@@ -551,6 +556,15 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
+def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput], probe: dict[str, Any],
+                out_dir: Path | None, wall_s: float) -> Result | str:
+    """:func:`_build_result` in whatever process this runs; a predictions problem comes back as its message."""
+    try:
+        return _build_result(spec, dataset, split, outputs, probe, out_dir, wall_s)
+    except PredictionsError as err:
+        return str(err)
+
+
 def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int | None, backend: str,
               scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
               strict: bool, phases: dict[str, float] | None = None,
@@ -586,7 +600,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     done = _execute(calls, jobs, backend, scheduler, progress, cache, stats, causality=stream_check)
     phases["jobs"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    results = []
+    tasks = []
     for spec, ds in specs_and_datasets:
         if (spec.key, ds.sha256) not in probes:
             continue
@@ -596,11 +610,22 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
             failures += bad
             continue
         folder = Path(out_dir) if out_dir is not None else results_dir() / safe_name(ds.name)
-        try:
-            results.append(_build_result(spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder,
-                                         time.perf_counter() - t0))  # fmt: skip
-        except PredictionsError as err:
-            failures.append(JobFailure(spec.name, ds.name, "(scoring)", str(err)))
+        tasks.append((spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder, time.perf_counter() - t0))
+    # Scoring (QAD, heading/inclination, position error through the kinematic model) and writing the files
+    # take seconds per result: spread them over the workers too (each result is independent).
+    n = default_jobs(jobs) if backend == "local" else 1
+    if n > 1 and len(tasks) > 1:
+        from joblib import Parallel, delayed
+
+        built = Parallel(n_jobs=n)(delayed(_score_task)(*t) for t in tasks)
+    else:
+        built = [_score_task(*t) for t in tasks]
+    results = []
+    for (spec, ds, *_), out in zip(tasks, built, strict=True):
+        if isinstance(out, str):
+            failures.append(JobFailure(spec.name, ds.name, "(scoring)", out))
+        else:
+            results.append(out)
     phases["scoring + files"] = time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
