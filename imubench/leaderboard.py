@@ -164,6 +164,29 @@ def write_entry(result: Result | dict[str, Any], kind: str = "baseline", meta: d
     return path
 
 
+def prune_superseded(written: list[Path], directory: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Remove entries of ``directory`` that ``written`` entries supersede: the same release, split, estimator
+    and version at another path (e.g. the layout before releases). Returns the removed paths."""
+    lb = leaderboard_dir(directory)
+
+    def key(d: dict[str, Any]) -> tuple[str, ...]:
+        return (release_key(d["dataset"])[0], d["split"]["trials_sha256"], d["estimator"]["name"],
+                str(d["estimator"]["version"]))  # fmt: skip
+
+    keep = {p.resolve() for p in written}
+    new = {key(d) for p in written if (d := _read_entry(p)) is not None}
+    removed = []
+    with _lock(lb):
+        for path in sorted((lb / "entries").glob("*/*/*.json")):
+            d = _read_entry(path)
+            if d is not None and path.resolve() not in keep and key(d) in new:
+                path.unlink()
+                removed.append(path)
+                if not any(path.parent.iterdir()):
+                    path.parent.rmdir()
+    return removed
+
+
 def _write_locked(path: Path, d: dict[str, Any], overwrite: bool) -> None:
     if path.exists():
         old = _read_entry(path)
@@ -479,10 +502,10 @@ def load_entries(directory: str | os.PathLike[str] | None = None, datasets: list
 def _boards(directory: str | os.PathLike[str] | None, reference: bool) -> list[tuple[Path, str]]:
     """(path, board) pairs to read: the reference board (when asked and present) and the local one."""
     local = leaderboard_dir(directory)
-    ref = reference_dir() if reference else None
+    ref = reference_dir()
     if ref is not None and ref.resolve() == local.resolve():
-        return [(ref, REFERENCE)]
-    out = [(ref, REFERENCE)] if ref is not None and (ref / "entries").is_dir() else []
+        return [(ref, REFERENCE)]  # the directory asked for is the reference board itself
+    out = [(ref, REFERENCE)] if reference and ref is not None and (ref / "entries").is_dir() else []
     return [*out, (local, LOCAL)]
 
 
@@ -676,14 +699,27 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
                 local: bool = True) -> str:  # fmt: skip
     """The rendered leaderboard, reference and local rows together (optionally for some dataset names)."""
     names = [dataset] if isinstance(dataset, str) else dataset
-    return render(load_rows(directory, names, reference=reference, local=local), fmt)
+    text = render(load_rows(directory, names, reference=reference, local=local), fmt)
+    if fmt != "md":
+        return text
+    return _with_sections(text, [(p, b) for p, b in _boards(directory, reference) if b != LOCAL or local], names)
+
+
+def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None) -> str:
+    """The markdown page plus the study sections stored beside the entries (robustness)."""
+    from imubench.studies.board import robustness_markdown
+
+    extra = robustness_markdown(boards, datasets)
+    return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 
 
 def _write_markdown_locked(lb: Path) -> Path:
     # The reference board's page shows only its own entries; a local board's page shows both boards.
     ref = reference_dir()
     only_ref = ref is not None and ref.resolve() == lb.resolve()
-    return atomic_write_text(lb / "LEADERBOARD.md", render(load_rows(lb, reference=not only_ref), "md"))
+    boards = [(lb, REFERENCE)] if only_ref else _boards(lb, True)
+    return atomic_write_text(lb / "LEADERBOARD.md", _with_sections(render(load_rows(lb, reference=not only_ref),
+                                                                          "md"), boards))  # fmt: skip
 
 
 def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:
