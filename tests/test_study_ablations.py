@@ -158,3 +158,12 @@ def test_paper_values_and_marks_match_the_paper_s_tables() -> None:
     # The rule (better / worse by < 1° / worse, against the column's baseline) gives the paper's own marks on
     # every cell but these, where the paper's typesetting disagrees with its numbers.
     assert disagree == [("synth-mtwawinda", "6d", "tgcn", "worse", 30.23, 37.21)]
+
+
+def test_a_changed_budget_never_reuses_cells(tmp_path: Path) -> None:
+    ds = make_toy_dataset(tmp_path / "toy.h5", n_test=1, n_train=0, t=40)
+    a = cell_path(tmp_path, Budget("reduced", epochs=4), ds, "lstm", "baseline")
+    b = cell_path(tmp_path, Budget("reduced", epochs=5), ds, "lstm", "baseline")
+    assert a != b and a.parent.parent.name.startswith("reduced-")
+    assert cell_path(tmp_path, Budget("reduced", epochs=4), ds, "lstm", "baseline") == a
+    assert "batch 8 (paper: 64)" in Budget("x", epochs=4, batch_size=8).describe()

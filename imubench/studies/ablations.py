@@ -6,7 +6,7 @@ table. Each cell trains with :func:`imubench.training.train` (``resume=True``: a
 from its last epoch checkpoint), evaluates the best weights on the test split with :func:`imubench.evaluate`
 (QAD and the full-body streaming step latency) and writes one JSON record atomically::
 
-    <root>/<budget>/<dataset>-<sha12>/<model>__<variant>.json      (root: <data home>/studies/ablations)
+    <root>/<budget>-<hash>/<dataset>-<sha12>/<model>__<variant>.json   (root: <data home>/studies/ablations)
 
 A finished record is never recomputed, so an interrupted study resumes where it stopped, on any backend:
 cells are independent jobs on local processes or an existing Dask cluster (the harness's backends), and
@@ -48,10 +48,14 @@ class Budget:
     scale: float | str | None = None
     model_params: tuple[tuple[str, Any], ...] = ()
     note: str = ""
+    batch_size: int | None = None
 
     def overrides(self) -> dict[str, Any]:
         """TrainConfig changes of this budget (on top of a variant's)."""
-        return {} if self.epochs is None else {"epochs": int(self.epochs)}
+        out: dict[str, Any] = {} if self.epochs is None else {"epochs": int(self.epochs)}
+        if self.batch_size is not None:
+            out["batch_size"] = int(self.batch_size)
+        return out
 
     def describe(self) -> str:
         """One line printed on every table: the budget and how it differs from the paper's."""
@@ -61,18 +65,21 @@ class Budget:
         scale = "1 (default)" if self.scale is None else str(self.scale)
         params = ", ".join(f"{k}={v}" for k, v in self.model_params) or "shipped sizes"
         full = " (the paper's recipe)" if self.name == "full" else ""
-        return (f"budget {self.name!r}{full}: {epochs} epochs (paper: 25), dataset scale {scale}, "
+        batch = "" if self.batch_size is None else f", batch {self.batch_size} (paper: 64)"
+        return (f"budget {self.name!r}{full}: {epochs} epochs (paper: 25){batch}, dataset scale {scale}, "
                 f"networks: {params}" + (f"; {self.note}" if self.note else ""))  # fmt: skip
 
     def record(self) -> dict[str, Any]:
-        return {"name": self.name, "epochs": self.epochs, "scale": self.scale,
+        return {"name": self.name, "epochs": self.epochs, "scale": self.scale, "batch_size": self.batch_size,
                 "model_params": dict(self.model_params), "note": self.note}  # fmt: skip
 
 
 BUDGETS: dict[str, Budget] = {
     "full": Budget("full"),
     # For this project's 2-core machines; sized by measuring per-cell time (docs/studies.md).
-    "reduced": Budget("reduced", epochs=3, scale=0.1, note="about 10 % of each trial's length"),
+    "reduced": Budget("reduced", epochs=4, scale=0.1, batch_size=8,
+                      note="trials 10 % as long; batch 8 so that a short run still makes about 60-90 optimizer "
+                           "steps (the full recipe makes about 75)"),
     # Seconds per cell: for tests and for trying the command.
     "smoke": Budget("smoke", epochs=1, scale="small", model_params=(("hidden", 8),), note="tests only"),
 }
@@ -99,8 +106,13 @@ def default_root() -> Path:
 
 
 def cell_path(root: Path, budget: Budget, dataset: Any, model: str, variant: str) -> Path:
-    """Where the record of one cell lives (see the module docs)."""
-    return Path(root) / _safe(budget.name) / f"{_safe(dataset.name)}-{dataset.sha256[:12]}" / \
+    """Where the record of one cell lives (see the module docs); the budget folder carries a hash of the
+    budget's content, so a changed budget never reuses cells trained under the old one."""
+    import hashlib
+    import json
+
+    key = hashlib.sha256(json.dumps(budget.record(), sort_keys=True).encode()).hexdigest()[:8]
+    return Path(root) / f"{_safe(budget.name)}-{key}" / f"{_safe(dataset.name)}-{dataset.sha256[:12]}" / \
         f"{_safe(model)}__{_safe(variant)}.json"
 
 
