@@ -35,6 +35,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }  # fmt: skip
 #: Slightly worse than the baseline means less than this many degrees worse (the paper's threshold).
 SLIGHT_DEG = 1.0
+#: The paper's (and TrainConfig's default) number of epochs.
+PAPER_EPOCHS = 25
 
 
 @dataclass(frozen=True)
@@ -59,9 +61,7 @@ class Budget:
 
     def describe(self) -> str:
         """One line printed on every table: the budget and how it differs from the paper's."""
-        from imubench.training import TrainConfig
-
-        epochs = self.epochs or TrainConfig().epochs
+        epochs = self.epochs or PAPER_EPOCHS
         scale = "1 (default)" if self.scale is None else str(self.scale)
         params = ", ".join(f"{k}={v}" for k, v in self.model_params) or "shipped sizes"
         full = " (the paper's recipe)" if self.name == "full" else ""
