@@ -16,7 +16,6 @@ each of our cells as the paper does, relative to our own baseline row: better, s
 
 from __future__ import annotations
 
-import re
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -26,6 +25,7 @@ from typing import Any
 
 from imubench.io import atomic_write_json
 from imubench.studies.paper_ablations import PAPER_DATASETS, PAPER_MODELS, PAPER_VARIANTS, paper_cell, paper_cells
+from imubench.studies.robustness import _safe
 
 #: Each variant as its changes to the paper's recipe (TrainConfig fields).
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -92,10 +92,6 @@ def get_budget(name: str | Budget) -> Budget:
     if name not in BUDGETS:
         raise KeyError(f"unknown budget {name!r}; known budgets: {', '.join(BUDGETS)}")
     return BUDGETS[name]
-
-
-def _safe(part: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+-]", "_", str(part))[:80]
 
 
 def default_root() -> Path:

@@ -11,20 +11,16 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from imubench._version import __version__
 from imubench.io import atomic_write_json
+from imubench.studies.robustness import _safe
 
 SCHEMA_VERSION = 1
 FOLDER = "robustness"
-
-
-def _safe(part: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+-]", "_", part)[:80]
 
 
 def board_record(study: Any, dataset: str) -> dict[str, Any]:
