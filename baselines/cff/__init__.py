@@ -30,5 +30,6 @@ if find_spec("imubench.training") is not None:
                            "weights: see docs/cff.md", False),
     ):
         register_estimator(_cls.name, _cls, version="1.0", family="hybrid-cff", reference=_PAPER + _ref,
-                           trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else ())
+                           trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else (),
+                           baseline=True)  # run-baselines skips a dataset it has no weights for
     __all__ += ["LSTM_MG_DETACH", "LSTM_MG_FEEDBACK", "TGCN_MG_DETACH", "TGCN_MG_FEEDBACK"]

@@ -94,6 +94,10 @@ class _ConstCorrected(BaseEstimator):
         self.corrections = corrections
         self.allow_other_dataset = allow_other_dataset
 
+    def has_weights_for(self, dataset: str) -> bool:
+        """Whether this estimator can run on ``dataset`` (given or shipped corrections): run-baselines asks."""
+        return self.corrections is not None or corrections_path(self.name, dataset).is_file()
+
     def _load(self, spec: TrialSpec) -> dict[str, Any]:
         if self.corrections is not None:
             path = Path(os.fspath(self.corrections)).expanduser()
@@ -152,7 +156,7 @@ def _trained_on(name: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-@register_estimator("madgwick-marg-const", version="1.0", family="hybrid-cff",
+@register_estimator("madgwick-marg-const", version="1.0", family="hybrid-cff", baseline=True,
                     trained_on=_trained_on("madgwick-marg-const"),
                     reference="madgwick-marg times one constant rotation per segment fitted on the training split")
 class MadgwickMARGConst(_ConstCorrected):
@@ -162,7 +166,7 @@ class MadgwickMARGConst(_ConstCorrected):
     filter_cls = MadgwickMARG
 
 
-@register_estimator("madgwick-imu-const", version="1.0", family="hybrid-cff",
+@register_estimator("madgwick-imu-const", version="1.0", family="hybrid-cff", baseline=True,
                     trained_on=_trained_on("madgwick-imu-const"),
                     reference="madgwick-imu times one constant rotation per segment fitted on the training split")
 class MadgwickIMUConst(_ConstCorrected):
