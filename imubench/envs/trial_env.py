@@ -80,11 +80,16 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
             raise InputError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self._canvas: Any = None
-        if render_mode == "rgb_array":
-            from imubench.kinematics import skeleton_for
+        from imubench.kinematics import KinematicsError, skeleton_for
 
-            skeleton_for(self.dataset.segments)  # refuse a dataset without a kinematic model now, not mid-episode
-        self.metadata = {**type(self).metadata, "render_fps": float(self.dataset.fs)}
+        modes = list(type(self).metadata["render_modes"])
+        try:
+            skeleton_for(self.dataset.segments)
+        except KinematicsError:
+            if render_mode == "rgb_array":
+                raise  # refuse a dataset without a kinematic model now, not mid-episode
+            modes = [m for m in modes if m != "rgb_array"]  # e.g. BROAD's single IMU: no skeleton to draw
+        self.metadata = {**type(self).metadata, "render_fps": float(self.dataset.fs), "render_modes": modes}
         s = len(self.dataset.segments)
         vec = spaces.Box(-np.inf, np.inf, shape=(s, 3), dtype=np.float32)
         self.observation_space = spaces.Dict(
