@@ -114,8 +114,14 @@ def collate(trials: Sequence[TrialTensors]) -> Batch:
     return Batch(inputs=inputs, target=target, target_valid=target_valid, ids=tuple(tr.id for tr in trials))
 
 
-def batches(items: Sequence[TrialTensors], batch_size: int, generator: torch.Generator | None = None) -> list[Batch]:
-    """``items`` in batches of ``batch_size`` (shuffled with ``generator`` when given, else in order)."""
+def batch_groups(items: Sequence[TrialTensors], batch_size: int,
+                 generator: torch.Generator | None = None) -> list[list[TrialTensors]]:  # fmt: skip
+    """``items`` in groups of ``batch_size`` (shuffled with ``generator`` when given, else in order)."""
     order = torch.randperm(len(items), generator=generator).tolist() if generator is not None else range(len(items))
     order = list(order)
-    return [collate([items[i] for i in order[k : k + batch_size]]) for k in range(0, len(order), batch_size)]
+    return [[items[i] for i in order[k : k + batch_size]] for k in range(0, len(order), batch_size)]
+
+
+def batches(items: Sequence[TrialTensors], batch_size: int, generator: torch.Generator | None = None) -> list[Batch]:
+    """:func:`batch_groups`, each collated into a padded :class:`Batch`."""
+    return [collate(group) for group in batch_groups(items, batch_size, generator)]

@@ -25,17 +25,17 @@ import numpy as np
 import torch
 
 from imubench.errors import InputError
-from imubench.estimators import TrialSpec, estimator_info, make_estimator
+from imubench.estimators import estimator_info, make_estimator
 from imubench.io import atomic_write_bytes
 from imubench.paths import data_home
 from imubench.results.identity import split_record
 from imubench.training.augment import augment, strength
 from imubench.training.config import TrainConfig
-from imubench.training.data import TrialTensors, batches, collate, cut_windows, load_split
+from imubench.training.data import TrialTensors, batch_groups, batches, collate, cut_windows, load_split
 from imubench.training.estimator import TorchEstimator
 from imubench.training.losses import get_loss, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
-from imubench.training.weights import save_weights
+from imubench.training.weights import read_provenance, save_weights
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -229,10 +229,8 @@ def train(
         items = cut_windows([_with_extra(est, augment(t, config, level, gen)) for t in train_trials], config.window)
         module.train()
         train_loss = train_weight = 0.0
-        order = torch.randperm(len(items), generator=gen).tolist()
-        for start in range(0, len(order), config.batch_size):
+        for chunk in batch_groups(items, config.batch_size, generator=gen):
             lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
-            chunk = [items[i] for i in order[start : start + config.batch_size]]
             loss_value, n_valid = train_step(module, optimizer, chunk, loss_fn, lr, config.clip_value, micro_batch)
             if not math.isfinite(loss_value):
                 raise FloatingPointError(f"training loss became {loss_value} at epoch {epoch + 1}, step {step + 1}")
@@ -276,9 +274,9 @@ def train(
             "steps_per_epoch": steps_per_epoch, "micro_batch": micro_batch, "best_epoch": best["epoch"],
             "best_val_loss": best["loss"],
             "best_val_qad_deg": best["qad_deg"], "wall_s": wall,
-            "minutes_per_epoch": wall / 60 / max(epochs_run - 0, 1) if epochs_run else None, "history": history,
+            "minutes_per_epoch": wall / 60 / epochs_run if epochs_run else None, "history": history,
         },  # fmt: skip
-        "environment": {**sysinfo.environment(), "machine": platform.node() and platform.machine(),
+        "environment": {**sysinfo.environment(), "machine": platform.machine(),
                         "torch_threads": torch.get_num_threads()},  # fmt: skip
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "command": f"imubench train {model} --dataset {ds.name}" + (f" --scale {scale}" if scale is not None else ""),
@@ -287,13 +285,6 @@ def train(
     if best["state"] is None:
         raise InputError(f"no epoch finished for {model}; nothing to save")
     save_weights(weights_path, best["state"], provenance)
-    from imubench.training.weights import read_provenance
-
     say(f"best epoch {best['epoch']}/{config.epochs}: val loss {best['loss']:.4f}, val QAD {best['qad_deg']:.2f} deg; "
         f"{wall / 60:.1f} min -> {weights_path}")  # fmt: skip
     return TrainOutcome(weights_path, weights_path.with_suffix(".json"), read_provenance(weights_path))
-
-
-def spec_for(dataset: Any, config: TrainConfig) -> TrialSpec:
-    """The :class:`TrialSpec` a dataset's trials are run with under ``config``."""
-    return TrialSpec(tuple(dataset.segments), float(dataset.fs), dataset.name, config.use_magnetometer)
