@@ -385,6 +385,30 @@ def test_an_untrained_complementary_network_is_the_complementary_filter(small, t
     assert np.abs(q[0].numpy() - expect).max() < 1e-9
 
 
+
+def test_the_complementary_blends_backward_is_the_exact_adjoint():
+    """The hand-written backward equals numerical differentiation (gradcheck, float64) and autograd through the
+    same loop, for every input, including a hemisphere flip and the state carried between steps."""
+    from baselines.nn.networks import right_multiplication_matrix
+    from baselines.nn.recurrence import _forward, complementary_blend
+    from imubench import rotations_torch as rt
+
+    gen = torch.Generator().manual_seed(3)
+    b, t, s = 2, 6, 3
+    m = right_multiplication_matrix(rt.from_rotvec(0.4 * torch.randn(b, t, s, 3, generator=gen, dtype=torch.float64)))
+    glob = rt.normalize(torch.randn(b, t, s, 4, generator=gen, dtype=torch.float64))
+    q0 = rt.normalize(torch.randn(b, s, 4, generator=gen, dtype=torch.float64))
+    alpha = torch.tensor([[0.1], [0.3], [0.6]], dtype=torch.float64)
+    args = [x.clone().requires_grad_() for x in (m, glob, q0, alpha)]
+    flips = (_forward(*[a.detach() for a in args], keep=True)[1][1]).sum()
+    assert 0 < int(flips) < b * t * s  # both hemispheres occur, so the sign branch is exercised
+    assert torch.autograd.gradcheck(complementary_blend, args)
+    weight = torch.randn(b, t, s, 4, generator=gen, dtype=torch.float64)
+    ours = torch.autograd.grad((complementary_blend(*args) * weight).sum(), args)
+    theirs = torch.autograd.grad((_forward(*args)[0] * weight).sum(), args)
+    for a, c in zip(ours, theirs, strict=True):
+        assert torch.allclose(a, c, atol=1e-12, rtol=0)
+
 def test_retrained_weights_at_the_same_path_are_not_served_from_the_job_cache(small, tmp_path):
     first = train("gru", small, TrainConfig(epochs=1, seed=0), out_dir=tmp_path / "a", model_params={"hidden": 4},
                   log=None).weights_path  # fmt: skip

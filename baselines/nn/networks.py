@@ -24,6 +24,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from baselines.nn.recurrence import complementary_blend
 from imubench import rotations_torch as rt
 from imubench.training.layers import (
     OUTPUT_WIDTH,
@@ -100,19 +101,13 @@ class ComplementaryNet(nn.Module):
     def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
         q_net, backbone_state = self.backbone(inputs, None if state is None else state["backbone"])
         # q ⊗ Δq as a matrix product with Δq's right-multiplication matrix, built for all steps at once: the
-        # sequential loop then costs a handful of tensor operations per step (it dominates training time).
+        # sequential loop then costs a handful of tensor operations per step.
         step = right_multiplication_matrix(rt.from_rotvec(inputs["gyr"] * inputs["dt"][..., None, None]))
         q_global = rt.multiply(initial_orientation(inputs["acc"], inputs["mag"]), q_net)
-        q = initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]) if state is None else state["q"]
+        q0 = initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]) if state is None else state["q"]
         alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
-        out = []
-        # unbind, not q_global[:, k]: indexing's backward would write a full-size gradient at every step (O(T²)).
-        for step_k, q_glob in zip(step.unbind(1), q_global.unbind(1), strict=True):
-            q_gyro = (step_k @ q.unsqueeze(-1)).squeeze(-1)
-            q_glob = torch.where((q_gyro * q_glob).sum(-1, keepdim=True) < 0, -q_glob, q_glob)
-            q = rt.normalize(q_gyro + alpha * (q_glob - q_gyro))
-            out.append(q)
-        return torch.stack(out, dim=1), {"backbone": backbone_state, "q": q}
+        q = complementary_blend(step, q_global, q0, alpha)  # the sequential loop, with a hand-written backward
+        return q, {"backbone": backbone_state, "q": q[:, -1]}
 
 
 def right_multiplication_matrix(p: Tensor) -> Tensor:
