@@ -101,7 +101,7 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     """Simulate ``name`` ("synth-ergowear" or "synth-mtwawinda") and write it to ``path`` (HDF5, atomic).
 
     Trials are simulated by ``jobs`` worker processes (default: the available cores unless the scale is
-    tiny) in chunks of a few trials and written in plan order as they arrive, so memory stays bounded. The
+    tiny), a few at a time, and written in plan order as they arrive, so memory stays bounded. The
     same ``seed`` and ``scale`` give identical content on one machine whatever ``jobs`` is (other CPUs may
     differ in last bits: :mod:`imubench.data.release`). ``hardware`` picks the variant
     (:func:`variant_profile`); ``profile`` overrides it (tests). The fingerprint is computed on the way and
@@ -165,14 +165,13 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
         else:
             from joblib import Parallel, delayed
 
-            chunk = 2 * n_jobs  # a few trials in flight at a time: bounded memory, streamed in order
-            with Parallel(n_jobs=n_jobs) as par:
-                for i in range(0, len(plans), chunk):
-                    part = plans[i:i + chunk]
-                    for trial in par(delayed(_simulate)(family, prof, seed, p, s) for p in part):
-                        add(trial)
-                    if bar is not None:
-                        bar.update(len(part))
+            # Trials come back in plan order as a stream while the workers go on (no barrier between chunks);
+            # joblib dispatches only a few trials ahead, so memory stays bounded.
+            par = Parallel(n_jobs=n_jobs, return_as="generator", pre_dispatch="3*n_jobs")
+            for trial in par(delayed(_simulate)(family, prof, seed, p, s) for p in plans):
+                add(trial)
+                if bar is not None:
+                    bar.update(1)
     if bar is not None:
         bar.close()
     from imubench.data.dataset import Dataset
