@@ -272,15 +272,18 @@ def keypoint_errors(
     skeleton: Skeleton | str | Sequence[str],
     lengths: Mapping[str, float] | ArrayLike | None = None,
     scale: float = 1.0,
+    ref_positions: ArrayLike | None = None,
 ) -> Array:
     """Root-relative keypoint position error ``(..., K)`` in centimetres.
 
     Both poses ``(..., S, 4)`` go through the same model and lengths with the root at the origin, so the
     error is what the orientation errors alone do to the body (the root's entry is 0 by construction).
-    NaN where either pose cannot place the keypoint (a NaN reference on its path).
+    NaN where either pose cannot place the keypoint (a NaN reference on its path). ``ref_positions`` is
+    ``forward_kinematics(q_ref, skeleton, lengths, scale)`` when the caller already has it (scoring many
+    estimators against one reference); ``q_ref`` is then not used.
     """
     p_est = forward_kinematics(q_est, skeleton, lengths, scale)
-    p_ref = forward_kinematics(q_ref, skeleton, lengths, scale)
+    p_ref = forward_kinematics(q_ref, skeleton, lengths, scale) if ref_positions is None else ref_positions
     return CM * np.linalg.norm(p_est - p_ref, axis=-1)
 
 

@@ -19,6 +19,7 @@ over the trial's samples and keypoints, ``per_keypoint`` over the split's sample
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -111,8 +112,9 @@ class SplitScorer:
             self.pos_pooled = metrics.PooledStats(n_segments=len(self.keypoints))
             self.pos_errors: list[NDArray[np.float32]] = []  # (T, K-1) per trial, for the percentiles
 
-    def add(self, trial: Any, q: ArrayLike) -> dict[str, Any]:
-        """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row."""
+    def add(self, trial: Any, q: ArrayLike, ref_positions: ArrayLike | None = None) -> dict[str, Any]:
+        """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row.
+        ``ref_positions``: the reference's keypoints (:func:`kinematics.forward_kinematics`), if already known."""
         q = np.asarray(q, dtype=PREDICTIONS_DTYPE).astype(np.float64)
         ref = np.asarray(trial.quat, dtype=np.float64)
         t = ref.shape[0]
@@ -139,7 +141,7 @@ class SplitScorer:
             "per_segment_qad_mean_deg": seg_mean.tolist(), "per_segment_n": seg_n.tolist(),
         }  # fmt: skip
         if self.skeleton is not None:
-            perr = kinematics.keypoint_errors(q, ref, self.skeleton)[:, self.keypoints]
+            perr = kinematics.keypoint_errors(q, ref, self.skeleton, ref_positions=ref_positions)[:, self.keypoints]
             self.pos_pooled.add(perr)
             self.pos_errors.append(perr.astype(np.float32))
             v = perr[np.isfinite(perr)]
@@ -212,6 +214,55 @@ class SplitScorer:
                 "per_segment": self._segment_rows(allerr), "per_keypoint": per_keypoint}  # fmt: skip
 
 
+@dataclass(frozen=True)
+class ReferenceTrial:
+    """What scoring needs of a trial: its identity, reference ``quat`` ``(T, S, 4)`` (w, x, y, z, segment → NWU
+    world), motion ``mask`` ``(T,)`` or None, and the reference keypoints ``positions`` ``(T, K, 3)`` (m) or None."""
+
+    id: str
+    subject: str
+    sequence: str
+    quat: NDArray[np.float64]
+    mask: NDArray[np.bool_] | None
+    positions: NDArray[np.float64] | None
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.quat.shape[0])
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.quat.shape[1])
+
+
+#: Reference trials already read and put through the kinematic model, per (file, content hash, trial): a
+#: process that scores many estimators on one split (the suite's scoring workers) does this once per trial.
+_REFERENCES: dict[tuple[str, str, str], ReferenceTrial] = {}
+_REFERENCES_MAX = 512
+
+
+def _reference(dataset: Any, tid: str, skeleton: Any) -> ReferenceTrial:
+    from imubench.data.dataset import Dataset
+
+    cacheable = type(dataset) is Dataset  # a view (e.g. a perturbed copy) may not keep the file's reference
+    key = (str(dataset.path), str(dataset.sha256), tid)
+    if cacheable and key in _REFERENCES:
+        return _REFERENCES[key]
+    trial = dataset.trial(tid)
+    quat = np.asarray(trial.quat, dtype=np.float64)
+    positions = None if skeleton is None else kinematics.forward_kinematics(quat, skeleton)
+    mask = None if trial.mask is None else np.asarray(trial.mask, bool)
+    for arr in (quat, mask, positions):
+        if arr is not None:
+            arr.flags.writeable = False  # shared by every later caller
+    ref = ReferenceTrial(trial.id, trial.subject, trial.sequence, quat, mask, positions)
+    if cacheable:
+        if len(_REFERENCES) >= _REFERENCES_MAX:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = ref
+    return ref
+
+
 def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], dataset: Any,
                       split: str | None) -> list[str]:  # fmt: skip
     """Problems of a predictions file's declared dataset and split against the ``dataset`` scored on.
@@ -268,12 +319,12 @@ def score_predictions(predictions: Any, dataset: Any, split: str | None = None) 
     for tid in expected:
         if tid not in arrays:
             continue
-        trial = dataset.trial(tid)
+        trial = _reference(dataset, tid, scorer.skeleton)
         found = quaternion_problems(tid, arrays[tid], (trial.n_samples, trial.n_segments, 4))
         if found or problems:
             problems.extend(found)
             continue  # keep checking the other trials so every problem is listed
-        scorer.add(trial, arrays[tid])
+        scorer.add(trial, arrays[tid], trial.positions)
     if problems:
         raise PredictionsError(problems)
     return scorer.result()

@@ -264,8 +264,8 @@ def test_true_keypoints_and_the_model_floor_against_the_simulator(name: str) -> 
         assert rows["right_toes"]["pos_mean_cm"] > 1.0 and rows["right_wrist"]["pos_mean_cm"] > 1.0
 
 
-def _tpose_dataset(path, lengths: dict[str, int]):  # type: ignore[no-untyped-def]
-    """A dataset whose reference is the T-pose throughout (only ``quat`` matters for scoring)."""
+def _tpose_dataset(path, lengths: dict[str, int], pose=None):  # type: ignore[no-untyped-def]
+    """A dataset whose reference is the T-pose throughout (only ``quat`` matters for scoring), or ``pose`` (S, 4)."""
     from imubench.data import Dataset, DatasetMeta, DatasetWriter, Trial
 
     segs = ERGOWEAR.segments
@@ -275,6 +275,8 @@ def _tpose_dataset(path, lengths: dict[str, int]):  # type: ignore[no-untyped-de
         up = z.copy()
         up[..., 2] = 1.0
         ident = R.identity((t, len(segs))).astype(np.float32)
+        if pose is not None:
+            ident = np.broadcast_to(np.asarray(pose, np.float32), ident.shape).copy()
         trials.append(Trial(id=tid, subject=tid.split("_")[0], sequence="still", repetition="1", fs=60.0,
                             segments=segs, acc=up, gyr=z, mag=up, quat=ident))  # fmt: skip
     meta = DatasetMeta(name="tpose", version="1", fs=60.0, segments=segs, splits={"test": list(lengths)},
@@ -307,6 +309,25 @@ def test_scorer_position_error_is_zero_for_the_reference_and_hand_computed_for_a
     assert trials["s01_b"]["pos_mean_cm"] == 0.0
     assert res["summary"]["pos_mean_cm"] == pytest.approx(2 * moved / 11 * 5 / 20, abs=1e-4)
     assert res["summary"]["pos_p95_cm"] == 0.0  # 10 of 220 values are off: below the 95th percentile
+
+
+def test_the_scorers_reference_cache_never_outlives_the_file_it_was_read_from(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Scoring keeps each reference trial (and its keypoints) for the next estimator, keyed by the file's content
+    hash: a dataset rewritten at the same path with another reference is scored against the new one."""
+    from imubench.scoring import score_predictions
+
+    path = tmp_path / "tpose.h5"
+    ds = _tpose_dataset(path, {"s00_a": 5})
+    tpose = {"s00_a": ds.trial("s00_a").quat}
+    assert score_predictions(tpose, ds, "test")["summary"]["qad_mean_deg"] == 0.0
+    path.unlink()
+    pose = np.tile(R.identity(()), (len(ERGOWEAR.segments), 1))
+    pose[ERGOWEAR.index("right_forearm")] = R.from_axis_angle([0.0, 0.0, 1.0], math.pi / 2)
+    rewritten = _tpose_dataset(path, {"s00_a": 5}, pose)
+    assert rewritten.sha256 != ds.sha256
+    res = score_predictions(tpose, rewritten, "test")
+    assert res["summary"]["qad_mean_deg"] == pytest.approx(90.0 / len(ERGOWEAR.segments), abs=1e-3)
+    assert res["summary"]["pos_mean_cm"] > 0.0
 
 
 def test_scorer_has_no_position_error_without_a_kinematic_model(tmp_path) -> None:  # type: ignore[no-untyped-def]
