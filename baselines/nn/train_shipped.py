@@ -1,6 +1,7 @@
 """Maintainer tool: (re)train the shipped weights of the learned baselines and file them under baselines/weights.
 
     python -m baselines.nn.train_shipped [--models lstm gru ...] [--datasets synth-ergowear ...] [--runs DIR]
+    python -m baselines.nn.train_shipped --summary      # the shipped files' training summary, a markdown table
 
 Each (model, dataset) is exactly ``imubench train MODEL --dataset DATASET`` (the paper's recipe, default scale,
 seed 0). The runs advance one epoch at a time in turn, resuming from their checkpoints, so every model makes
@@ -34,6 +35,26 @@ def ship(weights: Path, model: str, dataset: str) -> Path:
     return dest
 
 
+def summary(models: list[str], datasets: list[str]) -> str:
+    """Markdown table of the shipped weights' training (from their provenance files): epochs, steps, best val."""
+    from imubench.training.weights import read_provenance
+
+    lines = ["| model | dataset | epochs run / recipe | optimizer steps | best epoch | best val loss | best val QAD ° "
+             "| min/epoch | total min | micro-batch |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for model in models:
+        for dataset in datasets:
+            path = WEIGHTS / model / f"{dataset}.pt"
+            if not path.exists():
+                lines.append(f"| {model} | {dataset} | (none) | | | | | | | |")
+                continue
+            prov = read_provenance(path)
+            t, recipe = prov["training"], prov["recipe"]
+            lines.append(f"| {model} | {dataset} | {t['epochs_run']}/{recipe['epochs']} | {t['optimizer_steps']} | "
+                         f"{t['best_epoch']} | {t['best_val_loss']:.4f} | {t['best_val_qad_deg']:.2f} | "
+                         f"{t['minutes_per_epoch']:.2f} | {t['wall_s'] / 60:.1f} | {t.get('micro_batch') or '-'} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="+", default=list(LEARNED))
@@ -42,7 +63,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--epochs", type=int, default=TrainConfig().epochs)
     parser.add_argument("--micro-batch", nargs="*", default=[], metavar="MODEL:N",
                         help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16")
+    parser.add_argument("--summary", action="store_true", help="print the shipped files' training summary and exit")
     args = parser.parse_args(argv)
+    if args.summary:
+        print(summary(args.models, args.datasets))
+        return
     runs = args.runs or data_home() / "shipped-runs"
     config = TrainConfig(epochs=args.epochs)
     pending = [(m, d) for d in args.datasets for m in args.models]
