@@ -501,6 +501,21 @@ def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, ca
 # ----------------------------------------------------------------------------------------------------
 
 
+def _probe_or_failure(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool,
+                      strict: bool = False) -> dict[str, Any] | JobFailure:  # fmt: skip
+    """:func:`_probe`, with an estimator's error returned as a :class:`JobFailure` (raised when ``strict``)."""
+    try:
+        return _probe(spec, dataset, split, stream_check, cache)
+    except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
+        failure = JobFailure(spec.name, dataset.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
+                             traceback.format_exc())  # fmt: skip
+        if strict and isinstance(err, ImubenchError):
+            raise
+        if strict:
+            raise EvaluationError([failure]) from err
+        return failure
+
+
 def _resolve_dataset(dataset: Any, scale: Any = None) -> Any:
     from imubench.data.catalog import open_dataset
 
@@ -592,21 +607,26 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     failures: list[JobFailure] = []
     probes: dict[tuple[str, str], dict[str, Any]] = {}
     calls = []
-    # Stream check and latency per estimator and dataset (numba kernels compile here on first use).
-    for spec, ds in tqdm(specs_and_datasets, desc="stream check + latency", unit="estimator", leave=False,
-                         disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr):  # fmt: skip
-        try:
-            probes[(spec.key, ds.sha256)] = _probe(spec, ds, split, stream_check, cache)
-        except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
-            failure = JobFailure(spec.name, ds.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
-                                 traceback.format_exc())  # fmt: skip
-            if strict and isinstance(err, ImubenchError):
-                raise
-            if strict:
-                raise EvaluationError([failure]) from err
-            failures.append(failure)
+    # Stream check and latency per estimator and dataset (numba kernels compile here on first use). Each probe
+    # steps a whole trial, so with several workers they run in parallel, one per worker (each on its own core).
+    n_probe = default_jobs(jobs) if backend == "local" and not strict else 1
+    bar = tqdm(total=len(specs_and_datasets), desc="stream check + latency", unit="estimator", leave=False,
+               disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr)  # fmt: skip
+    if n_probe > 1 and len(specs_and_datasets) > 1:
+        from joblib import Parallel, delayed
+
+        outcomes = Parallel(n_jobs=n_probe, return_as="generator")(
+            delayed(_probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in specs_and_datasets)
+    else:
+        outcomes = (_probe_or_failure(spec, ds, split, stream_check, cache, strict) for spec, ds in specs_and_datasets)
+    for (spec, ds), outcome in zip(specs_and_datasets, outcomes, strict=True):
+        bar.update(1)
+        if isinstance(outcome, JobFailure):
+            failures.append(outcome)
             continue
+        probes[(spec.key, ds.sha256)] = outcome
         calls += [(spec, ds, tid) for tid in ds.split(split)]
+    bar.close()
     phases["stream check + latency"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     stats = _Stats()

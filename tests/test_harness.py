@@ -108,6 +108,18 @@ def test_processes_give_the_same_result_as_in_process(toy: Dataset, tmp_path: Pa
     assert two.provenance["predictions_sha256"] == one.provenance["predictions_sha256"]
 
 
+def test_probes_in_worker_processes_report_a_mismatch_and_score_the_rest(toy: Dataset, tmp_path: Path) -> None:
+    """With several workers the stream checks run in parallel; a fast path that differs from stepping is a failure
+    of that estimator only, named as such, and the other estimator is still scored (same result as one worker)."""
+    pairs = [(harness.resolve_estimator(Drifting()), toy), (harness.resolve_estimator(ToyTilt(yaw_deg=5.0)), toy)]
+    results, failures, _ = harness.run_pairs(pairs, "test", 2, "local", None, True, False, False, tmp_path / "two",
+                                             strict=False)  # fmt: skip
+    assert [f.trial for f in failures] == ["(stream check / latency)"]
+    assert "StreamMismatchError" in failures[0].error and "differs from stepping" in failures[0].error
+    alone = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "one")
+    assert len(results) == 1 and results[0].per_trial == alone.per_trial
+
+
 def _cache_files() -> list[Path]:
     from imubench.paths import cache_dir
 
