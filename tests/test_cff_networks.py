@@ -79,6 +79,13 @@ def test_trained_models_pass_check_estimator(name: str, small, trained: dict[str
     q = run_trial(est, *args, spec)
     plain = run_trial(make_estimator("madgwick-marg"), *args, spec)
     assert np.max(qad(q, plain)) > 1e-6
+    # The detached networks stream through their numpy stepper; the feedback ones stay on the torch module.
+    est.reset(spec)
+    assert (est._stepper is not None) == ("detach" in name)
+    if est._stepper is not None:
+        stepped = np.stack([est.step(*(x[k] for x in args[:3]), float(args[3][k])) for k in range(tr.n_samples)])
+        est.reset(spec)
+        assert np.abs(stepped - est.estimate(*args)).max() < 1e-10
 
 
 def _feedback(small, **kw):  # type: ignore[no-untyped-def]

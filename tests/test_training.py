@@ -307,6 +307,102 @@ def test_step_equals_estimate_and_check_estimator_passes(name, tiny_weights, sma
     assert np.abs(whole - stepped).max() < 1e-10
 
 
+# --- the numpy streaming step -----------------------------------------------------------------------------------
+NUMPY_STEPPED = (*sorted(TINY), "lstm-mg-detach", "tgcn-mg-detach")
+
+
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_step_runs_the_numpy_stepper_not_the_torch_module(name, tiny_weights, small, monkeypatch):
+    est = imubench.make_estimator(name, weights=str(tiny_weights[name]))
+    tr = small.trial(small.split("test")[0])
+    spec = TrialSpec(small.segments, small.fs, small.name)
+    est.reset(spec)
+    whole = est.estimate(tr.acc, tr.gyr, tr.mag, tr.dt())
+    est.reset(spec)
+    assert est._stepper is not None
+
+    def boom(*args, **kwargs):
+        raise AssertionError("step ran the torch module")
+
+    monkeypatch.setattr(est._module, "forward", boom)
+    stepped = np.stack([est.step(tr.acc[k], tr.gyr[k], tr.mag[k], float(tr.dt()[k])) for k in range(50)])
+    assert np.abs(whole[:50] - stepped).max() < 1e-12
+    with pytest.raises(ValueError, match="step expects acc, gyr, mag of shape"):
+        est.step(tr.acc[0, :3], tr.gyr[0, :3], tr.mag[0, :3], 1 / 60)  # the kernels do no bounds checks
+
+
+def _randomised(name: str, segments: tuple[str, ...], seed: int = 0) -> torch.nn.Module:
+    """The network of ``name`` (default sizes), float64, eval mode, with random weights and batch-norm statistics."""
+    module = imubench.make_estimator(name).build_module(segments, TrainConfig()).double()
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(0.4 * torch.randn(p.shape, generator=gen, dtype=torch.float64))
+        for m in module.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.running_mean.copy_(0.3 * torch.randn(m.running_mean.shape, generator=gen, dtype=torch.float64))
+                m.running_var.copy_(0.5 + torch.rand(m.running_var.shape, generator=gen, dtype=torch.float64))
+    return module.eval()
+
+
+@pytest.mark.parametrize("name", NUMPY_STEPPED)
+def test_numpy_stepper_equals_the_torch_modules_step(name):
+    """Random weights and batch-norm statistics, the state carried over 40 samples (and through a pickle):
+    the numpy stepper equals the torch module's single-sample forward to 1e-12."""
+    from imubench.data.segments import SEGMENT_SETS
+
+    segments = SEGMENT_SETS["mtwawinda"].segments
+    module = _randomised(name, segments)
+    stepper = module.numpy_stepper()
+    assert stepper is not None
+    gen = torch.Generator().manual_seed(1)
+    t, s = 40, len(segments)
+    acc = torch.randn(t, s, 3, generator=gen, dtype=torch.float64) + torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    gyr = 2.0 * torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
+    mag = torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
+    mag[5] = 0.0  # a zeroed magnetometer sample: TRIAD's tilt-only branch
+    gyr[7, :2] = 1e-9  # from_rotvec's small-angle branch
+    dt = torch.full((t,), 1 / 60, dtype=torch.float64)
+    q_filter = rt.normalize(torch.randn(t, s, 4, generator=gen, dtype=torch.float64))
+    state, worst = None, 0.0
+    for k in range(t):
+        one = {"acc": acc[k], "gyr": gyr[k], "mag": mag[k], "dt": dt[k], "q_filter": q_filter[k]}
+        with torch.no_grad():
+            inputs = {key: v[None, None] for key, v in one.items()}
+            inputs["valid"] = torch.ones(1, 1, dtype=torch.bool)
+            ref, state = module(inputs, state)
+        got = stepper.step({"acc": acc[k].numpy(), "gyr": gyr[k].numpy(), "mag": mag[k].numpy(), "dt": float(dt[k]),
+                            "q_filter": q_filter[k].numpy()})  # fmt: skip
+        worst = max(worst, float(np.abs(got - ref[0, 0].numpy()).max()))
+        if k == 20:  # a pickled (or copied) stepper carries on from the same state
+            stepper = pickle.loads(pickle.dumps(stepper))
+    assert worst < 1e-12
+    # A fresh stepper is a fresh state on the same extracted weights (cached on the module).
+    a, b = (getattr(x, "backbone", x).trunk for x in (module.numpy_stepper(), module.numpy_stepper()))
+    assert a.head is b.head and a.rnn is b.rnn and a._state is not b._state
+
+
+def test_numpy_weights_are_re_extracted_when_the_module_changes():
+    from imubench.data.segments import SEGMENT_SETS
+
+    module = _randomised("lstm", SEGMENT_SETS["ergowear"].segments)
+    one = {k: np.ascontiguousarray(np.tile([0.1, 0.2, 0.9], (9, 1))) for k in ("acc", "gyr", "mag")} | {"dt": 0.02}
+    before = module.numpy_stepper().step(one)
+    with torch.no_grad():
+        module.head.bias.add_(0.5)  # in place: the cached numpy weights are stale
+    assert np.abs(module.numpy_stepper().step(one) - before).max() > 1e-3
+
+
+def test_numpy_stepper_is_none_where_unsupported(small):
+    est = imubench.make_estimator("lstm", hidden=4)
+    assert est.build_module(small.segments, TrainConfig(output="6d")).double().eval().numpy_stepper() is None
+    assert est.build_module(small.segments, TrainConfig()).double().train().numpy_stepper() is None
+    comp = imubench.make_estimator("comp-gru", hidden=4).build_module(small.segments, TrainConfig(output="euler"))
+    assert comp.double().eval().numpy_stepper() is None
+    feedback = imubench.make_estimator("lstm-mg-feedback", hidden=4).build_module(small.segments, TrainConfig())
+    assert getattr(feedback.double().eval(), "numpy_stepper", None) is None  # stays on the torch path
+
+
 def test_weights_round_trip_with_weights_only(tmp_path):
     state = {"w": torch.randn(3, 4), "b": torch.arange(5)}
     path = save_weights(tmp_path / "m.pt", state, {"model": {"name": "x"}})

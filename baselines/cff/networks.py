@@ -24,12 +24,26 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from baselines.filters.madgwick_torch import madgwick_step
 from imubench import rotations_torch as rt
-from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent, initial_orientation, normalized_adjacency
+from imubench.training import kernels
+from imubench.training.layers import (
+    Dense,
+    FlatRecurrentStep,
+    GraphConv,
+    GraphRecurrentStep,
+    NormAct,
+    Recurrent,
+    evaluating,
+    initial_orientation,
+    normalized_adjacency,
+    numpy_cached,
+    numpy_head,
+)  # fmt: skip
 
 #: Per-segment input channels: acc, gyr, mag (9) and the filter's orientation as 6D (6).
 CHANNELS = 15
@@ -98,6 +112,17 @@ class DetachedLSTM(nn.Module):
         h, state = self.rnn(self.input(x.reshape(b, t, s * CHANNELS), valid), valid, state)
         return correct(q_f, self.head(h).reshape(b, t, s, 3) + self.offset()), state
 
+    def numpy_stepper(self) -> DetachedStepper | None:
+        """The eval-mode streaming step in numpy (needs ``q_filter`` among the step's inputs)."""
+        if not evaluating(self):
+            return None
+        blocks = numpy_cached(self, lambda: (self.input.numpy(), self.rnn.numpy(), numpy_head(self.head),
+                                             _offset(self.offset)))  # fmt: skip
+        if any(b is None for b in blocks):
+            return None
+        dense, rnn, head, offset = blocks
+        return DetachedStepper(FlatRecurrentStep(dense, rnn, head, n_segments=self.n_segments), offset)
+
 
 class DetachedTGCN(nn.Module):
     """TGCN-MG-detach: two graph convolutions over the skeleton, a per-segment GRU (shared weights), a residual."""
@@ -120,6 +145,39 @@ class DetachedTGCN(nn.Module):
         h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
         r = self.head(h).reshape(b, s, t, 3).permute(0, 2, 1, 3) + self.offset()
         return correct(q_f, r), state
+
+    def numpy_stepper(self) -> DetachedStepper | None:
+        """The eval-mode streaming step in numpy (needs ``q_filter`` among the step's inputs)."""
+        if not evaluating(self):
+            return None
+        blocks = numpy_cached(self, lambda: (self.gc1.numpy(), self.gc2.numpy(), self.rnn.numpy(),
+                                             numpy_head(self.head), _offset(self.offset)))  # fmt: skip
+        if any(b is None for b in blocks):
+            return None
+        *trunk, offset = blocks
+        return DetachedStepper(GraphRecurrentStep(*trunk), offset)
+
+
+def _offset(offset: SegmentOffset) -> np.ndarray:
+    """The constant residual ``(S, 3)`` rad as float64 numpy (computed by the module itself)."""
+    with torch.no_grad():
+        return np.ascontiguousarray(offset().double().numpy(), dtype=np.float64).copy()
+
+
+class DetachedStepper:
+    """Numpy streaming step of the detached networks: MARG + the filter's 6D in, ``q_filter ⊗ exp(r + offset)`` out."""
+
+    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep, offset: np.ndarray):
+        self.trunk, self.offset = trunk, offset
+        self._r = kernels.empty(*offset.shape)
+
+    def step(self, inputs: dict[str, Any]) -> np.ndarray:
+        q_f = inputs["q_filter"]
+        kernels.cff_features(inputs["acc"], inputs["gyr"], inputs["mag"], q_f, self.trunk.features)
+        np.add(self.trunk(), self.offset, out=self._r)
+        q = np.empty_like(q_f)
+        kernels.correct(q_f, self._r, q)
+        return q
 
 
 class FeedbackCFF(nn.Module):

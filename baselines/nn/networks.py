@@ -21,19 +21,26 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from baselines.nn.recurrence import complementary_blend
 from imubench import rotations_torch as rt
+from imubench.training import kernels
 from imubench.training.layers import (
     OUTPUT_WIDTH,
     Dense,
+    FlatRecurrentStep,
     GraphConv,
+    GraphRecurrentStep,
     Recurrent,
     decode,
+    evaluating,
     initial_orientation,
     normalized_adjacency,
+    numpy_cached,
+    numpy_head,
     output_head,
 )  # fmt: skip
 
@@ -63,6 +70,15 @@ class ModelFreeNet(nn.Module):
         raw = self.head(h).reshape(b, t, s, OUTPUT_WIDTH[self.output])
         return decode(raw, self.output), state
 
+    def numpy_stepper(self) -> QuatStepper | None:
+        """The eval-mode streaming step in numpy (quaternion output only; None otherwise)."""
+        if self.output != "quat" or not evaluating(self):
+            return None
+        blocks = numpy_cached(self, lambda: (self.input.numpy(), self.rnn.numpy(), numpy_head(self.head)))
+        if any(b is None for b in blocks):
+            return None
+        return QuatStepper(FlatRecurrentStep(*blocks, n_segments=self.n_segments))
+
 
 class TGCNNet(nn.Module):
     """Graph convolutions over the kinematic tree ``parents``, then a per-segment GRU with shared weights."""
@@ -84,6 +100,29 @@ class TGCNNet(nn.Module):
         h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
         h = h.reshape(b, s, t, -1).permute(0, 2, 1, 3)
         return decode(self.head(h), self.output), state
+
+    def numpy_stepper(self) -> QuatStepper | None:
+        """The eval-mode streaming step in numpy (quaternion output only; None otherwise)."""
+        if self.output != "quat" or not evaluating(self):
+            return None
+        blocks = numpy_cached(self, lambda: (self.gc1.numpy(), self.gc2.numpy(), self.rnn.numpy(),
+                                             numpy_head(self.head)))  # fmt: skip
+        if any(b is None for b in blocks):
+            return None
+        return QuatStepper(GraphRecurrentStep(*blocks))
+
+
+class QuatStepper:
+    """Numpy streaming step of a model-free network: MARG features in, the head's quaternions normalised out."""
+
+    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep):
+        self.trunk = trunk
+
+    def step(self, inputs: dict[str, Any]) -> np.ndarray:
+        kernels.marg_features(inputs["acc"], inputs["gyr"], inputs["mag"], self.trunk.features)
+        q = np.empty((self.trunk.features.shape[0], 4))
+        kernels.normalize_rows(self.trunk(), q)
+        return q
 
 
 class ComplementaryNet(nn.Module):
@@ -108,6 +147,37 @@ class ComplementaryNet(nn.Module):
         alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
         q = complementary_blend(step, q_global, q0, alpha)  # the sequential loop, with a hand-written backward
         return q, {"backbone": backbone_state, "q": q[:, -1]}
+
+    def numpy_stepper(self) -> ComplementaryStepper | None:
+        """The eval-mode streaming step in numpy (None when the backbone has none)."""
+        make = getattr(self.backbone, "numpy_stepper", None)
+        backbone = make() if make is not None and evaluating(self) else None
+        if backbone is None:
+            return None
+        alpha = np.ascontiguousarray(torch.sigmoid(self.alpha_logit.detach()).double().numpy())
+        return ComplementaryStepper(backbone, alpha)
+
+
+class ComplementaryStepper:
+    """Numpy streaming step of :class:`ComplementaryNet` (one call of ``kernels.complementary`` per sample).
+
+    The first sample's TRIAD start comes from the torch function itself (one call per trial), so the sign of
+    the state, which every later output inherits, is the torch module's by construction.
+    """
+
+    def __init__(self, backbone: Any, alpha: np.ndarray):
+        self.backbone, self.alpha = backbone, alpha
+        self.q: np.ndarray | None = None
+
+    def step(self, inputs: dict[str, Any]) -> np.ndarray:
+        q_net = self.backbone.step(inputs)
+        if self.q is None:
+            q0 = initial_orientation(torch.from_numpy(inputs["acc"]), torch.from_numpy(inputs["mag"]))
+            self.q = np.ascontiguousarray(q0.numpy(), dtype=np.float64).copy()
+        out = np.empty_like(q_net)
+        kernels.complementary(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net, self.alpha, self.q,
+                              out)  # fmt: skip
+        return out
 
 
 def right_multiplication_matrix(p: Tensor) -> Tensor:

@@ -11,6 +11,13 @@ with ``inputs`` holding ``acc``, ``gyr``, ``mag`` ``(B, T, S, 3)`` (g, rad/s, no
 the recurrent state between calls, so one call over a whole trial equals calls over its samples one at a time.
 Output quaternions are ``(w, x, y, z)``, segment→NWU world. The training pipeline (:func:`imubench.training.train`)
 trains the same module; ``estimate`` runs it over a whole trial, ``step`` one sample, both in float64.
+
+Streaming fast path (optional): a module may also define ``numpy_stepper() -> stepper | None``, an inference-only
+float64 numpy/numba twin of its eval-mode forward (:mod:`imubench.training.layers` has the blocks). The stepper's
+``step(inputs) -> (S, 4)`` takes ``acc``, ``gyr``, ``mag`` ``(S, 3)`` (C-contiguous float64; the magnetometer zeroed
+when it is not used), ``dt`` (float, s) and the arrays of :meth:`TorchEstimator.prepare_step`, and keeps its own
+recurrent state (a fresh stepper is a fresh state). ``step`` uses it when the module offers one (None: not supported,
+e.g. another output representation), else runs the torch module on the one sample; both equal ``estimate``.
 """
 
 from __future__ import annotations
@@ -180,6 +187,10 @@ class TorchEstimator(BaseEstimator):
             self._check_compatible(self._provenance, spec, path)
         self._use_mag = bool(spec.use_magnetometer and self._provenance["recipe"].get("use_magnetometer", True))
         self._state: Any = None
+        # The numpy twin of the module's step (its weights are extracted once per loaded module), or None.
+        make = getattr(self._module, "numpy_stepper", None)
+        self._stepper: Any = make() if make is not None else None
+        self._shape = (len(spec.segments), 3)
 
     def _inputs(self, acc: Any, gyr: Any, mag: Any, dt: Any, extra: dict[str, Any]) -> dict[str, torch.Tensor]:
         def f64(x: Any) -> torch.Tensor:
@@ -205,7 +216,23 @@ class TorchEstimator(BaseEstimator):
         return quat[0].numpy()
 
     def step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: float) -> NDArray[np.float64]:
-        """One sample ``(S, 3)`` → ``(S, 4)``, carrying the network's state."""
+        """One sample ``(S, 3)`` → ``(S, 4)``, carrying the network's state (numpy stepper when there is one)."""
+        if self._stepper is not None:
+            a = np.ascontiguousarray(acc, dtype=np.float64)
+            m = np.ascontiguousarray(mag, dtype=np.float64) if self._use_mag else np.zeros_like(a)
+            g = np.ascontiguousarray(gyr, dtype=np.float64)
+            if a.shape != self._shape or g.shape != self._shape or m.shape != self._shape:
+                # The compiled kernels index without bounds checks: refuse any other shape here.
+                raise ValueError(f"{self.name}: step expects acc, gyr, mag of shape {self._shape}, got "
+                                 f"{a.shape}, {g.shape}, {m.shape}")  # fmt: skip
+            inputs = {"acc": a, "gyr": g, "mag": m, "dt": float(dt)}
+            for k, v in self.prepare_step(a, g, m, dt).items():
+                inputs[k] = np.ascontiguousarray(v, dtype=np.float64)
+            return self._stepper.step(inputs)
+        return self._torch_step(acc, gyr, mag, dt)
+
+    def _torch_step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: float) -> NDArray[np.float64]:
+        """:meth:`step` through the torch module (the path of modules without a numpy stepper)."""
         mag_in = mag if self._use_mag else np.zeros_like(acc)
         inputs = self._inputs(acc, gyr, mag, dt, self.prepare_step(acc, gyr, mag_in, dt))
         with torch.inference_mode():

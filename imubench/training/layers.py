@@ -4,14 +4,28 @@ Every hidden layer is followed by batch norm, ReLU and dropout (the recipe: "all
 outputs, were followed by BN and a ReLU", dropout 20 %). Batch norm over padded sequences uses only the real
 (unpadded) samples, so the padding length of a batch never changes the statistics. Tensors are ``(B, T, F)``
 or ``(B, T, S, F)`` with a ``(B, T)`` validity mask; quaternions are ``(w, x, y, z)``, segment→NWU world.
+
+Each block also has an inference-only float64 numpy counterpart for the streaming step (``Dense.numpy()``,
+``GraphConv.numpy()``, ``Recurrent.numpy()``, :func:`numpy_head`): weights extracted once as contiguous
+arrays, batch norm in eval mode folded into the preceding linear map (or applied as an affine map after a
+recurrent layer), dropout the identity, each layer one compiled call (:mod:`imubench.training.kernels`). A
+network built from them offers ``numpy_stepper()`` (see :class:`imubench.training.TorchEstimator`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from itertools import chain
+from typing import Any, TypeVar
+
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from imubench import rotations_torch as rt
+from imubench.training import kernels
+
+_T = TypeVar("_T")
 
 #: Output width of each representation (the head predicts this many numbers per segment).
 OUTPUT_WIDTH = {"quat": 4, "6d": 6, "euler": 3}
@@ -46,6 +60,20 @@ class NormAct(nn.Module):
     def forward(self, x: Tensor, valid: Tensor | None = None) -> Tensor:
         return self.drop(self.act(self.norm(x, valid)))
 
+    def affine(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Eval-mode batch norm as ``x · scale + shift`` (float64 ``(F,)`` each); None in training mode or
+        without running statistics (then batch norm depends on the batch)."""
+        bn = self.norm.bn
+        if self.training or bn.training or bn.running_mean is None or bn.running_var is None:
+            return None
+        scale = 1.0 / torch.sqrt(bn.running_var.detach().double() + bn.eps)
+        if bn.weight is not None:
+            scale = scale * bn.weight.detach().double()
+        shift = -bn.running_mean.detach().double() * scale
+        if bn.bias is not None:
+            shift = shift + bn.bias.detach().double()
+        return _array(scale), _array(shift)
+
 
 class Dense(nn.Module):
     """A hidden linear layer followed by :class:`NormAct`."""
@@ -57,6 +85,10 @@ class Dense(nn.Module):
 
     def forward(self, x: Tensor, valid: Tensor | None = None) -> Tensor:
         return self.post(self.linear(x), valid)
+
+    def numpy(self) -> NumpyLinear | None:
+        """The eval-mode layer as one linear map with ReLU (batch norm folded in); None in training mode."""
+        return _folded(self.linear, self.post)
 
 
 class Recurrent(nn.Module):
@@ -79,6 +111,21 @@ class Recurrent(nn.Module):
             new_state.append(s)
             x = post(x, valid)
         return x, new_state
+
+    def numpy(self) -> NumpyRecurrent | None:
+        """The eval-mode layers (cell, then batch norm's affine map and ReLU); None in training mode."""
+        layers: list[_NumpyLSTMLayer | _NumpyGRULayer] = []
+        for rnn, post in zip(self.rnns, self.posts, strict=True):
+            bn = post.affine()
+            if bn is None or rnn.training or rnn.num_layers != 1 or rnn.bidirectional or not rnn.bias or rnn.proj_size:
+                return None
+            w_ih, w_hh, b_ih, b_hh = rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0
+            if isinstance(rnn, nn.LSTM):  # one matrix [W_ih | W_hh] and one bias: one pass over the gates
+                w = _array(torch.cat([w_ih, w_hh], dim=1))
+                layers.append(_NumpyLSTMLayer(w, _array(b_ih) + _array(b_hh), *bn))
+            else:
+                layers.append(_NumpyGRULayer(_array(w_ih), _array(b_ih), _array(w_hh), _array(b_hh), *bn))
+        return NumpyRecurrent(tuple(layers))
 
 
 def normalized_adjacency(parents: tuple[int, ...] | list[int]) -> Tensor:
@@ -104,6 +151,11 @@ class GraphConv(nn.Module):
     def forward(self, x: Tensor, valid: Tensor | None = None) -> Tensor:
         mixed = torch.einsum("ij,btjf->btif", self.adjacency.to(x.dtype), x)
         return self.post(self.linear(mixed), valid)
+
+    def numpy(self) -> NumpyGraphConv | None:
+        """The eval-mode layer: ``relu((Â X) W'ᵀ + b')`` with batch norm folded into ``W', b'``; None in training."""
+        lin = _folded(self.linear, self.post)
+        return None if lin is None else NumpyGraphConv(_array(self.adjacency), lin)
 
 
 def output_head(n_in: int, n_segments: int, output: str) -> nn.Linear:
@@ -135,3 +187,163 @@ def decode(raw: Tensor, output: str) -> Tensor:
 def initial_orientation(acc: Tensor, mag: Tensor) -> Tensor:
     """TRIAD start ``(B, S, 4)`` from the first sample ``(B, S, 3)``; tilt only where the field is zero."""
     return rt.from_acc_mag(acc, mag)
+
+
+# --- inference-only numpy counterparts (the streaming step) ------------------------------------------------------
+def _array(t: Tensor) -> np.ndarray:
+    """A float64, C-contiguous numpy copy of ``t`` (never a view of the module's memory)."""
+    return np.array(t.detach().to(torch.float64).cpu().numpy(), dtype=np.float64, order="C")
+
+
+def _folded(linear: nn.Linear, post: NormAct) -> NumpyLinear | None:
+    """``relu(bn(x Wᵀ + b))`` in eval mode as ``relu(x W'ᵀ + b')``, ``W' = scale·W``, ``b' = scale·b + shift``."""
+    bn = post.affine()
+    if bn is None or linear.training:
+        return None
+    scale, shift = bn
+    w = _array(linear.weight) * scale[:, None]
+    b = (_array(linear.bias) if linear.bias is not None else np.zeros(len(scale))) * scale + shift
+    return NumpyLinear(np.ascontiguousarray(w), np.ascontiguousarray(b), relu=True)
+
+
+def numpy_head(linear: nn.Linear) -> NumpyLinear:
+    """The output layer (no batch norm, no activation) as a :class:`NumpyLinear`."""
+    bias = _array(linear.bias) if linear.bias is not None else np.zeros(linear.out_features)
+    return NumpyLinear(_array(linear.weight), bias, relu=False)
+
+
+def evaluating(module: nn.Module) -> bool:
+    """Whether ``module`` and all its submodules are in eval mode (the numpy step exists only there)."""
+    return not any(m.training for m in module.modules())
+
+
+def numpy_cached(module: nn.Module, build: Callable[[], _T]) -> _T:
+    """``build()``, the numpy weights of ``module``, extracted once and kept on the module until any of its
+    parameters or buffers changes (in place, or replaced) or its mode does."""
+    try:
+        key: Any = (evaluating(module), tuple((t.data_ptr(), t._version, t.dtype, t.shape)
+                                              for t in chain(module.parameters(), module.buffers())))  # fmt: skip
+    except RuntimeError:  # inference tensors have no version counter: do not cache
+        return build()
+    hit = module.__dict__.get("_numpy_cache")
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    value = build()
+    module.__dict__["_numpy_cache"] = (key, value)
+    return value
+
+
+class NumpyLinear:
+    """``out = x Wᵀ + b`` (ReLU when ``relu``) on rows ``x`` ``(N, I)``; a :class:`Dense` in eval mode or a head."""
+
+    def __init__(self, w: np.ndarray, b: np.ndarray, relu: bool):
+        self.w, self.b, self.relu = w, b, bool(relu)
+        self.n_in, self.n_out = w.shape[1], w.shape[0]
+
+    def __call__(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        kernels.linear(self.w, self.b, x, out, self.relu)
+        return out
+
+
+class NumpyGraphConv:
+    """:class:`GraphConv` in eval mode: ``out = relu((Â x) W'ᵀ + b')`` on ``x`` ``(S, I)``, ``mixed`` scratch."""
+
+    def __init__(self, adjacency: np.ndarray, linear: NumpyLinear):
+        self.a, self.linear = adjacency, linear
+        self.n_in, self.n_out = linear.n_in, linear.n_out
+
+    def __call__(self, x: np.ndarray, mixed: np.ndarray, out: np.ndarray) -> np.ndarray:
+        kernels.graph_conv(self.a, self.linear.w, self.linear.b, x, mixed, out)
+        return out
+
+
+class _NumpyLSTMLayer:
+    """One LSTM layer and its batch norm + ReLU; state per row: ``h``, ``c`` (PyTorch gate order i, f, g, o)."""
+
+    def __init__(self, w: np.ndarray, b: np.ndarray, scale: np.ndarray, shift: np.ndarray):
+        self.w, self.b, self.scale, self.shift = w, b, scale, shift
+        self.hidden = len(scale)
+
+    def new_state(self, n: int) -> tuple[np.ndarray, ...]:
+        h = self.hidden
+        return kernels.empty(n, h), kernels.empty(n, h), kernels.empty(4 * h), kernels.empty(n, h)  # h, c, gates, y
+
+    def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
+        h, c, gates, y = st
+        kernels.lstm_layer(self.w, self.b, x, h, c, gates, self.scale, self.shift, y)
+        return y
+
+
+class _NumpyGRULayer:
+    """One GRU layer and its batch norm + ReLU; state per row: ``h`` (PyTorch gate order r, z, n)."""
+
+    def __init__(self, w_ih: np.ndarray, b_ih: np.ndarray, w_hh: np.ndarray, b_hh: np.ndarray, scale: np.ndarray,
+                 shift: np.ndarray):  # fmt: skip
+        self.w_ih, self.b_ih, self.w_hh, self.b_hh, self.scale, self.shift = w_ih, b_ih, w_hh, b_hh, scale, shift
+        self.hidden = len(scale)
+
+    def new_state(self, n: int) -> tuple[np.ndarray, ...]:
+        h = self.hidden
+        return kernels.empty(n, h), kernels.empty(3 * h), kernels.empty(3 * h), kernels.empty(n, h)  # h, gi, gh, y
+
+    def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
+        h, gi, gh, y = st
+        kernels.gru_layer(self.w_ih, self.b_ih, self.w_hh, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
+        return y
+
+
+class NumpyRecurrent:
+    """:class:`Recurrent` in eval mode: ``y = self(x, state)`` for rows ``x`` ``(N, F)``, ``state`` from
+    :meth:`new_state` (zeros: the torch modules' initial state), updated in place."""
+
+    def __init__(self, layers: tuple[_NumpyLSTMLayer | _NumpyGRULayer, ...]):
+        self.layers = layers
+        self.hidden = layers[-1].hidden
+
+    def new_state(self, n: int) -> list[tuple[np.ndarray, ...]]:
+        return [layer.new_state(n) for layer in self.layers]
+
+    def __call__(self, x: np.ndarray, state: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+        for layer, st in zip(self.layers, state, strict=True):
+            x = layer(x, st)
+        return x
+
+
+class FlatRecurrentStep:
+    """One streaming sample of ``Dense → Recurrent → head`` over all segments' features side by side.
+
+    The caller writes the features into :attr:`features` ``(S, C)``; calling returns the head's output as
+    ``(S, width)`` (a buffer reused by the next call). A fresh object has a fresh (zero) recurrent state.
+    """
+
+    def __init__(self, dense: NumpyLinear, rnn: NumpyRecurrent, head: NumpyLinear, n_segments: int):
+        self.dense, self.rnn, self.head = dense, rnn, head
+        self.features = kernels.empty(n_segments, dense.n_in // n_segments)
+        self._z = kernels.empty(1, dense.n_out)
+        self._state = rnn.new_state(1)
+        self._out = kernels.empty(n_segments, head.n_out // n_segments)
+
+    def __call__(self) -> np.ndarray:
+        # Flat views made per call (not kept: a pickled or copied stepper would lose the aliasing).
+        self.dense(self.features.reshape(1, -1), self._z)
+        self.head(self.rnn(self._z, self._state), self._out.reshape(1, -1))
+        return self._out
+
+
+class GraphRecurrentStep:
+    """One streaming sample of two graph convolutions, a per-segment recurrent layer (shared weights) and a
+    per-segment head; :attr:`features` ``(S, C)`` in, ``(S, width)`` out (as :class:`FlatRecurrentStep`)."""
+
+    def __init__(self, gc1: NumpyGraphConv, gc2: NumpyGraphConv, rnn: NumpyRecurrent, head: NumpyLinear):
+        s = gc1.a.shape[0]
+        self.gc1, self.gc2, self.rnn, self.head = gc1, gc2, rnn, head
+        self.features = kernels.empty(s, gc1.n_in)
+        self._mixed1, self._g1 = kernels.empty(s, gc1.n_in), kernels.empty(s, gc1.n_out)
+        self._mixed2, self._g2 = kernels.empty(s, gc2.n_in), kernels.empty(s, gc2.n_out)
+        self._state = rnn.new_state(s)
+        self._out = kernels.empty(s, head.n_out)
+
+    def __call__(self) -> np.ndarray:
+        self.gc2(self.gc1(self.features, self._mixed1, self._g1), self._mixed2, self._g2)
+        self.head(self.rnn(self._g2, self._state), self._out)
+        return self._out

@@ -1,0 +1,261 @@
+"""numba kernels of the inference-only streaming step (:mod:`imubench.training.layers`' numpy counterparts).
+
+One sample of a learned estimator is a few thousand multiply-adds, so eager torch (and even plain numpy) spends
+most of a step in per-call dispatch; these kernels do each layer in one compiled call on preallocated float64
+buffers. Every kernel is the float64 twin of the torch operation it replaces (same formulas, same guards, same
+sign conventions), so a numpy step equals the torch module's step to rounding (~1e-15). Arrays are C-contiguous
+float64; rows ``(N, F)`` are independent samples (one for a network over all segments, ``S`` for per-segment
+weights); quaternions ``(w, x, y, z)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_EPS = 1e-12  # rotations_torch's default eps (normalize, safe norms)
+_TRIAD_EPS = 1e-9  # rotations_torch.from_acc_mag's eps
+_SMALL_ANGLE2 = 1e-12  # rotations_torch._SMALL_ANGLE ** 2
+
+
+@njit(cache=True, inline="always")
+def _sigmoid(x: float) -> float:
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(cache=True, inline="always")
+def _relu(x: float) -> float:
+    return 0.0 if x < 0.0 else x  # NaN passes through, as torch.relu
+
+
+@njit(cache=True)
+def linear(w, b, x, out, relu):  # pragma: no cover - compiled
+    """``out = x @ w.T + b`` (then ReLU when ``relu``): ``w`` ``(O, I)``, ``b`` ``(O,)``, ``x`` ``(N, I)``."""
+    n, n_in = x.shape
+    n_out = w.shape[0]
+    for r in range(n):
+        for o in range(n_out):
+            acc = b[o]
+            for i in range(n_in):
+                acc += w[o, i] * x[r, i]
+            out[r, o] = _relu(acc) if relu else acc
+
+
+@njit(cache=True)
+def graph_conv(a, w, b, x, mixed, out):  # pragma: no cover
+    """``out = relu((a @ x) @ w.T + b)``: ``a`` ``(S, S)``, ``x`` ``(S, I)``, scratch ``mixed`` ``(S, I)``."""
+    s, n_in = x.shape
+    for i in range(s):
+        for f in range(n_in):
+            acc = 0.0
+            for j in range(s):
+                acc += a[i, j] * x[j, f]
+            mixed[i, f] = acc
+    linear(w, b, mixed, out, True)
+
+
+@njit(cache=True)
+def lstm_layer(w, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
+    """One LSTM step (PyTorch's gate order i, f, g, o) then batch norm (affine) and ReLU.
+
+    ``w`` ``(4H, I+H)`` is ``[W_ih | W_hh]``, ``b`` ``(4H,)`` is ``b_ih + b_hh``; ``x`` ``(N, I)``; the state
+    ``h``, ``c`` ``(N, H)`` is updated in place; ``gates`` ``(4H,)`` scratch; ``y`` ``(N, H)`` the layer output.
+    """
+    n, n_in = x.shape
+    hd = h.shape[1]
+    for r in range(n):
+        for g in range(4 * hd):
+            acc = b[g]
+            for i in range(n_in):
+                acc += w[g, i] * x[r, i]
+            for j in range(hd):
+                acc += w[g, n_in + j] * h[r, j]
+            gates[g] = acc
+        for j in range(hd):
+            cj = _sigmoid(gates[hd + j]) * c[r, j] + _sigmoid(gates[j]) * math.tanh(gates[2 * hd + j])
+            hj = _sigmoid(gates[3 * hd + j]) * math.tanh(cj)
+            c[r, j] = cj
+            h[r, j] = hj
+            y[r, j] = _relu(scale[j] * hj + shift[j])
+
+
+@njit(cache=True)
+def gru_layer(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
+    """One GRU step (PyTorch's gate order r, z, n) then batch norm (affine) and ReLU.
+
+    ``n = tanh(W_in x + b_in + r (W_hn h + b_hn))``, ``h' = (1 − z) n + z h``; ``w_ih`` ``(3H, I)``, ``w_hh``
+    ``(3H, H)``; ``h`` ``(N, H)`` updated in place; ``gi``, ``gh`` ``(3H,)`` scratch; ``y`` ``(N, H)``.
+    """
+    n, n_in = x.shape
+    hd = h.shape[1]
+    for r in range(n):
+        for g in range(3 * hd):
+            acc = b_ih[g]
+            for i in range(n_in):
+                acc += w_ih[g, i] * x[r, i]
+            gi[g] = acc
+            acc = b_hh[g]
+            for j in range(hd):
+                acc += w_hh[g, j] * h[r, j]
+            gh[g] = acc
+        for j in range(hd):
+            rg = _sigmoid(gi[j] + gh[j])
+            zg = _sigmoid(gi[hd + j] + gh[hd + j])
+            ng = math.tanh(gi[2 * hd + j] + rg * gh[2 * hd + j])
+            hj = (1.0 - zg) * ng + zg * h[r, j]
+            h[r, j] = hj
+            y[r, j] = _relu(scale[j] * hj + shift[j])
+
+
+@njit(cache=True)
+def normalize_rows(raw, out):  # pragma: no cover
+    """``out = raw / max(|raw|, 1e-12)`` per row (``rotations_torch.normalize``): ``raw``, ``out`` ``(S, 4)``."""
+    for s in range(raw.shape[0]):
+        n2 = 0.0
+        for k in range(4):
+            n2 += raw[s, k] * raw[s, k]
+        inv = 1.0 / math.sqrt(max(n2, _EPS * _EPS))
+        for k in range(4):
+            out[s, k] = raw[s, k] * inv
+
+
+@njit(cache=True)
+def marg_features(acc, gyr, mag, out):  # pragma: no cover
+    """``out`` ``(S, 9)``: each segment's acc, gyr and mag side by side."""
+    for s in range(acc.shape[0]):
+        for k in range(3):
+            out[s, k] = acc[s, k]
+            out[s, 3 + k] = gyr[s, k]
+            out[s, 6 + k] = mag[s, k]
+
+
+@njit(cache=True)
+def cff_features(acc, gyr, mag, q, out):  # pragma: no cover
+    """``out`` ``(S, 15)``: acc, gyr, mag and ``rotations_torch.to_6d(q)`` (its matrix's first two columns)."""
+    for s in range(acc.shape[0]):
+        for k in range(3):
+            out[s, k] = acc[s, k]
+            out[s, 3 + k] = gyr[s, k]
+            out[s, 6 + k] = mag[s, k]
+        n2 = q[s, 0] * q[s, 0] + q[s, 1] * q[s, 1] + q[s, 2] * q[s, 2] + q[s, 3] * q[s, 3]
+        inv = 1.0 / math.sqrt(max(n2, _EPS * _EPS))
+        w, x, y, z = q[s, 0] * inv, q[s, 1] * inv, q[s, 2] * inv, q[s, 3] * inv
+        out[s, 9] = 1 - 2 * (y * y + z * z)
+        out[s, 10] = 2 * (x * y + w * z)
+        out[s, 11] = 2 * (x * z - w * y)
+        out[s, 12] = 2 * (x * y - w * z)
+        out[s, 13] = 1 - 2 * (x * x + z * z)
+        out[s, 14] = 2 * (y * z + w * x)
+
+
+@njit(cache=True, inline="always")
+def _multiply(pw, px, py, pz, qw, qx, qy, qz):  # pragma: no cover
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _rotvec(rx, ry, rz):  # pragma: no cover
+    """``rotations_torch.from_rotvec`` of one rotation vector (its Taylor branch below 1e-6 rad included)."""
+    a2 = rx * rx + ry * ry + rz * rz
+    if a2 < _SMALL_ANGLE2:
+        c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+        k = 0.5 - a2 / 48.0
+    else:
+        angle = math.sqrt(a2)
+        c = math.cos(0.5 * angle)
+        k = math.sin(0.5 * angle) / angle
+    return c, k * rx, k * ry, k * rz
+
+
+@njit(cache=True)
+def correct(q, r, out):  # pragma: no cover
+    """``out = q ⊗ from_rotvec(r)`` per segment: ``q`` ``(S, 4)``, ``r`` ``(S, 3)`` rad."""
+    for s in range(q.shape[0]):
+        pw, px, py, pz = _rotvec(r[s, 0], r[s, 1], r[s, 2])
+        out[s, 0], out[s, 1], out[s, 2], out[s, 3] = _multiply(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
+
+
+@njit(cache=True, inline="always")
+def _from_acc(ax, ay, az):  # pragma: no cover
+    """``rotations_torch.from_acc``: ``Ry(pitch) ⊗ Rx(roll)``, pitch from an eps-safe horizontal norm."""
+    roll = math.atan2(ay, az)
+    pitch = math.atan2(-ax, math.sqrt(ay * ay + az * az + _EPS * _EPS))
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    return _multiply(cp, 0.0, sp, 0.0, cr, sr, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _triad(ax, ay, az, mx, my, mz):  # pragma: no cover
+    """``rotations_torch.from_acc_mag`` (``w >= 0``; tilt only where the field gives no heading)."""
+    an = math.sqrt(ax * ax + ay * ay + az * az + _TRIAD_EPS * _TRIAD_EPS)
+    ux, uy, uz = ax / an, ay / an, az / an
+    wx, wy, wz = uy * mz - uz * my, uz * mx - ux * mz, ux * my - uy * mx
+    nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if not nw > _TRIAD_EPS:
+        return _from_acc(ax, ay, az)
+    wx, wy, wz = wx / nw, wy / nw, wz / nw
+    nx, ny, nz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+    # Rows of the matrix: north, west, up; Shepperd's method with the first largest pivot (torch.argmax).
+    m00, m01, m02 = nx, ny, nz
+    m10, m11, m12 = wx, wy, wz
+    m20, m21, m22 = ux, uy, uz
+    trace = m00 + m11 + m22
+    best, choice = trace, 0
+    if m00 > best:
+        best, choice = m00, 1
+    if m11 > best:
+        best, choice = m11, 2
+    if m22 > best:
+        choice = 3
+    if choice == 0:
+        qw, qx, qy, qz = 1 + trace, m21 - m12, m02 - m20, m10 - m01
+    elif choice == 1:
+        qw, qx, qy, qz = m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20
+    elif choice == 2:
+        qw, qx, qy, qz = m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21
+    else:
+        qw, qx, qy, qz = m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22
+    inv = 1.0 / math.sqrt(max(qw * qw + qx * qx + qy * qy + qz * qz, _EPS * _EPS))
+    if qw * inv < 0:
+        inv = -inv
+    return qw * inv, qx * inv, qy * inv, qz * inv
+
+
+@njit(cache=True)
+def triad(acc, mag, out):  # pragma: no cover
+    """``out`` ``(S, 4)`` = ``rotations_torch.from_acc_mag(acc, mag)`` for ``(S, 3)`` readings."""
+    for s in range(acc.shape[0]):
+        out[s, 0], out[s, 1], out[s, 2], out[s, 3] = _triad(acc[s, 0], acc[s, 1], acc[s, 2],
+                                                            mag[s, 0], mag[s, 1], mag[s, 2])  # fmt: skip
+
+
+@njit(cache=True)
+def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
+    """One step of the complementary blend (``baselines.nn.recurrence._forward``), state ``q`` updated in place.
+
+    ``q_gyro = q ⊗ from_rotvec(gyr·dt)``, ``q_glob = TRIAD(acc, mag) ⊗ q_net`` flipped onto ``q_gyro``'s
+    hemisphere, ``q = normalize(q_gyro + α (q_glob − q_gyro))``; ``alpha`` ``(S,)``, ``out`` ``(S, 4)``.
+    """
+    for s in range(acc.shape[0]):
+        pw, px, py, pz = _rotvec(gyr[s, 0] * dt, gyr[s, 1] * dt, gyr[s, 2] * dt)
+        gw, gx, gy, gz = _multiply(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
+        tw, tx, ty, tz = _triad(acc[s, 0], acc[s, 1], acc[s, 2], mag[s, 0], mag[s, 1], mag[s, 2])
+        cw, cx, cy, cz = _multiply(tw, tx, ty, tz, q_net[s, 0], q_net[s, 1], q_net[s, 2], q_net[s, 3])
+        if gw * cw + gx * cx + gy * cy + gz * cz < 0:
+            cw, cx, cy, cz = -cw, -cx, -cy, -cz
+        a = alpha[s]
+        uw, ux, uy, uz = gw + a * (cw - gw), gx + a * (cx - gx), gy + a * (cy - gy), gz + a * (cz - gz)
+        norm = math.sqrt(max(uw * uw + ux * ux + uy * uy + uz * uz, _EPS * _EPS))
+        q[s, 0], q[s, 1], q[s, 2], q[s, 3] = uw / norm, ux / norm, uy / norm, uz / norm
+        out[s, 0], out[s, 1], out[s, 2], out[s, 3] = q[s, 0], q[s, 1], q[s, 2], q[s, 3]
+
+
+def empty(*shape: int) -> np.ndarray:
+    """A zeroed, C-contiguous float64 buffer (what every kernel expects)."""
+    return np.zeros(shape, dtype=np.float64)
