@@ -16,32 +16,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba
 import numpy as np
 import torch
 from torch import Tensor
 
+from imubench.training.kernels import blend_trial
+
 _EPS = 1e-12  # as imubench.rotations_torch.normalize
-
-
-@numba.njit(cache=True)
-def _forward_kernel(m: np.ndarray, g_glob: np.ndarray, q0: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """:func:`_forward` for inference, one loop over (batch, segment) and time (arrays as ``_forward``'s)."""
-    b_n, t_n, s_n = g_glob.shape[0], g_glob.shape[1], g_glob.shape[2]
-    out = np.empty_like(g_glob)
-    for b in range(b_n):
-        for s in range(s_n):
-            a = alpha[s, 0]
-            q = q0[b, s].copy()
-            for t in range(t_n):
-                g = m[b, t, s] @ q
-                d = g[0] * g_glob[b, t, s, 0] + g[1] * g_glob[b, t, s, 1] + g[2] * g_glob[b, t, s, 2] \
-                    + g[3] * g_glob[b, t, s, 3]
-                sign = -1.0 if d < 0 else 1.0
-                u = g + a * (sign * g_glob[b, t, s] - g)
-                q = u / np.sqrt(max(u[0] * u[0] + u[1] * u[1] + u[2] * u[2] + u[3] * u[3], _EPS * _EPS))
-                out[b, t, s] = q
-    return out
 
 
 def _forward(m: Tensor, g_glob: Tensor, q0: Tensor, alpha: Tensor, keep: bool = False
@@ -108,6 +89,8 @@ def complementary_blend(m: Tensor, g_glob: Tensor, q0: Tensor, alpha: Tensor) ->
     if torch.is_grad_enabled() and any(x.requires_grad for x in (m, g_glob, q0, alpha)):
         return _Blend.apply(m, g_glob, q0, alpha)
     if m.device.type == "cpu" and m.dtype == torch.float64:  # inference (estimate): compiled, same arithmetic
-        arrays = (x.detach().contiguous().numpy() for x in (m, g_glob, q0, alpha.expand(g_glob.shape[2], 1)))
-        return torch.from_numpy(_forward_kernel(*arrays))
+        m_, g_, q0_ = (x.detach().contiguous().numpy() for x in (m, g_glob, q0))
+        out = np.empty_like(g_)
+        blend_trial(m_, g_, q0_, np.ascontiguousarray(alpha.detach().expand(g_.shape[2], 1).numpy()[:, 0]), out)
+        return torch.from_numpy(out)
     return _forward(m, g_glob, q0, alpha)[0]

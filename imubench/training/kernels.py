@@ -235,6 +235,35 @@ def triad(acc, mag, out):  # pragma: no cover
                                                             mag[s, 0], mag[s, 1], mag[s, 2])  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def _blend(gw, gx, gy, gz, cw, cx, cy, cz, a):  # pragma: no cover
+    """``normalize(g + a (±c − g))`` with ``c`` flipped onto ``g``'s hemisphere (``rotations_torch.normalize``)."""
+    if gw * cw + gx * cx + gy * cy + gz * cz < 0:
+        cw, cx, cy, cz = -cw, -cx, -cy, -cz
+    uw, ux, uy, uz = gw + a * (cw - gw), gx + a * (cx - gx), gy + a * (cy - gy), gz + a * (cz - gz)
+    norm = math.sqrt(max(uw * uw + ux * ux + uy * uy + uz * uz, _EPS * _EPS))
+    return uw / norm, ux / norm, uy / norm, uz / norm
+
+
+@njit(cache=True)
+def blend_trial(m, g_glob, q0, alpha, out):  # pragma: no cover
+    """The complementary blend over whole trials (``baselines.nn.recurrence``, inference): ``m`` ``(B, T, S, 4, 4)``
+    right-multiplication matrices of the gyro steps, ``g_glob`` ``(B, T, S, 4)``, ``q0`` ``(B, S, 4)``, ``alpha``
+    ``(S,)``, ``out`` ``(B, T, S, 4)``; the same update as :func:`complementary`, one sample at a time."""
+    for b in range(g_glob.shape[0]):
+        for s in range(g_glob.shape[2]):
+            qw, qx, qy, qz = q0[b, s, 0], q0[b, s, 1], q0[b, s, 2], q0[b, s, 3]
+            for t in range(g_glob.shape[1]):
+                k = m[b, t, s]
+                gw = k[0, 0] * qw + k[0, 1] * qx + k[0, 2] * qy + k[0, 3] * qz
+                gx = k[1, 0] * qw + k[1, 1] * qx + k[1, 2] * qy + k[1, 3] * qz
+                gy = k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz
+                gz = k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz
+                c = g_glob[b, t, s]
+                qw, qx, qy, qz = _blend(gw, gx, gy, gz, c[0], c[1], c[2], c[3], alpha[s])
+                out[b, t, s, 0], out[b, t, s, 1], out[b, t, s, 2], out[b, t, s, 3] = qw, qx, qy, qz
+
+
 @njit(cache=True)
 def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
     """One step of the complementary blend (``baselines.nn.recurrence._forward``), state ``q`` updated in place.
@@ -247,12 +276,7 @@ def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
         gw, gx, gy, gz = _multiply(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
         tw, tx, ty, tz = _triad(acc[s, 0], acc[s, 1], acc[s, 2], mag[s, 0], mag[s, 1], mag[s, 2])
         cw, cx, cy, cz = _multiply(tw, tx, ty, tz, q_net[s, 0], q_net[s, 1], q_net[s, 2], q_net[s, 3])
-        if gw * cw + gx * cx + gy * cy + gz * cz < 0:
-            cw, cx, cy, cz = -cw, -cx, -cy, -cz
-        a = alpha[s]
-        uw, ux, uy, uz = gw + a * (cw - gw), gx + a * (cx - gx), gy + a * (cy - gy), gz + a * (cz - gz)
-        norm = math.sqrt(max(uw * uw + ux * ux + uy * uy + uz * uz, _EPS * _EPS))
-        q[s, 0], q[s, 1], q[s, 2], q[s, 3] = uw / norm, ux / norm, uy / norm, uz / norm
+        q[s, 0], q[s, 1], q[s, 2], q[s, 3] = _blend(gw, gx, gy, gz, cw, cx, cy, cz, alpha[s])
         out[s, 0], out[s, 1], out[s, 2], out[s, 3] = q[s, 0], q[s, 1], q[s, 2], q[s, 3]
 
 
