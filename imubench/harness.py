@@ -207,8 +207,9 @@ def _trial_spec(dataset: Any, trial: Any) -> TrialSpec:
 
 
 def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
-    return (np.asarray(trial.acc, np.float64), np.asarray(trial.gyr, np.float64),
-            np.asarray(trial.mag, np.float64), trial.dt())  # fmt: skip
+    # Copies (np.array): the estimator may write into its inputs, the trial may be shared (read-only).
+    return (np.array(trial.acc, np.float64), np.array(trial.gyr, np.float64),
+            np.array(trial.mag, np.float64), trial.dt())  # fmt: skip
 
 
 _WATCHING: list[int] = []
@@ -242,7 +243,7 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
     if parent_pid is not None:
         _exit_with_parent(parent_pid)
     try:
-        trial = dataset.trial(trial_id)
+        trial = getattr(dataset, "shared_trial", dataset.trial)(trial_id)  # every estimator reads the same trials
         est = spec.build()
         acc, gyr, mag, dt = _inputs(trial)
         ts = _trial_spec(dataset, trial)

@@ -19,7 +19,6 @@ over the trial's samples and keypoints, ``per_keypoint`` over the split's sample
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -214,53 +213,31 @@ class SplitScorer:
                 "per_segment": self._segment_rows(allerr), "per_keypoint": per_keypoint}  # fmt: skip
 
 
-@dataclass(frozen=True)
-class ReferenceTrial:
-    """What scoring needs of a trial: its identity, reference ``quat`` ``(T, S, 4)`` (w, x, y, z, segment → NWU
-    world), motion ``mask`` ``(T,)`` or None, and the reference keypoints ``positions`` ``(T, K, 3)`` (m) or None."""
-
-    id: str
-    subject: str
-    sequence: str
-    quat: NDArray[np.float64]
-    mask: NDArray[np.bool_] | None
-    positions: NDArray[np.float64] | None
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.quat.shape[0])
-
-    @property
-    def n_segments(self) -> int:
-        return int(self.quat.shape[1])
+#: Reference keypoints already computed, per (file, content hash, trial): a process that scores many estimators
+#: on one split (the suite's scoring workers) puts each reference through the kinematic model once.
+_REFERENCE_POSITIONS: dict[tuple[str, str, str], NDArray[np.float64]] = {}
+_REFERENCE_POSITIONS_MAX_BYTES = 256 * 2**20
 
 
-#: Reference trials already read and put through the kinematic model, per (file, content hash, trial): a
-#: process that scores many estimators on one split (the suite's scoring workers) does this once per trial.
-_REFERENCES: dict[tuple[str, str, str], ReferenceTrial] = {}
-_REFERENCES_MAX = 512
-
-
-def _reference(dataset: Any, tid: str, skeleton: Any) -> ReferenceTrial:
+def _reference(dataset: Any, tid: str, skeleton: Any) -> tuple[Any, NDArray[np.float64] | None]:
+    """The trial (shared, read-only, for a plain Dataset) and its reference keypoints ``(T, K, 3)`` (m) or None."""
     from imubench.data.dataset import Dataset
 
-    cacheable = type(dataset) is Dataset  # a view (e.g. a perturbed copy) may not keep the file's reference
+    if type(dataset) is not Dataset:  # a view (e.g. a perturbed copy) may not keep the file's reference
+        trial = dataset.trial(tid)
+        return trial, None if skeleton is None else kinematics.forward_kinematics(trial.quat, skeleton)
+    trial = dataset.shared_trial(tid)
+    if skeleton is None:
+        return trial, None
     key = (str(dataset.path), str(dataset.sha256), tid)
-    if cacheable and key in _REFERENCES:
-        return _REFERENCES[key]
-    trial = dataset.trial(tid)
-    quat = np.asarray(trial.quat, dtype=np.float64)
-    positions = None if skeleton is None else kinematics.forward_kinematics(quat, skeleton)
-    mask = None if trial.mask is None else np.asarray(trial.mask, bool)
-    for arr in (quat, mask, positions):
-        if arr is not None:
-            arr.flags.writeable = False  # shared by every later caller
-    ref = ReferenceTrial(trial.id, trial.subject, trial.sequence, quat, mask, positions)
-    if cacheable:
-        if len(_REFERENCES) >= _REFERENCES_MAX:
-            _REFERENCES.pop(next(iter(_REFERENCES)))
-        _REFERENCES[key] = ref
-    return ref
+    if key not in _REFERENCE_POSITIONS:
+        positions = kinematics.forward_kinematics(trial.quat, skeleton)
+        positions.flags.writeable = False  # shared by every later caller
+        while _REFERENCE_POSITIONS and (sum(v.nbytes for v in _REFERENCE_POSITIONS.values()) + positions.nbytes
+                                        > _REFERENCE_POSITIONS_MAX_BYTES):  # fmt: skip
+            _REFERENCE_POSITIONS.pop(next(iter(_REFERENCE_POSITIONS)))
+        _REFERENCE_POSITIONS[key] = positions
+    return trial, _REFERENCE_POSITIONS[key]
 
 
 def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], dataset: Any,
@@ -319,12 +296,12 @@ def score_predictions(predictions: Any, dataset: Any, split: str | None = None) 
     for tid in expected:
         if tid not in arrays:
             continue
-        trial = _reference(dataset, tid, scorer.skeleton)
+        trial, positions = _reference(dataset, tid, scorer.skeleton)
         found = quaternion_problems(tid, arrays[tid], (trial.n_samples, trial.n_segments, 4))
         if found or problems:
             problems.extend(found)
             continue  # keep checking the other trials so every problem is listed
-        scorer.add(trial, arrays[tid], trial.positions)
+        scorer.add(trial, arrays[tid], positions)
     if problems:
         raise PredictionsError(problems)
     return scorer.result()

@@ -339,3 +339,27 @@ def test_scorer_has_no_position_error_without_a_kinematic_model(tmp_path) -> Non
     res = score_predictions({t: ds.trial(t).quat for t in ds.split("test")}, ds, "test")
     assert res["per_keypoint"] == [] and "pos_mean_cm" not in res["summary"]
     assert "pos_mean_cm" not in res["per_trial"][0]
+
+
+def test_shared_trials_are_read_once_read_only_and_never_served_for_other_content(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The harness's workers and the scorer read trials through Dataset.shared_trial: one read per process, arrays
+    that cannot be written into, a new read when the file's content changes, and no sharing for subclasses."""
+    from imubench.data import Dataset
+
+    path = tmp_path / "tpose.h5"
+    ds = _tpose_dataset(path, {"s00_a": 5})
+    first = ds.shared_trial("s00_a")
+    assert Dataset(path).shared_trial("s00_a") is first  # another Dataset object of the same file and content
+    with pytest.raises(ValueError, match="read-only"):
+        first.quat[0, 0, 0] = 2.0
+    assert ds.trial("s00_a").quat.flags.writeable  # the plain read is the caller's own copy
+    path.unlink()
+    pose = np.tile(R.identity(()), (len(ERGOWEAR.segments), 1))
+    pose[0] = R.from_axis_angle([0.0, 0.0, 1.0], 1.0)
+    again = _tpose_dataset(path, {"s00_a": 5}, pose).shared_trial("s00_a")
+    assert again is not first and np.allclose(again.quat[0, 0], R.from_axis_angle([0.0, 0.0, 1.0], 1.0), atol=1e-6)
+
+    class Renamed(Dataset):
+        pass
+
+    assert Renamed(path).shared_trial("s00_a") is not Renamed(path).shared_trial("s00_a")

@@ -16,6 +16,10 @@ from imubench.data.format import DatasetMeta, check_trial_hashes, read_meta, rea
 from imubench.data.trial import Trial
 from imubench.errors import UnknownNameError, did_you_mean
 
+#: Bytes of trial data :meth:`Dataset.shared_trial` keeps per process (both default test splits: about 350 MB).
+SHARED_TRIALS_MAX_BYTES = 512 * 2**20
+_SHARED_TRIALS: dict[tuple[str, str, str], tuple[Trial, int]] = {}
+
 
 class Dataset:
     """A canonical dataset on disk: metadata in memory, trials read lazily by id."""
@@ -93,6 +97,29 @@ class Dataset:
             raise UnknownNameError(f"dataset {self.name!r} has no trial {trial_id!r}."
                                    + did_you_mean(trial_id, self.trial_ids))
         return read_trial(self.path, trial_id, self.segments)
+
+    def shared_trial(self, trial_id: str) -> Trial:
+        """:meth:`trial`, read once per process and kept (arrays read-only) for the next caller that asks.
+
+        For code that reads the same trials again and again: the harness's workers run every estimator over the
+        same split, and scoring compares each estimator with the same references. Keyed by file, content hash
+        and trial id, so a file rewritten with other content is read again; at most
+        :data:`SHARED_TRIALS_MAX_BYTES` are kept (the oldest trial goes first).
+        """
+        if type(self) is not Dataset:  # a subclass may change what trial() returns: never share it
+            return self.trial(trial_id)
+        key = (str(self.path), self.sha256, trial_id)
+        if key in _SHARED_TRIALS:
+            return _SHARED_TRIALS[key][0]
+        trial = self.trial(trial_id)
+        arrays = [v for v in vars(trial).values() if hasattr(v, "flags")]
+        for arr in arrays:
+            arr.flags.writeable = False  # shared: a caller that writes into it fails loudly
+        size = sum(int(a.nbytes) for a in arrays)
+        while _SHARED_TRIALS and sum(n for _, n in _SHARED_TRIALS.values()) + size > SHARED_TRIALS_MAX_BYTES:
+            _SHARED_TRIALS.pop(next(iter(_SHARED_TRIALS)))
+        _SHARED_TRIALS[key] = (trial, size)
+        return trial
 
     def trials(self, split: str | None = None) -> Iterator[Trial]:
         """Iterate trials of ``split`` (all trials when None), one at a time."""
