@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from imubench import kinematics, metrics
 from imubench.errors import ProblemsError
+from imubench.memo import BytesBoundedCache
 
 #: Storage precision of estimates: they are cast to it before scoring.
 PREDICTIONS_DTYPE = np.float32
@@ -215,8 +216,7 @@ class SplitScorer:
 
 #: Reference keypoints already computed, per (file, content hash, trial): a process that scores many estimators
 #: on one split (the suite's scoring workers) puts each reference through the kinematic model once.
-_REFERENCE_POSITIONS: dict[tuple[str, str, str], NDArray[np.float64]] = {}
-_REFERENCE_POSITIONS_MAX_BYTES = 256 * 2**20
+_REFERENCE_POSITIONS: BytesBoundedCache[NDArray[np.float64]] = BytesBoundedCache(256 * 2**20)
 
 
 def _reference(dataset: Any, tid: str, skeleton: Any) -> tuple[Any, NDArray[np.float64] | None]:
@@ -230,14 +230,7 @@ def _reference(dataset: Any, tid: str, skeleton: Any) -> tuple[Any, NDArray[np.f
     if skeleton is None:
         return trial, None
     key = (str(dataset.path), str(dataset.sha256), tid)
-    if key not in _REFERENCE_POSITIONS:
-        positions = kinematics.forward_kinematics(trial.quat, skeleton)
-        positions.flags.writeable = False  # shared by every later caller
-        while _REFERENCE_POSITIONS and (sum(v.nbytes for v in _REFERENCE_POSITIONS.values()) + positions.nbytes
-                                        > _REFERENCE_POSITIONS_MAX_BYTES):  # fmt: skip
-            _REFERENCE_POSITIONS.pop(next(iter(_REFERENCE_POSITIONS)))
-        _REFERENCE_POSITIONS[key] = positions
-    return trial, _REFERENCE_POSITIONS[key]
+    return trial, _REFERENCE_POSITIONS.get_or_make(key, lambda: kinematics.forward_kinematics(trial.quat, skeleton))
 
 
 def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], dataset: Any,

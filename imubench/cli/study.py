@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -63,13 +64,7 @@ def robustness(
         from imubench.studies.board import write_board
 
         paths += write_board(study, reference=reference)
-    if fmt is Format.json:
-        emit_json({**study.to_dict(), "files": [str(p) for p in paths]})
-    else:
-        typer.echo(study.format())
-        info("wrote " + ", ".join(str(p) for p in paths))
-    if study.failures:
-        raise typer.Exit(1)
+    _report(study, paths, fmt)
 
 
 @study_app.command("ablations")
@@ -99,6 +94,11 @@ def ablations(
                           variants=_split_names(variant) or None, budget=budget, all_cells=all_cells, jobs=jobs,
                           backend=backend, scheduler=scheduler, progress=fmt is Format.table)  # fmt: skip
     paths = study.save(out if out is not None else default_root())
+    _report(study, paths, fmt)
+
+
+def _report(study: Any, paths: list[Path], fmt: Format) -> None:
+    """Print a finished study (its table, or JSON with the files written); exit 1 when any cell failed."""
     if fmt is Format.json:
         emit_json({**study.to_dict(), "files": [str(p) for p in paths]})
     else:

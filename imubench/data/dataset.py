@@ -15,10 +15,11 @@ from typing import Any
 from imubench.data.format import DatasetMeta, check_trial_hashes, read_meta, read_trial, trial_ids, verify
 from imubench.data.trial import Trial
 from imubench.errors import UnknownNameError, did_you_mean
+from imubench.memo import BytesBoundedCache
 
 #: Bytes of trial data :meth:`Dataset.shared_trial` keeps per process (both default test splits: about 350 MB).
 SHARED_TRIALS_MAX_BYTES = 512 * 2**20
-_SHARED_TRIALS: dict[tuple[str, str, str], tuple[Trial, int]] = {}
+_SHARED_TRIALS: BytesBoundedCache[Trial] = BytesBoundedCache(SHARED_TRIALS_MAX_BYTES)
 
 
 class Dataset:
@@ -108,18 +109,7 @@ class Dataset:
         """
         if type(self) is not Dataset:  # a subclass may change what trial() returns: never share it
             return self.trial(trial_id)
-        key = (str(self.path), self.sha256, trial_id)
-        if key in _SHARED_TRIALS:
-            return _SHARED_TRIALS[key][0]
-        trial = self.trial(trial_id)
-        arrays = [v for v in vars(trial).values() if hasattr(v, "flags")]
-        for arr in arrays:
-            arr.flags.writeable = False  # shared: a caller that writes into it fails loudly
-        size = sum(int(a.nbytes) for a in arrays)
-        while _SHARED_TRIALS and sum(n for _, n in _SHARED_TRIALS.values()) + size > SHARED_TRIALS_MAX_BYTES:
-            _SHARED_TRIALS.pop(next(iter(_SHARED_TRIALS)))
-        _SHARED_TRIALS[key] = (trial, size)
-        return trial
+        return _SHARED_TRIALS.get_or_make((str(self.path), self.sha256, trial_id), lambda: self.trial(trial_id))
 
     def trials(self, split: str | None = None) -> Iterator[Trial]:
         """Iterate trials of ``split`` (all trials when None), one at a time."""
