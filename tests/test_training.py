@@ -312,7 +312,7 @@ NUMPY_STEPPED = (*sorted(TINY), "lstm-mg-detach", "tgcn-mg-detach")
 
 
 @pytest.mark.parametrize("name", sorted(TINY))
-def test_step_runs_the_numpy_stepper_not_the_torch_module(name, tiny_weights, small, monkeypatch):
+def test_step_and_estimate_run_the_numpy_stepper_not_the_torch_module(name, tiny_weights, small, monkeypatch):
     est = imubench.make_estimator(name, weights=str(tiny_weights[name]))
     tr = small.trial(small.split("test")[0])
     spec = TrialSpec(small.segments, small.fs, small.name)
@@ -327,6 +327,9 @@ def test_step_runs_the_numpy_stepper_not_the_torch_module(name, tiny_weights, sm
     monkeypatch.setattr(est._module, "forward", boom)
     stepped = np.stack([est.step(tr.acc[k], tr.gyr[k], tr.mag[k], float(tr.dt()[k])) for k in range(50)])
     assert np.abs(whole[:50] - stepped).max() < 1e-12
+    assert np.array_equal(est.estimate(tr.acc, tr.gyr, tr.mag, tr.dt()), whole)  # estimate: the stepper too
+    with pytest.raises(ValueError, match="estimate expects acc, gyr, mag of shape"):
+        est.estimate(tr.acc[:, :3], tr.gyr[:, :3], tr.mag[:, :3], tr.dt())
     with pytest.raises(ValueError, match="step expects acc, gyr, mag of shape"):
         est.step(tr.acc[0, :3], tr.gyr[0, :3], tr.mag[0, :3], 1 / 60)  # the kernels do no bounds checks
 
@@ -345,6 +348,40 @@ def _randomised(name: str, segments: tuple[str, ...], seed: int = 0) -> torch.nn
     return module.eval()
 
 
+def _random_trial(t: int, s: int) -> dict[str, torch.Tensor]:
+    """Random float64 inputs ``(T, S, C)`` with the kernels' special branches: a zeroed magnetometer sample
+    (TRIAD's tilt-only branch) and near-zero rotation vectors (from_rotvec's small-angle branch)."""
+    gen = torch.Generator().manual_seed(1)
+    acc = torch.randn(t, s, 3, generator=gen, dtype=torch.float64) + torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    gyr = 2.0 * torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
+    mag = torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
+    mag[5] = 0.0
+    gyr[7, :2] = 1e-9
+    dt = torch.full((t,), 1 / 60, dtype=torch.float64)
+    q_filter = rt.normalize(torch.randn(t, s, 4, generator=gen, dtype=torch.float64))
+    return {"acc": acc, "gyr": gyr, "mag": mag, "dt": dt, "q_filter": q_filter}
+
+
+@pytest.mark.parametrize("name", NUMPY_STEPPED)
+def test_numpy_sequence_equals_the_torch_modules_whole_trial_and_stepping(name):
+    """``estimate``'s path: the stepper's ``sequence`` over a whole (random) trial equals the torch module's forward
+    over it to 1e-12 and stepping a fresh stepper sample by sample exactly (the same kernels at every sample)."""
+    from imubench.data.segments import SEGMENT_SETS
+
+    segments = SEGMENT_SETS["ergowear"].segments
+    module = _randomised(name, segments, seed=3)
+    trial = _random_trial(60, len(segments))
+    with torch.no_grad():
+        ref, _ = module({k: v[None] for k, v in trial.items()} | {"valid": torch.ones(1, 60, dtype=torch.bool)})
+    arrays = {k: np.ascontiguousarray(v.numpy()) for k, v in trial.items()}
+    whole = module.numpy_stepper().sequence(arrays)
+    assert whole.shape == (60, len(segments), 4)
+    assert np.abs(whole - ref[0].numpy()).max() < 1e-12
+    stepper = module.numpy_stepper()
+    one = [stepper.step({k: (float(v[k_]) if k == "dt" else v[k_]) for k, v in arrays.items()}) for k_ in range(60)]
+    assert np.array_equal(whole, np.stack(one))
+
+
 @pytest.mark.parametrize("name", NUMPY_STEPPED)
 def test_numpy_stepper_equals_the_torch_modules_step(name):
     """Random weights and batch-norm statistics, the state carried over 40 samples (and through a pickle):
@@ -355,15 +392,8 @@ def test_numpy_stepper_equals_the_torch_modules_step(name):
     module = _randomised(name, segments)
     stepper = module.numpy_stepper()
     assert stepper is not None
-    gen = torch.Generator().manual_seed(1)
-    t, s = 40, len(segments)
-    acc = torch.randn(t, s, 3, generator=gen, dtype=torch.float64) + torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
-    gyr = 2.0 * torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
-    mag = torch.randn(t, s, 3, generator=gen, dtype=torch.float64)
-    mag[5] = 0.0  # a zeroed magnetometer sample: TRIAD's tilt-only branch
-    gyr[7, :2] = 1e-9  # from_rotvec's small-angle branch
-    dt = torch.full((t,), 1 / 60, dtype=torch.float64)
-    q_filter = rt.normalize(torch.randn(t, s, 4, generator=gen, dtype=torch.float64))
+    t = 40
+    acc, gyr, mag, dt, q_filter = _random_trial(t, len(segments)).values()
     state, worst = None, 0.0
     for k in range(t):
         one = {"acc": acc[k], "gyr": gyr[k], "mag": mag[k], "dt": dt[k], "q_filter": q_filter[k]}

@@ -179,6 +179,20 @@ class DetachedStepper:
         kernels.correct(q_f, self._r, q)
         return q
 
+    def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
+        """A whole trial (``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``q_filter`` ``(T, S, 4)``) → ``(T, S, 4)``, as
+        stepping (the feature, offset and correction kernels are row-wise: rows are (sample, segment) pairs)."""
+        q_f = inputs["q_filter"]
+        t, s, _ = q_f.shape
+        rows = t * s
+        features = kernels.empty(rows, CHANNELS)
+        kernels.cff_features(*(inputs[k].reshape(rows, 3) for k in ("acc", "gyr", "mag")), q_f.reshape(rows, 4),
+                             features)  # fmt: skip
+        r = np.add(self.trunk.sequence(features.reshape(t, s, CHANNELS)), self.offset)
+        q = np.empty((t, s, 4))
+        kernels.correct(q_f.reshape(rows, 4), np.ascontiguousarray(r).reshape(rows, 3), q.reshape(rows, 4))
+        return q
+
 
 class FeedbackCFF(nn.Module):
     """LSTM/TGCN-MG-feedback: ``q_t = f(q_{t-1}, MARG_t) ⊗ exp(r_t)`` with ``f`` the torch Madgwick step.

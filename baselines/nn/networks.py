@@ -124,6 +124,13 @@ class QuatStepper:
         kernels.normalize_rows(self.trunk(), q)
         return q
 
+    def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
+        """A whole trial (``acc``, ``gyr``, ``mag`` ``(T, S, 3)``) → ``(T, S, 4)``, as stepping sample by sample."""
+        raw = self.trunk.sequence(np.concatenate([inputs["acc"], inputs["gyr"], inputs["mag"]], axis=-1))
+        q = np.empty(raw.shape)
+        kernels.normalize_rows(raw.reshape(-1, 4), q.reshape(-1, 4))
+        return q
+
 
 class ComplementaryNet(nn.Module):
     """``q_t = nlerp(q_{t-1} ⊗ exp(ω_t·dt_t/2), TRIAD_t ⊗ q_net_t; α_s)``, starting from the TRIAD orientation.
@@ -171,13 +178,26 @@ class ComplementaryStepper:
 
     def step(self, inputs: dict[str, Any]) -> np.ndarray:
         q_net = self.backbone.step(inputs)
-        if self.q is None:
-            q0 = initial_orientation(torch.from_numpy(inputs["acc"]), torch.from_numpy(inputs["mag"]))
-            self.q = np.ascontiguousarray(q0.numpy(), dtype=np.float64).copy()
+        self._start(inputs["acc"], inputs["mag"])
         out = np.empty_like(q_net)
         kernels.complementary(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net, self.alpha, self.q,
                               out)  # fmt: skip
         return out
+
+    def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
+        """A whole trial (``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``dt`` ``(T,)``) → ``(T, S, 4)``, as stepping."""
+        q_net = self.backbone.sequence(inputs)
+        self._start(inputs["acc"][0], inputs["mag"][0])
+        out = np.empty_like(q_net)
+        kernels.complementary_sequence(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net, self.alpha,
+                                       self.q, out)  # fmt: skip
+        return out
+
+    def _start(self, acc: np.ndarray, mag: np.ndarray) -> None:
+        """The TRIAD start from the first sample ``(S, 3)`` (once per trial; later calls carry the state on)."""
+        if self.q is None:
+            q0 = initial_orientation(torch.from_numpy(acc), torch.from_numpy(mag))
+            self.q = np.ascontiguousarray(q0.numpy(), dtype=np.float64).copy()
 
 
 def right_multiplication_matrix(p: Tensor) -> Tensor:

@@ -10,14 +10,17 @@ with ``inputs`` holding ``acc``, ``gyr``, ``mag`` ``(B, T, S, 3)`` (g, rad/s, no
 ``dt`` ``(B, T)`` seconds, ``valid`` ``(B, T)`` and any extra inputs from :meth:`prepare`; ``state`` carries
 the recurrent state between calls, so one call over a whole trial equals calls over its samples one at a time.
 Output quaternions are ``(w, x, y, z)``, segment→NWU world. The training pipeline (:func:`imubench.training.train`)
-trains the same module; ``estimate`` runs it over a whole trial, ``step`` one sample, both in float64.
+trains the same module; ``estimate`` runs it over a whole trial, ``step`` one sample, both in float64 (through the numpy
+stepper below when the module has one).
 
 Streaming fast path (optional): a module may also define ``numpy_stepper() -> stepper | None``, an inference-only
 float64 numpy/numba twin of its eval-mode forward (:mod:`imubench.training.layers` has the blocks). The stepper's
 ``step(inputs) -> (S, 4)`` takes ``acc``, ``gyr``, ``mag`` ``(S, 3)`` (C-contiguous float64; the magnetometer zeroed
 when it is not used), ``dt`` (float, s) and the arrays of :meth:`TorchEstimator.prepare_step`, and keeps its own
-recurrent state (a fresh stepper is a fresh state). ``step`` uses it when the module offers one (None: not supported,
-e.g. another output representation), else runs the torch module on the one sample; both equal ``estimate``.
+recurrent state (a fresh stepper is a fresh state); its ``sequence(inputs)`` takes a whole trial (``(T, S, 3)``,
+``dt`` ``(T,)``, prepared arrays ``(T, S, C)``) and equals stepping through it. ``step`` and ``estimate`` use it
+when the module offers one (None: not supported, e.g. another output representation), else run the torch module;
+the stepper equals the torch module to rounding (~1e-15, tested), so either path gives the module's output.
 """
 
 from __future__ import annotations
@@ -207,13 +210,44 @@ class TorchEstimator(BaseEstimator):
         return {k: v.unsqueeze(0) for k, v in out.items()}  # batch axis
 
     def estimate(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: Any) -> NDArray[np.float64]:
-        """Whole trial ``(T, S, 3)`` → ``(T, S, 4)``; equals :meth:`step` over the samples (float64)."""
+        """Whole trial ``(T, S, 3)`` → ``(T, S, 4)``; equals :meth:`step` over the samples (float64).
+
+        With a numpy stepper, a fresh one runs the trial in its ``sequence`` form (compiled loops over time, the
+        step's arithmetic at every sample); otherwise the torch module runs the whole trial at once.
+        """
         dt_arr = np.broadcast_to(np.asarray(dt, dtype=np.float64), (np.shape(acc)[0],))
         mag_in = mag if self._use_mag else np.zeros_like(acc)
-        inputs = self._inputs(acc, gyr, mag, dt_arr, self.prepare(acc, gyr, mag_in, dt_arr))
+        extra = self.prepare(acc, gyr, mag_in, dt_arr)
+        make = getattr(self._module, "numpy_stepper", None)
+        stepper = make() if make is not None and self._stepper is not None else None
+        if stepper is not None:
+            return self._numpy_sequence(stepper, acc, gyr, mag_in, dt_arr, extra)
+        inputs = self._inputs(acc, gyr, mag, dt_arr, extra)
         with torch.inference_mode():
             quat, _ = self._module(inputs, None)
         return quat[0].numpy()
+
+    def _numpy_sequence(self, stepper: Any, acc: Any, gyr: Any, mag: Any, dt: NDArray[np.float64],
+                        extra: dict[str, Any]) -> NDArray[np.float64]:  # fmt: skip
+        """:meth:`estimate` through ``stepper.sequence`` (shapes checked here: the kernels do not bounds-check)."""
+        def f64(x: Any) -> NDArray[np.float64]:
+            return np.ascontiguousarray(x, dtype=np.float64)
+
+        inputs = {"acc": f64(acc), "gyr": f64(gyr), "mag": f64(mag), "dt": f64(dt)}
+        t = inputs["acc"].shape[0]
+        want = (t, *self._shape)
+        for k in ("acc", "gyr", "mag"):
+            if inputs[k].shape != want:
+                raise ValueError(f"{self.name}: estimate expects acc, gyr, mag of shape {want}, got {k} "
+                                 f"{inputs[k].shape}")  # fmt: skip
+        if t == 0:
+            return np.empty((0, self._shape[0], 4))
+        for k, v in extra.items():
+            inputs[k] = f64(v)
+            if inputs[k].shape[:2] != want[:2]:
+                raise ValueError(f"{self.name}: prepared input {k!r} has shape {inputs[k].shape}, expected "
+                                 f"{want[:2]} + (C,)")  # fmt: skip
+        return stepper.sequence(inputs)
 
     def step(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: float) -> NDArray[np.float64]:
         """One sample ``(S, 3)`` → ``(S, 4)``, carrying the network's state (numpy stepper when there is one)."""

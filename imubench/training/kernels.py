@@ -5,7 +5,8 @@ most of a step in per-call dispatch; these kernels do each layer in one compiled
 buffers. Every kernel is the float64 twin of the torch operation it replaces (same formulas, same guards, same
 sign conventions), so a numpy step equals the torch module's step to rounding (~1e-15). Arrays are C-contiguous
 float64; rows ``(N, F)`` are independent samples (one for a network over all segments, ``S`` for per-segment
-weights); quaternions ``(w, x, y, z)``.
+weights); quaternions ``(w, x, y, z)``. The ``*_sequence`` kernels run a step kernel at every sample of a whole
+trial ``(T, ...)`` in one compiled call (the whole-trial ``estimate``): the same arithmetic per sample as stepping.
 """
 
 from __future__ import annotations
@@ -107,6 +108,28 @@ def gru_layer(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma:
             hj = (1.0 - zg) * ng + zg * h[r, j]
             h[r, j] = hj
             y[r, j] = _relu(scale[j] * hj + shift[j])
+
+
+@njit(cache=True)
+def graph_conv_sequence(a, w, b, x, mixed, out):  # pragma: no cover
+    """:func:`graph_conv` at every time step: ``x`` ``(T, S, I)``, ``out`` ``(T, S, O)``, scratch ``mixed``
+    ``(S, I)``."""
+    for t in range(x.shape[0]):
+        graph_conv(a, w, b, x[t], mixed, out[t])
+
+
+@njit(cache=True)
+def lstm_sequence(w, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
+    """:func:`lstm_layer` over a sequence ``x`` ``(T, N, I)`` into ``y`` ``(T, N, H)``; ``h``, ``c`` carried."""
+    for t in range(x.shape[0]):
+        lstm_layer(w, b, x[t], h, c, gates, scale, shift, y[t])
+
+
+@njit(cache=True)
+def gru_sequence(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
+    """:func:`gru_layer` over a sequence ``x`` ``(T, N, I)`` into ``y`` ``(T, N, H)``; ``h`` carried."""
+    for t in range(x.shape[0]):
+        gru_layer(w_ih, b_ih, w_hh, b_hh, x[t], h, gi, gh, scale, shift, y[t])
 
 
 @njit(cache=True)
@@ -278,6 +301,14 @@ def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
         cw, cx, cy, cz = _multiply(tw, tx, ty, tz, q_net[s, 0], q_net[s, 1], q_net[s, 2], q_net[s, 3])
         q[s, 0], q[s, 1], q[s, 2], q[s, 3] = _blend(gw, gx, gy, gz, cw, cx, cy, cz, alpha[s])
         out[s, 0], out[s, 1], out[s, 2], out[s, 3] = q[s, 0], q[s, 1], q[s, 2], q[s, 3]
+
+
+@njit(cache=True)
+def complementary_sequence(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
+    """:func:`complementary` at every sample: ``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` s,
+    ``q_net`` ``(T, S, 4)``, state ``q`` ``(S, 4)`` carried, ``out`` ``(T, S, 4)``."""
+    for t in range(acc.shape[0]):
+        complementary(acc[t], gyr[t], mag[t], dt[t], q_net[t], alpha, q, out[t])
 
 
 def empty(*shape: int) -> np.ndarray:

@@ -8,8 +8,9 @@ or ``(B, T, S, F)`` with a ``(B, T)`` validity mask; quaternions are ``(w, x, y,
 Each block also has an inference-only float64 numpy counterpart for the streaming step (``Dense.numpy()``,
 ``GraphConv.numpy()``, ``Recurrent.numpy()``, :func:`numpy_head`): weights extracted once as contiguous
 arrays, batch norm in eval mode folded into the preceding linear map (or applied as an affine map after a
-recurrent layer), dropout the identity, each layer one compiled call (:mod:`imubench.training.kernels`). A
-network built from them offers ``numpy_stepper()`` (see :class:`imubench.training.TorchEstimator`).
+recurrent layer), dropout the identity, each layer one compiled call (:mod:`imubench.training.kernels`), and
+each also a ``sequence`` form for a whole trial ``(T, ...)`` with the same arithmetic per sample. A network built
+from them offers ``numpy_stepper()`` (see :class:`imubench.training.TorchEstimator`).
 """
 
 from __future__ import annotations
@@ -256,6 +257,12 @@ class NumpyGraphConv:
         kernels.graph_conv(self.a, self.linear.w, self.linear.b, x, mixed, out)
         return out
 
+    def sequence(self, x: np.ndarray, mixed: np.ndarray) -> np.ndarray:
+        """The layer at every time step of ``x`` ``(T, S, I)``: ``(T, S, O)``, the same arithmetic as one step."""
+        out = kernels.empty(x.shape[0], x.shape[1], self.n_out)
+        kernels.graph_conv_sequence(self.a, self.linear.w, self.linear.b, x, mixed, out)
+        return out
+
 
 class _NumpyLSTMLayer:
     """One LSTM layer and its batch norm + ReLU; state per row: ``h``, ``c`` (PyTorch gate order i, f, g, o)."""
@@ -271,6 +278,13 @@ class _NumpyLSTMLayer:
     def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         h, c, gates, y = st
         kernels.lstm_layer(self.w, self.b, x, h, c, gates, self.scale, self.shift, y)
+        return y
+
+    def sequence(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
+        """The layer over ``x`` ``(T, N, I)`` from state ``st`` (carried on): ``(T, N, H)``."""
+        h, c, gates, _ = st
+        y = kernels.empty(x.shape[0], x.shape[1], self.hidden)
+        kernels.lstm_sequence(self.w, self.b, x, h, c, gates, self.scale, self.shift, y)
         return y
 
 
@@ -291,6 +305,13 @@ class _NumpyGRULayer:
         kernels.gru_layer(self.w_ih, self.b_ih, self.w_hh, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
         return y
 
+    def sequence(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
+        """The layer over ``x`` ``(T, N, I)`` from state ``st`` (carried on): ``(T, N, H)``."""
+        h, gi, gh, _ = st
+        y = kernels.empty(x.shape[0], x.shape[1], self.hidden)
+        kernels.gru_sequence(self.w_ih, self.b_ih, self.w_hh, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
+        return y
+
 
 class NumpyRecurrent:
     """:class:`Recurrent` in eval mode: ``y = self(x, state)`` for rows ``x`` ``(N, F)``, ``state`` from
@@ -306,6 +327,12 @@ class NumpyRecurrent:
     def __call__(self, x: np.ndarray, state: list[tuple[np.ndarray, ...]]) -> np.ndarray:
         for layer, st in zip(self.layers, state, strict=True):
             x = layer(x, st)
+        return x
+
+    def sequence(self, x: np.ndarray, state: list[tuple[np.ndarray, ...]]) -> np.ndarray:
+        """Every layer over a whole sequence ``x`` ``(T, N, F)`` in turn, ``state`` carried on: ``(T, N, H)``."""
+        for layer, st in zip(self.layers, state, strict=True):
+            x = layer.sequence(x, st)
         return x
 
 
@@ -329,6 +356,14 @@ class FlatRecurrentStep:
         self.head(self.rnn(self._z, self._state), self._out.reshape(1, -1))
         return self._out
 
+    def sequence(self, features: np.ndarray) -> np.ndarray:
+        """Whole trial: ``features`` ``(T, S, C)`` → ``(T, S, width)``, carrying the recurrent state on; each
+        sample's arithmetic is that of a call (the dense layer and the head are row-wise, rows = samples)."""
+        t, s, _ = features.shape
+        z = self.dense(features.reshape(t, -1), kernels.empty(t, self.dense.n_out))
+        y = self.rnn.sequence(z.reshape(t, 1, -1), self._state)
+        return self.head(y.reshape(t, -1), kernels.empty(t, self.head.n_out)).reshape(t, s, -1)
+
 
 class GraphRecurrentStep:
     """One streaming sample of two graph convolutions, a per-segment recurrent layer (shared weights) and a
@@ -347,3 +382,11 @@ class GraphRecurrentStep:
         self.gc2(self.gc1(self.features, self._mixed1, self._g1), self._mixed2, self._g2)
         self.head(self.rnn(self._g2, self._state), self._out)
         return self._out
+
+    def sequence(self, features: np.ndarray) -> np.ndarray:
+        """Whole trial: ``features`` ``(T, S, C)`` → ``(T, S, width)``, carrying the recurrent state on (as
+        :meth:`FlatRecurrentStep.sequence`; the head's rows are (sample, segment) pairs)."""
+        t, s, _ = features.shape
+        g = self.gc2.sequence(self.gc1.sequence(features, self._mixed1), self._mixed2)
+        y = self.rnn.sequence(g, self._state)
+        return self.head(y.reshape(t * s, -1), kernels.empty(t * s, self.head.n_out)).reshape(t, s, -1)
