@@ -348,7 +348,7 @@ def _randomised(name: str, segments: tuple[str, ...], seed: int = 0) -> torch.nn
     return module.eval()
 
 
-def _random_trial(t: int, s: int) -> dict[str, torch.Tensor]:
+def _random_inputs(t: int, s: int) -> dict[str, torch.Tensor]:
     """Random float64 inputs ``(T, S, C)`` with the kernels' special branches: a zeroed magnetometer sample
     (TRIAD's tilt-only branch) and near-zero rotation vectors (from_rotvec's small-angle branch)."""
     gen = torch.Generator().manual_seed(1)
@@ -370,7 +370,7 @@ def test_numpy_sequence_equals_the_torch_modules_whole_trial_and_stepping(name):
 
     segments = SEGMENT_SETS["ergowear"].segments
     module = _randomised(name, segments, seed=3)
-    trial = _random_trial(60, len(segments))
+    trial = _random_inputs(60, len(segments))
     with torch.no_grad():
         ref, _ = module({k: v[None] for k, v in trial.items()} | {"valid": torch.ones(1, 60, dtype=torch.bool)})
     arrays = {k: np.ascontiguousarray(v.numpy()) for k, v in trial.items()}
@@ -393,7 +393,7 @@ def test_numpy_stepper_equals_the_torch_modules_step(name):
     stepper = module.numpy_stepper()
     assert stepper is not None
     t = 40
-    acc, gyr, mag, dt, q_filter = _random_trial(t, len(segments)).values()
+    acc, gyr, mag, dt, q_filter = _random_inputs(t, len(segments)).values()
     state, worst = None, 0.0
     for k in range(t):
         one = {"acc": acc[k], "gyr": gyr[k], "mag": mag[k], "dt": dt[k], "q_filter": q_filter[k]}

@@ -31,22 +31,35 @@ def _relu(x: float) -> float:
     return 0.0 if x < 0.0 else x  # NaN passes through, as torch.relu
 
 
-@njit(cache=True)
-def linear(w, b, x, out, relu):  # pragma: no cover - compiled
-    """``out = x @ w.T + b`` (then ReLU when ``relu``): ``w`` ``(O, I)``, ``b`` ``(O,)``, ``x`` ``(N, I)``."""
-    n, n_in = x.shape
-    n_out = w.shape[0]
-    for r in range(n):
+@njit(cache=True, inline="always")
+def _accumulate(wt, first, v, out):  # pragma: no cover
+    """``out[o] += Σ_i wt[first + i, o] · v[i]``, ``i`` ascending: each output adds its terms in input order (the
+    order of a dot product), while the inner loop runs over outputs, contiguous in ``wt`` and vectorisable."""
+    n_out = out.shape[0]
+    for i in range(v.shape[0]):
+        vi = v[i]
         for o in range(n_out):
-            acc = b[o]
-            for i in range(n_in):
-                acc += w[o, i] * x[r, i]
-            out[r, o] = _relu(acc) if relu else acc
+            out[o] += wt[first + i, o] * vi
 
 
 @njit(cache=True)
-def graph_conv(a, w, b, x, mixed, out):  # pragma: no cover
-    """``out = relu((a @ x) @ w.T + b)``: ``a`` ``(S, S)``, ``x`` ``(S, I)``, scratch ``mixed`` ``(S, I)``."""
+def linear(wt, b, x, out, relu):  # pragma: no cover - compiled
+    """``out = x @ wt + b`` (then ReLU when ``relu``): ``wt`` ``(I, O)`` (the torch weight transposed), ``b``
+    ``(O,)``, ``x`` ``(N, I)``."""
+    n_out = wt.shape[1]
+    for r in range(x.shape[0]):
+        row = out[r]
+        for o in range(n_out):
+            row[o] = b[o]
+        _accumulate(wt, 0, x[r], row)
+        if relu:
+            for o in range(n_out):
+                row[o] = _relu(row[o])
+
+
+@njit(cache=True)
+def graph_conv(a, wt, b, x, mixed, out):  # pragma: no cover
+    """``out = relu((a @ x) @ wt + b)``: ``a`` ``(S, S)``, ``x`` ``(S, I)``, scratch ``mixed`` ``(S, I)``."""
     s, n_in = x.shape
     for i in range(s):
         for f in range(n_in):
@@ -54,26 +67,23 @@ def graph_conv(a, w, b, x, mixed, out):  # pragma: no cover
             for j in range(s):
                 acc += a[i, j] * x[j, f]
             mixed[i, f] = acc
-    linear(w, b, mixed, out, True)
+    linear(wt, b, mixed, out, True)
 
 
 @njit(cache=True)
-def lstm_layer(w, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
+def lstm_layer(wt, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
     """One LSTM step (PyTorch's gate order i, f, g, o) then batch norm (affine) and ReLU.
 
-    ``w`` ``(4H, I+H)`` is ``[W_ih | W_hh]``, ``b`` ``(4H,)`` is ``b_ih + b_hh``; ``x`` ``(N, I)``; the state
-    ``h``, ``c`` ``(N, H)`` is updated in place; ``gates`` ``(4H,)`` scratch; ``y`` ``(N, H)`` the layer output.
+    ``wt`` ``(I+H, 4H)`` is ``[W_ih | W_hh]`` transposed, ``b`` ``(4H,)`` is ``b_ih + b_hh``; ``x`` ``(N, I)``; the
+    state ``h``, ``c`` ``(N, H)`` is updated in place; ``gates`` ``(4H,)`` scratch; ``y`` ``(N, H)`` the output.
     """
-    n, n_in = x.shape
+    n_in = x.shape[1]
     hd = h.shape[1]
-    for r in range(n):
+    for r in range(x.shape[0]):
         for g in range(4 * hd):
-            acc = b[g]
-            for i in range(n_in):
-                acc += w[g, i] * x[r, i]
-            for j in range(hd):
-                acc += w[g, n_in + j] * h[r, j]
-            gates[g] = acc
+            gates[g] = b[g]
+        _accumulate(wt, 0, x[r], gates)
+        _accumulate(wt, n_in, h[r], gates)
         for j in range(hd):
             cj = _sigmoid(gates[hd + j]) * c[r, j] + _sigmoid(gates[j]) * math.tanh(gates[2 * hd + j])
             hj = _sigmoid(gates[3 * hd + j]) * math.tanh(cj)
@@ -83,24 +93,20 @@ def lstm_layer(w, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
 
 
 @njit(cache=True)
-def gru_layer(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
+def gru_layer(w_ih_t, b_ih, w_hh_t, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
     """One GRU step (PyTorch's gate order r, z, n) then batch norm (affine) and ReLU.
 
-    ``n = tanh(W_in x + b_in + r (W_hn h + b_hn))``, ``h' = (1 − z) n + z h``; ``w_ih`` ``(3H, I)``, ``w_hh``
-    ``(3H, H)``; ``h`` ``(N, H)`` updated in place; ``gi``, ``gh`` ``(3H,)`` scratch; ``y`` ``(N, H)``.
+    ``n = tanh(W_in x + b_in + r (W_hn h + b_hn))``, ``h' = (1 − z) n + z h``; ``w_ih_t`` ``(I, 3H)`` and ``w_hh_t``
+    ``(H, 3H)`` the torch weights transposed; ``h`` ``(N, H)`` updated in place; ``gi``, ``gh`` ``(3H,)`` scratch;
+    ``y`` ``(N, H)``.
     """
-    n, n_in = x.shape
     hd = h.shape[1]
-    for r in range(n):
+    for r in range(x.shape[0]):
         for g in range(3 * hd):
-            acc = b_ih[g]
-            for i in range(n_in):
-                acc += w_ih[g, i] * x[r, i]
-            gi[g] = acc
-            acc = b_hh[g]
-            for j in range(hd):
-                acc += w_hh[g, j] * h[r, j]
-            gh[g] = acc
+            gi[g] = b_ih[g]
+            gh[g] = b_hh[g]
+        _accumulate(w_ih_t, 0, x[r], gi)
+        _accumulate(w_hh_t, 0, h[r], gh)
         for j in range(hd):
             rg = _sigmoid(gi[j] + gh[j])
             zg = _sigmoid(gi[hd + j] + gh[hd + j])
@@ -111,25 +117,25 @@ def gru_layer(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma:
 
 
 @njit(cache=True)
-def graph_conv_sequence(a, w, b, x, mixed, out):  # pragma: no cover
+def graph_conv_sequence(a, wt, b, x, mixed, out):  # pragma: no cover
     """:func:`graph_conv` at every time step: ``x`` ``(T, S, I)``, ``out`` ``(T, S, O)``, scratch ``mixed``
     ``(S, I)``."""
     for t in range(x.shape[0]):
-        graph_conv(a, w, b, x[t], mixed, out[t])
+        graph_conv(a, wt, b, x[t], mixed, out[t])
 
 
 @njit(cache=True)
-def lstm_sequence(w, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
+def lstm_sequence(wt, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
     """:func:`lstm_layer` over a sequence ``x`` ``(T, N, I)`` into ``y`` ``(T, N, H)``; ``h``, ``c`` carried."""
     for t in range(x.shape[0]):
-        lstm_layer(w, b, x[t], h, c, gates, scale, shift, y[t])
+        lstm_layer(wt, b, x[t], h, c, gates, scale, shift, y[t])
 
 
 @njit(cache=True)
-def gru_sequence(w_ih, b_ih, w_hh, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
+def gru_sequence(w_ih_t, b_ih, w_hh_t, b_hh, x, h, gi, gh, scale, shift, y):  # pragma: no cover
     """:func:`gru_layer` over a sequence ``x`` ``(T, N, I)`` into ``y`` ``(T, N, H)``; ``h`` carried."""
     for t in range(x.shape[0]):
-        gru_layer(w_ih, b_ih, w_hh, b_hh, x[t], h, gi, gh, scale, shift, y[t])
+        gru_layer(w_ih_t, b_ih, w_hh_t, b_hh, x[t], h, gi, gh, scale, shift, y[t])
 
 
 @njit(cache=True)

@@ -196,6 +196,11 @@ def _array(t: Tensor) -> np.ndarray:
     return np.array(t.detach().to(torch.float64).cpu().numpy(), dtype=np.float64, order="C")
 
 
+def _transposed(w: np.ndarray) -> np.ndarray:
+    """``w.T`` as a C-contiguous float64 array (the kernels run their inner loop over ``w``'s rows)."""
+    return np.ascontiguousarray(np.asarray(w, dtype=np.float64).T)
+
+
 def _folded(linear: nn.Linear, post: NormAct) -> NumpyLinear | None:
     """``relu(bn(x Wᵀ + b))`` in eval mode as ``relu(x W'ᵀ + b')``, ``W' = scale·W``, ``b' = scale·b + shift``."""
     bn = post.affine()
@@ -235,14 +240,15 @@ def numpy_cached(module: nn.Module, build: Callable[[], _T]) -> _T:
 
 
 class NumpyLinear:
-    """``out = x Wᵀ + b`` (ReLU when ``relu``) on rows ``x`` ``(N, I)``; a :class:`Dense` in eval mode or a head."""
+    """``out = x Wᵀ + b`` (ReLU when ``relu``) on rows ``x`` ``(N, I)``; a :class:`Dense` in eval mode or a head.
+    ``W`` ``(O, I)`` is kept transposed, ``wt`` ``(I, O)``, the kernels' layout."""
 
     def __init__(self, w: np.ndarray, b: np.ndarray, relu: bool):
-        self.w, self.b, self.relu = w, b, bool(relu)
+        self.wt, self.b, self.relu = _transposed(w), b, bool(relu)
         self.n_in, self.n_out = w.shape[1], w.shape[0]
 
     def __call__(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
-        kernels.linear(self.w, self.b, x, out, self.relu)
+        kernels.linear(self.wt, self.b, x, out, self.relu)
         return out
 
 
@@ -254,13 +260,13 @@ class NumpyGraphConv:
         self.n_in, self.n_out = linear.n_in, linear.n_out
 
     def __call__(self, x: np.ndarray, mixed: np.ndarray, out: np.ndarray) -> np.ndarray:
-        kernels.graph_conv(self.a, self.linear.w, self.linear.b, x, mixed, out)
+        kernels.graph_conv(self.a, self.linear.wt, self.linear.b, x, mixed, out)
         return out
 
     def sequence(self, x: np.ndarray, mixed: np.ndarray) -> np.ndarray:
         """The layer at every time step of ``x`` ``(T, S, I)``: ``(T, S, O)``, the same arithmetic as one step."""
         out = kernels.empty(x.shape[0], x.shape[1], self.n_out)
-        kernels.graph_conv_sequence(self.a, self.linear.w, self.linear.b, x, mixed, out)
+        kernels.graph_conv_sequence(self.a, self.linear.wt, self.linear.b, x, mixed, out)
         return out
 
 
@@ -268,7 +274,7 @@ class _NumpyLSTMLayer:
     """One LSTM layer and its batch norm + ReLU; state per row: ``h``, ``c`` (PyTorch gate order i, f, g, o)."""
 
     def __init__(self, w: np.ndarray, b: np.ndarray, scale: np.ndarray, shift: np.ndarray):
-        self.w, self.b, self.scale, self.shift = w, b, scale, shift
+        self.wt, self.b, self.scale, self.shift = _transposed(w), b, scale, shift
         self.hidden = len(scale)
 
     def new_state(self, n: int) -> tuple[np.ndarray, ...]:
@@ -277,14 +283,14 @@ class _NumpyLSTMLayer:
 
     def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         h, c, gates, y = st
-        kernels.lstm_layer(self.w, self.b, x, h, c, gates, self.scale, self.shift, y)
+        kernels.lstm_layer(self.wt, self.b, x, h, c, gates, self.scale, self.shift, y)
         return y
 
     def sequence(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         """The layer over ``x`` ``(T, N, I)`` from state ``st`` (carried on): ``(T, N, H)``."""
         h, c, gates, _ = st
         y = kernels.empty(x.shape[0], x.shape[1], self.hidden)
-        kernels.lstm_sequence(self.w, self.b, x, h, c, gates, self.scale, self.shift, y)
+        kernels.lstm_sequence(self.wt, self.b, x, h, c, gates, self.scale, self.shift, y)
         return y
 
 
@@ -293,7 +299,8 @@ class _NumpyGRULayer:
 
     def __init__(self, w_ih: np.ndarray, b_ih: np.ndarray, w_hh: np.ndarray, b_hh: np.ndarray, scale: np.ndarray,
                  shift: np.ndarray):  # fmt: skip
-        self.w_ih, self.b_ih, self.w_hh, self.b_hh, self.scale, self.shift = w_ih, b_ih, w_hh, b_hh, scale, shift
+        self.w_ih_t, self.b_ih, self.w_hh_t, self.b_hh = _transposed(w_ih), b_ih, _transposed(w_hh), b_hh
+        self.scale, self.shift = scale, shift
         self.hidden = len(scale)
 
     def new_state(self, n: int) -> tuple[np.ndarray, ...]:
@@ -302,14 +309,14 @@ class _NumpyGRULayer:
 
     def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         h, gi, gh, y = st
-        kernels.gru_layer(self.w_ih, self.b_ih, self.w_hh, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
+        kernels.gru_layer(self.w_ih_t, self.b_ih, self.w_hh_t, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
         return y
 
     def sequence(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         """The layer over ``x`` ``(T, N, I)`` from state ``st`` (carried on): ``(T, N, H)``."""
         h, gi, gh, _ = st
         y = kernels.empty(x.shape[0], x.shape[1], self.hidden)
-        kernels.gru_sequence(self.w_ih, self.b_ih, self.w_hh, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
+        kernels.gru_sequence(self.w_ih_t, self.b_ih, self.w_hh_t, self.b_hh, x, h, gi, gh, self.scale, self.shift, y)
         return y
 
 
