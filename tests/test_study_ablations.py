@@ -167,3 +167,22 @@ def test_a_changed_budget_never_reuses_cells(tmp_path: Path) -> None:
     assert a != b and a.parent.parent.name.startswith("reduced-")
     assert cell_path(tmp_path, Budget("reduced", epochs=4), ds, "lstm", "baseline") == a
     assert "batch 8 (paper: 64)" in Budget("x", epochs=4, batch_size=8).describe()
+
+
+def test_without_datasets_the_study_opens_both_default_datasets(monkeypatch: pytest.MonkeyPatch,
+                                                                tmp_path: Path) -> None:
+    """No ``datasets``: the suite's two synthetic datasets, each at the budget's scale."""
+    import imubench.data.catalog as catalog
+
+    opened: list[tuple[str, Any]] = []
+
+    def fake_open(name: str, scale: Any = None) -> Any:
+        opened.append((name, scale))
+        if len(opened) == 2:
+            raise RuntimeError("stop here")
+        return None
+
+    monkeypatch.setattr(catalog, "open_dataset", fake_open)
+    with pytest.raises(RuntimeError, match="stop here"):
+        run_ablations(models=["lstm"], variants=["baseline"], budget="reduced", root=tmp_path)
+    assert sorted(opened) == [("synth-ergowear", 0.1), ("synth-mtwawinda", 0.1)]

@@ -348,10 +348,11 @@ def run_ablations(
     from imubench import harness
     from imubench.data.catalog import open_dataset
     from imubench.estimators import estimator_info
+    from imubench.suite import DEFAULT_DATASETS
 
     t0 = time.perf_counter()
     b = get_budget(budget)
-    names = list(datasets or harness.DEFAULT_DATASETS)
+    names = list(datasets or DEFAULT_DATASETS)
     ms = [estimator_info(m).name for m in (models or PAPER_MODELS)]  # unknown names fail now, with a hint
     cells = plan_cells(names, ms, variants, all_cells)
     dsets = {n: open_dataset(n, scale=b.scale) for n in names}
