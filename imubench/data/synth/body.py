@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-from imubench import rotations as rot
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
 
 Array = NDArray[np.float64]
@@ -247,12 +247,82 @@ class Body:
 _AXIS_INDEX = {"x": 1, "y": 2, "z": 3}
 
 
-def _elementary(axis: str, angle: Array) -> Array:
-    """Unit quaternions ``(M, 4)`` of rotations by ``angle`` (rad) about a coordinate axis (fast path)."""
-    q = np.zeros((angle.shape[0], 4))
-    q[:, 0] = np.cos(0.5 * angle)
-    q[:, _AXIS_INDEX[axis]] = np.sin(0.5 * angle)
-    return q
+# Compiled quaternion helpers of the simulator. Each one performs exactly the floating-point operations of
+# its :mod:`imubench.rotations` counterpart in the same order (IEEE +, −, ×, / are correctly rounded and
+# numba neither contracts to FMA nor reassociates without fastmath), so the results are bit for bit the
+# same; they only drop numpy's temporaries and per-call overhead. Quaternions are ``(w, x, y, z)`` tuples.
+
+
+@njit(cache=True, inline="always")
+def _qmul(p, q):  # pragma: no cover - compiled
+    """Hamilton product ``p ⊗ q`` of two 4-tuples, as :func:`imubench.rotations.multiply`."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
+
+
+@njit(cache=True, inline="always")
+def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """``a × b`` of 3-vectors, as ``numpy.cross`` computes it (``a1 b2 − a2 b1``, ...)."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, inline="always")
+def _qrot(q, v0, v1, v2):  # pragma: no cover - compiled
+    """``q ⊗ v ⊗ q*`` of a 4-tuple and a 3-vector, as :func:`imubench.rotations.rotate` (Rodrigues form)."""
+    w, x, y, z = q
+    c0, c1, c2 = _cross(x, y, z, v0, v1, v2)
+    t0, t1, t2 = 2.0 * c0, 2.0 * c1, 2.0 * c2
+    e0, e1, e2 = _cross(x, y, z, t0, t1, t2)
+    return v0 + w * t0 + e0, v1 + w * t1 + e1, v2 + w * t2 + e2
+
+
+@njit(cache=True, inline="always")
+def _qelem(axis, c, s):  # pragma: no cover - compiled
+    """Elementary rotation ``(c, s·e_axis)`` (``axis`` 1, 2, 3 = x, y, z; ``c``/``s`` the half-angle cos/sin)."""
+    if axis == 1:
+        return (c, s, 0.0, 0.0)
+    if axis == 2:
+        return (c, 0.0, s, 0.0)
+    return (c, 0.0, 0.0, s)
+
+
+@njit(cache=True)
+def _fk_kernel(cos_h, sin_h, axes, seg_start, parents, offsets, root_pos, quat, pos):  # pragma: no cover
+    """The forward-kinematics chain of every sample into ``quat`` ``(M, S, 4)`` and ``pos`` ``(M, S, 3)``.
+
+    ``cos_h``/``sin_h`` ``(M, 3 + J)``: cos/sin of the half angles (rad) of the root heading, pitch, roll and
+    of the ``J`` joint DOFs (sign applied); ``axes`` ``(J,)`` their axes (1, 2, 3 = x, y, z); segment ``i``
+    owns DOFs ``seg_start[i]:seg_start[i + 1]``; ``parents`` ``(S,)``, ``offsets`` ``(S, 3)`` m (parent frame),
+    ``root_pos`` ``(M, 3)`` m. Same products in the same order as the numpy chain (a DOF-less joint is the
+    identity, multiplied all the same).
+    """
+    n = cos_h.shape[0]
+    n_seg = parents.shape[0]
+    for m in range(n):
+        q_yx = _qmul((cos_h[m, 1], 0.0, sin_h[m, 1], 0.0), (cos_h[m, 2], sin_h[m, 2], 0.0, 0.0))
+        q = _qmul((cos_h[m, 0], 0.0, 0.0, sin_h[m, 0]), q_yx)
+        quat[m, 0, 0], quat[m, 0, 1], quat[m, 0, 2], quat[m, 0, 3] = q
+        pos[m, 0, 0], pos[m, 0, 1], pos[m, 0, 2] = root_pos[m, 0], root_pos[m, 1], root_pos[m, 2]
+        for i in range(1, n_seg):
+            j0, j1 = seg_start[i], seg_start[i + 1]
+            local = (1.0, 0.0, 0.0, 0.0)
+            if j1 > j0:
+                local = _qelem(axes[j0], cos_h[m, 3 + j0], sin_h[m, 3 + j0])
+                for j in range(j0 + 1, j1):
+                    local = _qmul(local, _qelem(axes[j], cos_h[m, 3 + j], sin_h[m, 3 + j]))
+            par = parents[i]
+            qp = (quat[m, par, 0], quat[m, par, 1], quat[m, par, 2], quat[m, par, 3])
+            quat[m, i, 0], quat[m, i, 1], quat[m, i, 2], quat[m, i, 3] = _qmul(qp, local)
+            r0, r1, r2 = _qrot(qp, offsets[i, 0], offsets[i, 1], offsets[i, 2])
+            pos[m, i, 0] = pos[m, par, 0] + r0
+            pos[m, i, 1] = pos[m, par, 1] + r1
+            pos[m, i, 2] = pos[m, par, 2] + r2
 
 
 def forward_kinematics(body: Body, channels: Array) -> tuple[Array, Array]:
@@ -270,24 +340,16 @@ def forward_kinematics(body: Body, channels: Array) -> tuple[Array, Array]:
     M, S = ch.shape[0], len(model.segments)
     quat = np.empty((M, S, 4))
     pos = np.empty((M, S, 3))
-    rad = np.deg2rad(ch[:, 3:])
-    q_root = rot.multiply(_elementary("z", rad[:, 0]), rot.multiply(_elementary("y", rad[:, 1]),
-                                                                     _elementary("x", rad[:, 2])))
-    offsets = body.offsets
-    quat[:, 0] = q_root
-    pos[:, 0] = ch[:, :3]
-    col = 3 + 3  # next channel after the root's six (angles indexed relative to rad: col - 3)
-    for i in range(1, S):
-        p = model.parents[i]
-        q_local = None
-        for d in model.joints[i]:
-            e = _elementary(d.axis, d.sign * rad[:, col - 3])
-            q_local = e if q_local is None else rot.multiply(q_local, e)
-            col += 1
-        if q_local is None:
-            q_local = rot.identity((M,))
-        quat[:, i] = rot.multiply(quat[:, p], q_local)
-        pos[:, i] = pos[:, p] + rot.rotate(quat[:, p], offsets[i])
+    # Root (Rz·Ry·Rx) then each joint's DOFs, in channel order; the chain itself runs compiled. cos/sin stay
+    # numpy's (a compiled libm call could round differently from numpy's SIMD loops).
+    dofs = [d for seg_dofs in model.joints[1:] for d in seg_dofs]
+    signs = np.array([1.0, 1.0, 1.0] + [float(d.sign) for d in dofs])
+    half = 0.5 * (signs * np.deg2rad(ch[:, 3:]))
+    seg_start = np.zeros(S + 1, dtype=np.int64)
+    seg_start[2:] = np.cumsum([len(model.joints[i]) for i in range(1, S)])
+    _fk_kernel(np.cos(half), np.sin(half), np.array([_AXIS_INDEX[d.axis] for d in dofs], dtype=np.int64),
+               seg_start, np.asarray(model.parents, dtype=np.int64), np.ascontiguousarray(body.offsets),
+               np.ascontiguousarray(ch[:, :3]), quat, pos)
     return quat, pos
 
 

@@ -7,9 +7,11 @@ Fields are in µT in the NWU world frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
@@ -58,15 +60,16 @@ class MagneticField:
     def at(self, p: Array) -> Array:
         """Field (µT, NWU world) at points ``p`` ``(..., 3)`` m."""
         p = np.asarray(p, dtype=np.float64)
-        b = np.broadcast_to(self.earth, p.shape).copy()
         if self.positions.shape[0] == 0:
-            return b
-        # All dipoles at once: r is (..., D, 3).
-        r = p[..., None, :] - self.positions
-        d2 = np.einsum("...i,...i->...", r, r)[..., None] + self.radius**2
-        rm = np.einsum("...i,...i->...", r, self.moments)[..., None]
-        contrib = (3.0 * r * rm / d2 - self.moments) / (d2 * np.sqrt(d2))
-        return b + MU0_4PI_UT * contrib.sum(axis=-2)
+            return np.broadcast_to(self.earth, p.shape).copy()
+        if p.shape[-1:] != (3,):
+            raise ValueError(f"expected points with last axis 3, got shape {p.shape}")
+        pts = np.ascontiguousarray(p.reshape(-1, 3))
+        out = np.empty_like(pts)
+        _dipole_field(pts, np.ascontiguousarray(self.earth, dtype=np.float64),
+                      np.ascontiguousarray(self.positions, dtype=np.float64),
+                      np.ascontiguousarray(self.moments, dtype=np.float64), self.radius**2, out)
+        return out.reshape(p.shape)
 
     def with_sources(self, positions: Array, moments: Array) -> MagneticField:
         """A copy with extra dipoles (e.g. a trial's nearby objects)."""
@@ -76,6 +79,50 @@ class MagneticField:
             moments=np.concatenate([self.moments, np.reshape(moments, (-1, 3))]),
             radius=self.radius,
         )
+
+
+@njit(cache=True, inline="always")
+def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """``a · b`` rounded exactly as numpy's ``einsum("...i,...i->...")`` sums 3 terms: ``(a0b0 + a2b2) + a1b1``.
+
+    The einsum inner loop adds the products in SIMD lanes and then pairs the lanes, so the middle term
+    comes last; ``+ 0.0`` is its zero-initialised output (it turns a ``-0.0`` sum into ``+0.0``).
+    """
+    return ((a0 * b0 + a2 * b2) + a1 * b1) + 0.0
+
+
+@njit(cache=True)
+def _dipole_field(p, earth, positions, moments, radius2, out):  # pragma: no cover - compiled
+    """Earth field plus every dipole at points ``p`` ``(N, 3)`` m into ``out`` ``(N, 3)`` µT (NWU world).
+
+    ``earth`` ``(3,)`` µT, ``positions`` ``(D, 3)`` m, ``moments`` ``(D, 3)`` A·m², ``radius2`` the softening
+    radius squared (m²). Bit for bit the float64 result of the vectorised numpy formula
+    ``earth + 0.1 · Σ_d (3 r (r·m) / d² − m) / (d² √d²)`` with ``d² = r·r + radius²``, ``r = p − position``:
+    the same operations in the same order (dot products as :func:`_dot3`; the dipole sum, a numpy reduction
+    over a non-contiguous axis, starts from 0 and adds the dipoles in index order), without its
+    ``(N, D, 3)`` temporaries.
+    """
+    n = p.shape[0]
+    n_dip = positions.shape[0]
+    for k in range(n):
+        p0, p1, p2 = p[k, 0], p[k, 1], p[k, 2]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for d in range(n_dip):
+            r0 = p0 - positions[d, 0]
+            r1 = p1 - positions[d, 1]
+            r2 = p2 - positions[d, 2]
+            m0, m1, m2 = moments[d, 0], moments[d, 1], moments[d, 2]
+            d2 = _dot3(r0, r1, r2, r0, r1, r2) + radius2
+            rm = _dot3(r0, r1, r2, m0, m1, m2)
+            den = d2 * math.sqrt(d2)
+            s0 = s0 + ((3.0 * r0) * rm / d2 - m0) / den
+            s1 = s1 + ((3.0 * r1) * rm / d2 - m1) / den
+            s2 = s2 + ((3.0 * r2) * rm / d2 - m2) / den
+        out[k, 0] = earth[0] + MU0_4PI_UT * s0
+        out[k, 1] = earth[1] + MU0_4PI_UT * s1
+        out[k, 2] = earth[2] + MU0_4PI_UT * s2
 
 
 def earth_field(profile: FieldProfile) -> Array:

@@ -18,11 +18,12 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from imubench import rotations as rot
 from imubench.data.synth import bspline
-from imubench.data.synth.body import Body, forward_kinematics
+from imubench.data.synth.body import Body, _qmul, _qrot, forward_kinematics
 from imubench.data.synth.field import MagneticField
 from imubench.data.synth.motion import KNOT_RATE, Motion
 from imubench.data.synth.profiles import HardwareProfile
@@ -130,6 +131,29 @@ def _wobble_disp(w: Array, hz: float, t: Array, S: int) -> Array:
     return out
 
 
+@njit(cache=True)
+def _sensor_kernel(q_seg, p_seg, s2s, q_slip, r, dp, wobble, q_sens, p_sens):  # pragma: no cover - compiled
+    """Sensor poses from segment poses, into ``q_sens`` ``(M, S, 4)`` and ``p_sens`` ``(M, S, 3)`` (m).
+
+    ``q_seg`` ``(M, S, 4)``/``p_seg`` ``(M, S, 3)`` segment→world poses, ``s2s`` ``(S, 4)`` base mounting,
+    ``q_slip`` ``(M, S, 4)`` slip and skin rotations, ``r`` ``(S, 3)`` mounting offset and ``dp`` ``(M, S, 3)``
+    skin displacement (segment frame, m), ``wobble`` ``(M, S, 3)`` world displacement (m). Per sample:
+    ``q_sens = q_seg ⊗ (s2s ⊗ q_slip)`` and ``p_sens = p_seg + q_seg (r + dp) + wobble``, with the
+    operations of the numpy expressions in the same order.
+    """
+    n, n_seg = q_seg.shape[0], q_seg.shape[1]
+    for m in range(n):
+        for i in range(n_seg):
+            qs = (q_seg[m, i, 0], q_seg[m, i, 1], q_seg[m, i, 2], q_seg[m, i, 3])
+            s2s_t = _qmul((s2s[i, 0], s2s[i, 1], s2s[i, 2], s2s[i, 3]),
+                          (q_slip[m, i, 0], q_slip[m, i, 1], q_slip[m, i, 2], q_slip[m, i, 3]))
+            q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3] = _qmul(qs, s2s_t)
+            v0, v1, v2 = _qrot(qs, r[i, 0] + dp[m, i, 0], r[i, 1] + dp[m, i, 1], r[i, 2] + dp[m, i, 2])
+            p_sens[m, i, 0] = p_seg[m, i, 0] + v0 + wobble[m, i, 0]
+            p_sens[m, i, 1] = p_seg[m, i, 1] + v1 + wobble[m, i, 1]
+            p_sens[m, i, 2] = p_seg[m, i, 2] + v2 + wobble[m, i, 2]
+
+
 def sensor_poses(body: Body, motion: Motion, sm: SensorMotion, t: Array) -> tuple[Array, Array, Array, Array]:
     """Segment and sensor poses at times ``t`` (s).
 
@@ -140,10 +164,43 @@ def sensor_poses(body: Body, motion: Motion, sm: SensorMotion, t: Array) -> tupl
     S = q_seg.shape[1]
     rv = bspline.evaluate(sm.rot_knots, motion.spacing, t).reshape(t.size, S, 3)
     dp = bspline.evaluate(sm.pos_knots, motion.spacing, t).reshape(t.size, S, 3)
-    s2s_t = rot.multiply(sm.s2s[None], rot.from_rotvec(rv))
-    q_sens = rot.multiply(q_seg, s2s_t)
-    p_sens = p_seg + rot.rotate(q_seg, sm.r[None] + dp) + _wobble_disp(sm.wobble, sm.wobble_hz, t, S)
+    q_sens = np.empty_like(q_seg)
+    p_sens = np.empty_like(p_seg)
+    _sensor_kernel(q_seg, p_seg, np.ascontiguousarray(sm.s2s, dtype=np.float64), rot.from_rotvec(rv),
+                   np.ascontiguousarray(sm.r, dtype=np.float64), np.ascontiguousarray(dp),
+                   _wobble_disp(sm.wobble, sm.wobble_hz, t, S), q_sens, p_sens)
     return q_seg, p_seg, q_sens, p_sens
+
+
+@njit(cache=True)
+def _gyr_acc_kernel(q_sens, q_first, p_sens, p_minus, p_plus, step2, g, dq, acc):  # pragma: no cover
+    """Interval rotations and specific forces from sensor poses ``(M, S, 4)``/``(M, S, 3)``.
+
+    ``dq[k] = q_sens[k-1]* ⊗ q_sens[k]`` (``q_first`` ``(S, 4)`` stands before the first sample) and
+    ``acc = q_sens* ((p_plus − 2 p_sens + p_minus) / step2 + g·up)`` (m/s², sensor frame; ``step2`` the
+    squared difference step, s², ``g`` m/s²); the operations of the numpy expressions in the same order
+    (``+ 0.0`` is the zero horizontal part of ``g·up``).
+    """
+    n, n_seg = q_sens.shape[0], q_sens.shape[1]
+    for m in range(n):
+        for i in range(n_seg):
+            if m == 0:
+                pw, px, py, pz = q_first[i, 0], q_first[i, 1], q_first[i, 2], q_first[i, 3]
+            else:
+                pw, px, py, pz = q_sens[m - 1, i, 0], q_sens[m - 1, i, 1], q_sens[m - 1, i, 2], q_sens[m - 1, i, 3]
+            q = (q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3])
+            dq[m, i, 0], dq[m, i, 1], dq[m, i, 2], dq[m, i, 3] = _qmul((pw, -px, -py, -pz), q)
+            a0 = (p_plus[m, i, 0] - 2.0 * p_sens[m, i, 0] + p_minus[m, i, 0]) / step2 + 0.0
+            a1 = (p_plus[m, i, 1] - 2.0 * p_sens[m, i, 1] + p_minus[m, i, 1]) / step2 + 0.0
+            a2 = (p_plus[m, i, 2] - 2.0 * p_sens[m, i, 2] + p_minus[m, i, 2]) / step2 + g
+            acc[m, i, 0], acc[m, i, 1], acc[m, i, 2] = _qrot((q[0], -q[1], -q[2], -q[3]), a0, a1, a2)
+
+
+@njit(cache=True)
+def _rotate_inverse_kernel(q, v, out):  # pragma: no cover - compiled
+    """World vectors ``v`` ``(N, 3)`` into the frames ``q`` ``(N, 4)``: ``q* ⊗ v ⊗ q``, into ``out`` ``(N, 3)``."""
+    for k in range(q.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2] = _qrot((q[k, 0], -q[k, 1], -q[k, 2], -q[k, 3]), v[k, 0], v[k, 1], v[k, 2])
 
 
 @dataclass
@@ -174,15 +231,17 @@ def ideal_readings(body: Body, motion: Motion, sm: SensorMotion, fieldm: Magneti
     q_seg_all, p_seg_all, q_sens_all, p_all = sensor_poses(body, motion, sm, t_all)
     q_seg, p_seg, q_sens, p_sens = q_seg_all[:M], p_seg_all[:M], q_sens_all[:M], p_all[:M]
     # Gyro: mean rate over the interval ending at each sample (the first uses the interval before it).
-    q_prev = np.concatenate([q_sens_all[-1:], q_sens[:-1]], axis=0)
-    dq = rot.multiply(rot.conjugate(q_prev), q_sens)
+    # Acc: central second difference of the sensor position, plus gravity, in the sensor frame.
+    dq = np.empty_like(q_sens)
+    acc = np.empty_like(p_sens)
+    _gyr_acc_kernel(q_sens, q_sens_all[-1], p_sens, p_all[M:2 * M], p_all[2 * M:3 * M], ACC_STEP**2, G * UP[2],
+                    dq, acc)
     dts = np.diff(np.concatenate([t[:1] - dt0, t]))
     gyr = rot.to_rotvec(dq) / dts[:, None, None]
-    # Acc: central second difference of the sensor position, plus gravity, in the sensor frame.
-    p_m, p_p = p_all[M:2 * M], p_all[2 * M:3 * M]
-    a_world = (p_p - 2.0 * p_sens + p_m) / ACC_STEP**2
-    acc = rot.rotate_inverse(q_sens, a_world + G * UP)
-    mag = rot.rotate_inverse(q_sens, fieldm.at(p_sens))
+    b = fieldm.at(p_sens).reshape(-1, 3)
+    mag = np.empty_like(b)
+    _rotate_inverse_kernel(q_sens.reshape(-1, 4), b, mag)
+    mag = mag.reshape(p_sens.shape)
     return IdealReadings(t, gyr, acc, mag, q_seg, p_seg, q_sens, p_sens)
 
 
@@ -283,6 +342,29 @@ class DeviceErrors:
         )
 
 
+@njit(cache=True)
+def _gain_kernel(gain, x, out):  # pragma: no cover - compiled
+    """``out[m, s] = gain[s] @ x[m, s]``: gains ``(S, 3, 3)``, readings ``x`` and ``out`` ``(M, S, 3)``.
+
+    Rounded exactly as ``np.einsum("sij,msj->msi", gain, x)``: its 3-term inner loop adds the products in
+    SIMD lanes and then pairs the lanes, ``(g0 x0 + g2 x2) + g1 x1``, into a zero-initialised output (``+ 0.0``).
+    """
+    n, n_seg = x.shape[0], x.shape[1]
+    for m in range(n):
+        for s in range(n_seg):
+            x0, x1, x2 = x[m, s, 0], x[m, s, 1], x[m, s, 2]
+            for i in range(3):
+                out[m, s, i] = ((gain[s, i, 0] * x0 + gain[s, i, 2] * x2) + gain[s, i, 1] * x1) + 0.0
+
+
+def _apply_gain(gain: Array, x: Array) -> Array:
+    """Gains ``(S, 3, 3)`` applied to readings ``(M, S, 3)`` (compiled ``einsum("sij,msj->msi")``, same bits)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    _gain_kernel(np.ascontiguousarray(gain, dtype=np.float64), x, out)
+    return out
+
+
 def measure(ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, rng: np.random.Generator,
             fs: float) -> tuple[Array, Array, Array]:
     """Raw readings ``(acc m/s², gyr rad/s, mag µT)`` ``(M, S, 3)``: gains, biases, noise, saturation."""
@@ -291,11 +373,11 @@ def measure(ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, r
     gb = np.deg2rad(profile.gyr_bias_dps) * rng.standard_normal((1, S, 3))
     if profile.gyr_bias_rw_dps > 0:
         gb = gb + np.cumsum(rng.standard_normal((M, S, 3)), axis=0) * np.deg2rad(profile.gyr_bias_rw_dps) / np.sqrt(fs)
-    gyr = np.einsum("sij,msj->msi", dev.gyr_gain, ideal.gyr) + gb
+    gyr = _apply_gain(dev.gyr_gain, ideal.gyr) + gb
     gyr += np.deg2rad(profile.gyr_noise_dps_rthz) * bw * rng.standard_normal((M, S, 3))
-    acc = np.einsum("sij,msj->msi", dev.acc_gain, ideal.acc) + dev.acc_bias
+    acc = _apply_gain(dev.acc_gain, ideal.acc) + dev.acc_bias
     acc += profile.acc_noise_ug_rthz * 1e-6 * G * bw * rng.standard_normal((M, S, 3))
-    mag = np.einsum("sij,msj->msi", dev.mag_gain, ideal.mag) + dev.hard_iron
+    mag = _apply_gain(dev.mag_gain, ideal.mag) + dev.hard_iron
     mag += profile.mag_noise_ut * rng.standard_normal((M, S, 3))
     gr = np.deg2rad(profile.gyr_range_dps)
     return (np.clip(acc, -profile.acc_range_g * G, profile.acc_range_g * G), np.clip(gyr, -gr, gr),
