@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import rotations as rot
@@ -133,6 +134,16 @@ class Skeleton:
         return np.array([b.segment for b in self.bones], dtype=np.int64)
 
     @cached_property
+    def bone_starts(self) -> NDArray[np.int64]:
+        """Start keypoint of every bone ``(B,)``."""
+        return np.array([b.start for b in self.bones], dtype=np.int64)
+
+    @cached_property
+    def bone_ends(self) -> NDArray[np.int64]:
+        """End keypoint of every bone ``(B,)``."""
+        return np.array([b.end for b in self.bones], dtype=np.int64)
+
+    @cached_property
     def keypoint_segments(self) -> tuple[frozenset[int], ...]:
         """For each keypoint, the segments whose orientation moves it (those on its path from the root)."""
         deps: dict[int, frozenset[int]] = {self.root: frozenset()}
@@ -236,6 +247,43 @@ def _unit(q: Array) -> Array:
         return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+# The kernels evaluate the numpy formulas (normalise, :func:`rotations.rotate`'s Rodrigues form, the walk out
+# from the root, the Euclidean norm) per sample with numpy's operation order and no fused multiply-add, so
+# their outputs are bit-identical to the array expressions they replace.
+
+
+@njit(cache=True, error_model="numpy")
+def _walk(q, bone_segment, bone_start, bone_end, bones, root_index, root, pos):  # pragma: no cover - compiled
+    """Keypoints ``pos`` ``(N, K, 3)`` from orientations ``q`` ``(N, S, 4)``: ``pos[:, root_index] = root``
+    ``(N, 3)``, then bone by bone ``pos[end] = pos[start] + rotate(q̂[segment], bones[b])`` (``bones`` ``(B, 3)``
+    in the segment frames)."""
+    for i in range(q.shape[0]):
+        pos[i, root_index, 0] = root[i, 0]
+        pos[i, root_index, 1] = root[i, 1]
+        pos[i, root_index, 2] = root[i, 2]
+        for j in range(bones.shape[0]):
+            s = bone_segment[j]
+            w, x, y, z = q[i, s, 0], q[i, s, 1], q[i, s, 2], q[i, s, 3]
+            n = math.sqrt(w * w + x * x + y * y + z * z)
+            w, x, y, z = w / n, x / n, y / n, z / n
+            vx, vy, vz = bones[j, 0], bones[j, 1], bones[j, 2]
+            tx = 2.0 * (y * vz - z * vy)  # t = 2 u × v, then v + w t + u × t
+            ty = 2.0 * (z * vx - x * vz)
+            tz = 2.0 * (x * vy - y * vx)
+            a, e = bone_start[j], bone_end[j]
+            pos[i, e, 0] = pos[i, a, 0] + (vx + w * tx + (y * tz - z * ty))
+            pos[i, e, 1] = pos[i, a, 1] + (vy + w * ty + (z * tx - x * tz))
+            pos[i, e, 2] = pos[i, a, 2] + (vz + w * tz + (x * ty - y * tx))
+
+
+@njit(cache=True)
+def _distances_cm(a, b, out):  # pragma: no cover - compiled
+    """``out[i] = CM · |a[i] − b[i]|`` for rows of 3-vectors ``(N, 3)`` (m in, cm out)."""
+    for i in range(a.shape[0]):
+        dx, dy, dz = a[i, 0] - b[i, 0], a[i, 1] - b[i, 1], a[i, 2] - b[i, 2]
+        out[i] = CM * math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 def forward_kinematics(
     quat: ArrayLike,
     skeleton: Skeleton | str | Sequence[str],
@@ -255,15 +303,14 @@ def forward_kinematics(
     if q.ndim < 2 or q.shape[-2:] != (len(sk.segments), 4):
         raise KinematicsError(f"quat must be (..., {len(sk.segments)}, 4) for skeleton {sk.name!r} "
                               f"(w, x, y, z per segment), got shape {q.shape}")  # fmt: skip
-    vec = rot.rotate(_unit(q[..., sk.bone_segments, :]), sk.local_bones(lengths, scale))  # (..., B, 3)
+    bones = sk.local_bones(lengths, scale)  # (B, 3)
     lead = q.shape[:-2]
-    root = np.zeros((*lead, 3)) if root_position is None else np.broadcast_to(
-        np.asarray(root_position, dtype=np.float64), (*lead, 3))  # fmt: skip
-    pos = np.empty((*lead, sk.n_keypoints, 3))
-    pos[..., sk.root, :] = root
-    for i, b in enumerate(sk.bones):
-        pos[..., b.end, :] = pos[..., b.start, :] + vec[..., i, :]
-    return pos
+    rows = np.ascontiguousarray(q.reshape(-1, *q.shape[-2:]))
+    root = np.zeros((rows.shape[0], 3)) if root_position is None else np.ascontiguousarray(np.broadcast_to(
+        np.asarray(root_position, dtype=np.float64), (*lead, 3)).reshape(-1, 3))  # fmt: skip
+    pos = np.empty((rows.shape[0], sk.n_keypoints, 3))
+    _walk(rows, sk.bone_segments, sk.bone_starts, sk.bone_ends, bones, sk.root, root, pos)
+    return pos.reshape(*lead, sk.n_keypoints, 3)
 
 
 def keypoint_errors(
@@ -284,7 +331,10 @@ def keypoint_errors(
     """
     p_est = forward_kinematics(q_est, skeleton, lengths, scale)
     p_ref = forward_kinematics(q_ref, skeleton, lengths, scale) if ref_positions is None else ref_positions
-    return CM * np.linalg.norm(p_est - p_ref, axis=-1)
+    a, b = np.broadcast_arrays(p_est, np.asarray(p_ref, dtype=np.float64))
+    out = np.empty(a.shape[:-1])
+    _distances_cm(np.ascontiguousarray(a.reshape(-1, 3)), np.ascontiguousarray(b.reshape(-1, 3)), out.reshape(-1))
+    return out
 
 
 def scored_keypoints(skeleton: Skeleton | str | Sequence[str]) -> list[int]:

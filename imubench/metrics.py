@@ -7,10 +7,12 @@ in the output for that element (summaries skip and count those).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import rotations as rot
@@ -18,13 +20,73 @@ from imubench import rotations as rot
 Array = NDArray[np.float64]
 
 
-def _unit(q: ArrayLike) -> Array:
+def _as_quat(q: ArrayLike) -> Array:
     q = np.asarray(q, dtype=np.float64)
     if q.shape[-1:] != (4,):
         raise ValueError(f"expected quaternions with last axis 4 (w, x, y, z), got shape {q.shape}")
+    return q
+
+
+def _unit(q: ArrayLike) -> Array:
+    q = _as_quat(q)
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         return q / n
+
+
+# One kernel evaluates the numpy formulas of :func:`qad` and :func:`heading_inclination` per sample (inputs
+# normalised once for both), with numpy's operation order (norms summed w, x, y, z in turn; no fused multiply-add),
+# so its outputs are bit-identical to the array expressions; the arctangents stay in numpy (its vectorised atan2).
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _unit4(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    n = math.sqrt(w * w + x * x + y * y + z * z)  # NaN for NaN input, 0/0 = NaN for a zero quaternion
+    return w / n, x / n, y / n, z / n
+
+
+@njit(cache=True, error_model="numpy")
+def _error_terms(a, b, want_qad, want_split, out):  # pragma: no cover - compiled
+    """The atan2 arguments of the errors of ``(N, 4)`` ``a`` against ``b``, both normalised, into ``out`` ``(7, N)``.
+
+    ``want_qad``: rows 0-1 ``|â − b̂|, |â + b̂|`` with ``b̂`` sign-aligned to ``â`` (:func:`qad`). ``want_split``:
+    rows 2-6 ``√(x² + y² + z²), |z|, |w|, √(x² + y²), √(w² + z²)`` of ``|e|`` elementwise, ``e = â ⊗ b̂*``
+    (:func:`heading_inclination`).
+    """
+    for i in range(a.shape[0]):
+        pw, px, py, pz = _unit4(a[i, 0], a[i, 1], a[i, 2], a[i, 3])
+        qw, qx, qy, qz = _unit4(b[i, 0], b[i, 1], b[i, 2], b[i, 3])
+        if want_qad:
+            s = -1.0 if pw * qw + px * qx + py * qy + pz * qz < 0 else 1.0
+            dw, dx, dy, dz = pw - qw * s, px - qx * s, py - qy * s, pz - qz * s
+            sw, sx, sy, sz = pw + qw * s, px + qx * s, py + qy * s, pz + qz * s
+            out[0, i] = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
+            out[1, i] = math.sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
+        if want_split:
+            cx, cy, cz = -qx, -qy, -qz  # conjugate
+            w = abs(pw * qw - px * cx - py * cy - pz * cz)
+            x = abs(pw * cx + px * qw + py * cz - pz * cy)
+            y = abs(pw * cy - px * cz + py * qw + pz * cx)
+            z = abs(pw * cz + px * cy - py * cx + pz * qw)
+            out[2, i] = math.sqrt(x * x + y * y + z * z)
+            out[3, i] = z
+            out[4, i] = w
+            out[5, i] = math.sqrt(x * x + y * y)
+            out[6, i] = math.sqrt(w * w + z * z)
+
+
+def _errors(q_est: ArrayLike, q_ref: ArrayLike, degrees: bool, want_qad: bool, want_split: bool) -> list[Array]:
+    """``[qad]``, ``[total, heading, inclination]`` or all four (see :func:`orientation_errors`)."""
+    a, b = np.broadcast_arrays(_as_quat(q_est), _as_quat(q_ref))
+    shape = a.shape[:-1]
+    terms = np.empty((7, int(np.prod(shape, dtype=np.int64))))
+    _error_terms(np.ascontiguousarray(a.reshape(-1, 4)), np.ascontiguousarray(b.reshape(-1, 4)), want_qad, want_split,
+                 terms)  # fmt: skip
+    d, s, xyz, z, w, xy, wz = (t.reshape(shape) for t in terms)
+    angles = [4.0 * np.arctan2(d, s)] if want_qad else []
+    if want_split:
+        angles += [2.0 * np.arctan2(xyz, w), 2.0 * np.arctan2(z, w), 2.0 * np.arctan2(xy, wz)]
+    return [np.degrees(x) for x in angles] if degrees else angles
 
 
 def qad(q_est: ArrayLike, q_ref: ArrayLike, degrees: bool = False) -> Array:
@@ -34,11 +96,7 @@ def qad(q_est: ArrayLike, q_ref: ArrayLike, degrees: bool = False) -> Array:
     ``4·atan2(|a − b|, |a + b|)`` with ``b`` sign-aligned to ``a``, which is exact near 0 and π where
     the arccos form loses precision.
     """
-    a, b = np.broadcast_arrays(_unit(q_est), _unit(q_ref))
-    sign = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    b = b * sign
-    angle = 4.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
-    return np.degrees(angle) if degrees else angle
+    return _errors(q_est, q_ref, degrees, True, False)[0]
 
 
 def error_quaternion(q_est: ArrayLike, q_ref: ArrayLike) -> Array:
@@ -55,14 +113,15 @@ def heading_inclination(
     inclination ``2·arccos√(e_w² + e_z²)``. Evaluated in atan2 form for precision. A rotation of the
     world frame about z (ENU vs NWU) leaves all three unchanged.
     """
-    e = error_quaternion(q_est, q_ref)
-    w, x, y, z = np.abs(np.moveaxis(e, -1, 0))
-    total = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
-    head = 2.0 * np.arctan2(z, w)
-    incl = 2.0 * np.arctan2(np.sqrt(x * x + y * y), np.sqrt(w * w + z * z))
-    if degrees:
-        return np.degrees(total), np.degrees(head), np.degrees(incl)
+    total, head, incl = _errors(q_est, q_ref, degrees, False, True)
     return total, head, incl
+
+
+def orientation_errors(q_est: ArrayLike, q_ref: ArrayLike, degrees: bool = False) -> tuple[Array, Array, Array, Array]:
+    """``(qad, total, heading, inclination)``: :func:`qad` and :func:`heading_inclination` of the same inputs in
+    one pass (each quaternion normalised once); the same values as the two calls."""
+    err, total, head, incl = _errors(q_est, q_ref, degrees, True, True)
+    return err, total, head, incl
 
 
 def relative_to_root(q: ArrayLike, root: int = 0) -> Array:
@@ -79,10 +138,13 @@ def rel_qad(q_est: ArrayLike, q_ref: ArrayLike, root: int = 0, degrees: bool = F
 def rms(x: ArrayLike, mask: ArrayLike | None = None, axis: int | tuple[int, ...] | None = None) -> Array:
     """Root mean square skipping NaN; ``mask`` (broadcastable boolean) selects the samples used."""
     x = np.asarray(x, dtype=np.float64)
+    x2 = x * x
+    keep = ~np.isnan(x2)
     if mask is not None:
-        x = np.where(np.broadcast_to(np.asarray(mask, dtype=bool), x.shape), x, np.nan)
-    with np.errstate(invalid="ignore"), _quiet_nan():
-        return np.sqrt(np.nanmean(x * x, axis=axis))
+        keep &= np.broadcast_to(np.asarray(mask, dtype=bool), x.shape)
+    # np.nanmean's sum and count, without its copies (an empty group gives 0/0 = NaN)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(np.where(keep, x2, 0.0).sum(axis=axis) / keep.sum(axis=axis))
 
 
 class _quiet_nan:
@@ -104,7 +166,8 @@ class PooledStats:
     """Streaming mean/std of QAD (degrees) pooled over every sample and segment, plus per-segment values.
 
     Add one ``(T, S)`` error array per trial; NaN entries are skipped and counted. Per-segment medians and
-    95th percentiles need the samples, so they are kept (float32, a few MB for a whole split).
+    95th percentiles need the samples, so they are kept (float32 with their finite mask, a few MB for a whole
+    split) and split by segment only when :meth:`per_segment` asks.
     """
 
     n_segments: int
@@ -113,10 +176,7 @@ class PooledStats:
     _m2: float = 0.0  # sum of squared deviations from the mean (Chan's parallel update: no cancellation)
     total_sq: float = 0.0
     n_nan: int = 0
-    _per_segment: list[list[NDArray[np.float32]]] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        self._per_segment = [[] for _ in range(self.n_segments)]
+    _samples: list[tuple[NDArray[np.float32], NDArray[np.bool_]]] = field(default_factory=list)
 
     def add(self, err_deg: ArrayLike) -> None:
         """Accumulate a ``(T, S)`` array of per-sample, per-segment errors in degrees."""
@@ -136,9 +196,7 @@ class PooledStats:
             self._m2 += m2_b + delta * delta * self.count * n_b / n
             self.count = n
             self.total_sq += float((v * v).sum())
-        for s in range(self.n_segments):
-            col = e[:, s]
-            self._per_segment[s].append(col[np.isfinite(col)].astype(np.float32))
+        self._samples.append((e.astype(np.float32), valid))
 
     @property
     def mean(self) -> float:
@@ -156,8 +214,8 @@ class PooledStats:
     def per_segment(self, names: list[str] | tuple[str, ...]) -> list[dict[str, Any]]:
         """Per-segment mean, median and 95th percentile (degrees), one dict per segment."""
         rows = []
-        for name, chunks in zip(names, self._per_segment, strict=True):
-            v = np.concatenate(chunks) if chunks else np.empty(0, np.float32)
+        for name, s in zip(names, range(self.n_segments), strict=True):
+            v = np.concatenate([e[:, s][valid[:, s]] for e, valid in self._samples] or [np.empty(0, np.float32)])
             rows.append(
                 {
                     "segment": name,

@@ -18,10 +18,12 @@ over the trial's samples and keypoints, ``per_keypoint`` over the split's sample
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import kinematics, metrics
@@ -50,6 +52,20 @@ def _first(mask: NDArray[np.bool_]) -> str:
     return f"first at sample {k}, segment {s}"
 
 
+@njit(cache=True)
+def _quaternion_flags(a, out):  # pragma: no cover - compiled
+    """Per row of ``(N, 4)`` float32 quaternions ``a``: ``out`` 1 where a component is NaN/inf, 2 where the norm
+    (in float64) is below :data:`ZERO_NORM`, else 0."""
+    for i in range(a.shape[0]):
+        w, x, y, z = np.float64(a[i, 0]), np.float64(a[i, 1]), np.float64(a[i, 2]), np.float64(a[i, 3])
+        if not (np.isfinite(w) and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            out[i] = 1
+        elif math.sqrt(w * w + x * x + y * y + z * z) < ZERO_NORM:
+            out[i] = 2
+        else:
+            out[i] = 0
+
+
 def quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]:
     """Problems of one trial's estimates ``arr`` against the expected ``(T, S, 4)`` ``shape``: dtype, shape,
     NaN/inf and zero-norm (< :data:`ZERO_NORM` at float32 precision) quaternions; empty when valid."""
@@ -59,15 +75,42 @@ def quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]
     if a.shape != shape:
         return [f"trial {tid!r}: shape {a.shape}, expected {shape} (T, S, 4 = w, x, y, z)"]
     problems = []
-    a = a.astype(PREDICTIONS_DTYPE).astype(np.float64)
-    bad = ~np.isfinite(a).all(axis=-1)
+    flags = np.empty(a.shape[:-1], np.int8)
+    _quaternion_flags(np.ascontiguousarray(a, dtype=PREDICTIONS_DTYPE).reshape(-1, 4), flags.reshape(-1))
+    bad = flags == 1
     if bad.any():
         problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf ({_first(bad)})")
-    norm = np.linalg.norm(np.where(bad[..., None], 1.0, a), axis=-1)
-    zero = ~bad & (norm < ZERO_NORM)
+    zero = flags == 2
     if zero.any():
         problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) ({_first(zero)})")
     return problems
+
+
+def _quantiles(v: NDArray[Any], q: float | list[float]) -> tuple[Any, Any]:
+    """``(np.median(v), np.percentile(v, q))`` of a finite, non-empty 1-D array the caller owns (reordered here),
+    ``q`` a percentile (a Python number) or a list of them: numpy's values, several times faster.
+
+    Each value interpolates the two order statistics either side of its index. They are found by selecting one
+    index at a time, from the highest down, on the prefix still holding the smallest values (a single-index
+    partition is numpy's vectorised selection; one at several indexes is not), the upper neighbour as the minimum
+    of what lies above. numpy then interpolates them itself: ``np.median`` / ``np.quantile`` of those two values
+    evaluate what the calls on the whole array do (same index arithmetic, same dtype rules).
+    """
+    n = v.size
+    qs = [q] if np.isscalar(q) else list(q)
+    virtual = [(n - 1) * np.true_divide(p, 100) for p in qs]  # numpy's linear method
+    below = [min(int(vi), n - 1) for vi in virtual]
+    pairs = {}
+    end = n  # v[:end] holds the `end` smallest values
+    for k in sorted({*below, (n - 1) // 2}, reverse=True):
+        v[:end].partition(k)
+        pairs[k] = np.array([v[k], v[k + 1 : end + 1].min() if k + 1 < n else v[k]], dtype=v.dtype)
+        end = k
+    median = np.median(pairs[(n - 1) // 2][: 2 - n % 2])
+    # numpy's weak typing: a Python-number q keeps a float32 array's precision, a list of them computes in float64
+    weights = [float(vi - k) if np.isscalar(q) else np.float64(vi - k) for vi, k in zip(virtual, below, strict=True)]
+    values = [np.quantile(pairs[k], g) for k, g in zip(below, weights, strict=True)]
+    return median, values[0] if np.isscalar(q) else values
 
 
 def pooled_summary(err_deg: ArrayLike, mask: ArrayLike | None = None) -> dict[str, Any]:
@@ -78,12 +121,12 @@ def pooled_summary(err_deg: ArrayLike, mask: ArrayLike | None = None) -> dict[st
     pooled = metrics.PooledStats(n_segments=err.shape[1])
     pooled.add(err)
     v = err[np.isfinite(err)]
+    median, p95 = _quantiles(v, 95) if v.size else (float("nan"),) * 2
     m = np.ones(err.shape[0], bool) if mask is None else np.asarray(mask, bool)
     nan = float("nan")
     return {
         "n_nan": pooled.n_nan, "qad_mean_deg": pooled.mean, "qad_std_deg": pooled.std, "qad_rmse_deg": pooled.rmse,
-        "qad_median_deg": float(np.median(v)) if v.size else nan,
-        "qad_p95_deg": float(np.percentile(v, 95)) if v.size else nan,
+        "qad_median_deg": float(median), "qad_p95_deg": float(p95),
         "rmse_total_deg": float(metrics.rms(err, m[:, None])) if err.shape[0] else nan,
     }  # fmt: skip
 
@@ -99,7 +142,7 @@ class SplitScorer:
         self.segments = tuple(segments)
         s = len(self.segments)
         self.pooled = metrics.PooledStats(n_segments=s)
-        self.errors: list[NDArray[np.float64]] = []
+        self.errors: list[NDArray[np.float64]] = []  # (S, T) per trial (by segment), for the percentiles
         self.per_trial: list[dict[str, Any]] = []
         self.split_sq = np.zeros((3, s))  # Σ heading², Σ inclination², count, over the motion masks
         self.n_samples = 0
@@ -110,7 +153,7 @@ class SplitScorer:
         if self.skeleton is not None:
             self.keypoints = kinematics.scored_keypoints(self.skeleton)
             self.pos_pooled = metrics.PooledStats(n_segments=len(self.keypoints))
-            self.pos_errors: list[NDArray[np.float32]] = []  # (T, K-1) per trial, for the percentiles
+            self.pos_errors: list[NDArray[np.float32]] = []  # (K-1, T) per trial (by keypoint), for the percentiles
 
     def add(self, trial: Any, q: ArrayLike, ref_positions: ArrayLike | None = None) -> dict[str, Any]:
         """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row.
@@ -118,11 +161,10 @@ class SplitScorer:
         q = np.asarray(q, dtype=PREDICTIONS_DTYPE).astype(np.float64)
         ref = np.asarray(trial.quat, dtype=np.float64)
         t = ref.shape[0]
-        err = metrics.qad(q, ref, degrees=True)
-        total, head, incl = metrics.heading_inclination(q, ref, degrees=True)
+        err, total, head, incl = metrics.orientation_errors(q, ref, degrees=True)
         mask = np.ones(t, bool) if trial.mask is None else np.asarray(trial.mask, bool)
         self.pooled.add(err)
-        self.errors.append(err)
+        self.errors.append(err.T)
         use = np.isfinite(head) & mask[:, None]
         self.split_sq += [np.where(use, head * head, 0.0).sum(0), np.where(use, incl * incl, 0.0).sum(0), use.sum(0)]
         self.n_samples += t
@@ -143,7 +185,7 @@ class SplitScorer:
         if self.skeleton is not None:
             perr = kinematics.keypoint_errors(q, ref, self.skeleton, ref_positions=ref_positions)[:, self.keypoints]
             self.pos_pooled.add(perr)
-            self.pos_errors.append(perr.astype(np.float32))
+            self.pos_errors.append(perr.astype(np.float32).T)
             v = perr[np.isfinite(perr)]
             row["pos_mean_cm"] = float(v.mean()) if v.size else float("nan")
         self.per_trial.append(row)
@@ -154,36 +196,34 @@ class SplitScorer:
         if self.skeleton is None:
             return {}, []
         p = self.pos_pooled
-        allerr = np.concatenate(self.pos_errors) if self.pos_errors else np.empty((0, len(self.keypoints)))
+        cols = _by_row(self.pos_errors, len(self.keypoints), np.float32)  # (K-1, N)
         nan = float("nan")
         rows = []
         for j, k in enumerate(self.keypoints):
-            v = allerr[:, j][np.isfinite(allerr[:, j])].astype(np.float64)
-            rows.append({"keypoint": self.skeleton.keypoints[k], "n": int(v.size),
-                         "pos_mean_cm": float(v.mean()) if v.size else nan,
-                         "pos_median_cm": float(np.median(v)) if v.size else nan,
-                         "pos_p95_cm": float(np.percentile(v, 95)) if v.size else nan})  # fmt: skip
-        finite = allerr[np.isfinite(allerr)]
+            v = cols[j][np.isfinite(cols[j])].astype(np.float64)
+            mean = float(v.mean()) if v.size else nan  # before _quantiles reorders v
+            median, p95 = _quantiles(v, 95) if v.size else (nan, nan)
+            rows.append({"keypoint": self.skeleton.keypoints[k], "n": int(v.size), "pos_mean_cm": mean,
+                         "pos_median_cm": float(median), "pos_p95_cm": float(p95)})  # fmt: skip
+        median, p95 = _quantiles(cols[np.isfinite(cols)], 95) if p.count else (nan, nan)  # float32, as stored
         summary = {"pos_mean_cm": p.mean, "pos_std_cm": p.std, "pos_rmse_cm": p.rmse,
-                   "pos_median_cm": float(np.median(finite)) if finite.size else nan,
-                   "pos_p95_cm": float(np.percentile(finite, 95)) if finite.size else nan}  # fmt: skip
+                   "pos_median_cm": float(median), "pos_p95_cm": float(p95)}  # fmt: skip
         return summary, rows
 
-    def _segment_rows(self, allerr: NDArray[np.float64]) -> list[dict[str, Any]]:
+    def _segment_rows(self, cols: NDArray[np.float64]) -> list[dict[str, Any]]:
+        """One row per segment from the split's errors by segment ``cols`` ``(S, N)``."""
         rows = []
         for s, name in enumerate(self.segments):
-            v = allerr[:, s]
-            v = v[np.isfinite(v)]
+            v = cols[s][np.isfinite(cols[s])]
             if v.size == 0:
                 rows.append({"segment": name, "n": 0})
                 continue
-            p05, p25, p50, p75, p95 = np.percentile(v, [5, 25, 50, 75, 95])
+            mean, std, vmax, rmse = float(v.mean()), float(v.std()), float(v.max()), float(np.sqrt(np.mean(v * v)))
+            _, (p05, p25, p50, p75, p95) = _quantiles(v, [5, 25, 50, 75, 95])  # last: reorders v
             rows.append({
-                "segment": name, "n": int(v.size),
-                "qad_mean_deg": float(v.mean()), "qad_std_deg": float(v.std()),
+                "segment": name, "n": int(v.size), "qad_mean_deg": mean, "qad_std_deg": std,
                 "qad_median_deg": float(p50), "qad_p05_deg": float(p05), "qad_q25_deg": float(p25),
-                "qad_q75_deg": float(p75), "qad_p95_deg": float(p95), "qad_max_deg": float(v.max()),
-                "qad_rmse_deg": float(np.sqrt(np.mean(v * v))),
+                "qad_q75_deg": float(p75), "qad_p95_deg": float(p95), "qad_max_deg": vmax, "qad_rmse_deg": rmse,
             })  # fmt: skip
             if self.split_sq[2, s] > 0:
                 rows[-1]["heading_rmse_deg"] = float(np.sqrt(self.split_sq[0, s] / self.split_sq[2, s]))
@@ -192,18 +232,17 @@ class SplitScorer:
 
     def result(self) -> dict[str, Any]:
         """``{summary, per_trial, per_segment, per_keypoint}`` of every trial added (degrees; positions in cm)."""
-        allerr = np.concatenate(self.errors, axis=0) if self.errors else np.empty((0, len(self.segments)))
-        finite = allerr[np.isfinite(allerr)]
+        cols = _by_row(self.errors, len(self.segments), np.float64)  # (S, N)
 
         def trial_mean(key: str) -> float:
             vals = np.array([r[key] for r in self.per_trial], dtype=np.float64)
             return float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
 
         p = self.pooled
+        median, p95 = _quantiles(cols[np.isfinite(cols)], 95) if p.count else (float("nan"),) * 2
         summary = {
             "qad_mean_deg": p.mean, "qad_std_deg": p.std, "qad_rmse_deg": p.rmse,
-            "qad_median_deg": float(np.median(finite)) if finite.size else float("nan"),
-            "qad_p95_deg": float(np.percentile(finite, 95)) if finite.size else float("nan"),
+            "qad_median_deg": float(median), "qad_p95_deg": float(p95),
             "rmse_total_deg": trial_mean("rmse_total_deg"),
             "heading_rmse_deg": trial_mean("rmse_heading_deg"),
             "inclination_rmse_deg": trial_mean("rmse_inclination_deg"),
@@ -211,7 +250,13 @@ class SplitScorer:
         }  # fmt: skip
         pos_summary, per_keypoint = self._position()
         return {"summary": {**summary, **pos_summary}, "per_trial": self.per_trial,
-                "per_segment": self._segment_rows(allerr), "per_keypoint": per_keypoint}  # fmt: skip
+                "per_segment": self._segment_rows(cols), "per_keypoint": per_keypoint}  # fmt: skip
+
+
+def _by_row(chunks: list[NDArray[Any]], rows: int, dtype: type) -> NDArray[Any]:
+    """Per-trial ``(R, T)`` arrays (transposed views) side by side: ``(R, ΣT)`` in C order, each row contiguous."""
+    out = np.empty((rows, sum(c.shape[1] for c in chunks)), dtype)
+    return np.concatenate(chunks, axis=1, out=out) if chunks else out
 
 
 #: Reference keypoints already computed, per (file, content hash, trial): a process that scores many estimators

@@ -162,6 +162,43 @@ def test_lengths_scale_and_root_position() -> None:
     np.testing.assert_allclose(longer[:, sk.keypoint("left_wrist")], p[:, sk.keypoint("left_wrist")])
 
 
+def array_forward_kinematics(q: np.ndarray, sk: K.Skeleton, lengths=None, scale=1.0, root=None) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The array formulation the compiled walk evaluates per sample: rotate every bone, then walk from the root."""
+    qb = q[..., sk.bone_segments, :]
+    vec = R.rotate(qb / np.linalg.norm(qb, axis=-1, keepdims=True), sk.local_bones(lengths, scale))
+    pos = np.empty((*q.shape[:-2], sk.n_keypoints, 3))
+    pos[..., sk.root, :] = np.zeros(3) if root is None else root
+    for i, b in enumerate(sk.bones):
+        pos[..., b.end, :] = pos[..., b.start, :] + vec[..., i, :]
+    return pos
+
+
+@pytest.mark.parametrize("sk", SKELETONS, ids=lambda s: s.name)
+def test_compiled_kinematics_equal_the_array_formulas_bit_for_bit(sk: K.Skeleton) -> None:
+    s = len(sk.segments)
+    q = RNG.normal(size=(2, 30, s, 4)) * RNG.uniform(0.5, 2.0, size=(2, 30, s, 1))
+    q[0, 3, 1] = np.nan
+    q[1, 4, 2, 0] = np.nan
+    q2 = RNG.normal(size=q.shape)
+    root = RNG.normal(size=(2, 30, 3))
+    np.testing.assert_array_equal(K.forward_kinematics(q, sk), array_forward_kinematics(q, sk))
+    lengths = {sk.bone_names[-1]: 0.31}
+    np.testing.assert_array_equal(K.forward_kinematics(q, sk, lengths, 1.3, root),
+                                  array_forward_kinematics(q, sk, lengths, 1.3, root))  # fmt: skip
+    np.testing.assert_array_equal(K.forward_kinematics(q[0, 0], sk, root_position=root[0, 0]),
+                                  array_forward_kinematics(q[0, 0], sk, root=root[0, 0]))  # fmt: skip
+    np.testing.assert_array_equal(K.forward_kinematics(q[:, :, None].swapaxes(2, 3)[:, :, :, 0], sk),
+                                  array_forward_kinematics(q, sk))  # a non-contiguous input  # fmt: skip
+    assert K.forward_kinematics(q[:0], sk).shape == (0, 30, sk.n_keypoints, 3)
+    want = K.CM * np.linalg.norm(array_forward_kinematics(q, sk) - array_forward_kinematics(q2, sk), axis=-1)
+    np.testing.assert_array_equal(K.keypoint_errors(q, q2, sk), want)
+    ref = K.forward_kinematics(q2, sk)
+    ref.flags.writeable = False  # the scorer's cached reference keypoints are read-only
+    np.testing.assert_array_equal(K.keypoint_errors(q, None, sk, ref_positions=ref), want)
+    static = K.CM * np.linalg.norm(array_forward_kinematics(q, sk) - array_forward_kinematics(q2[0, 0], sk), axis=-1)
+    np.testing.assert_array_equal(K.keypoint_errors(q, q2[0, 0], sk), static)  # one reference pose, broadcast
+
+
 def test_bad_input_errors_name_what_was_expected() -> None:
     sk = K.ERGOWEAR_SKELETON
     with pytest.raises(K.KinematicsError, match=r"\(\.\.\., 9, 4\)"):

@@ -124,6 +124,61 @@ def test_qad_broadcasts_and_propagates_nan() -> None:
         M.qad(np.ones(3), np.ones(3))
 
 
+# --- the compiled kernel against the array formulas ------------------------------------------------------
+
+
+def array_unit(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def array_qad(q_est: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """QAD as numpy array expressions (what the compiled kernel evaluates per sample)."""
+    a, b = np.broadcast_arrays(array_unit(q_est), array_unit(q_ref))
+    b = b * np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    return 4.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+def array_heading_inclination(q_est: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    w, x, y, z = np.abs(np.moveaxis(rot.multiply(array_unit(q_est), rot.conjugate(array_unit(q_ref))), -1, 0))
+    return (2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w), 2.0 * np.arctan2(z, w),
+            2.0 * np.arctan2(np.sqrt(x * x + y * y), np.sqrt(w * w + z * z)))  # fmt: skip
+
+
+def test_compiled_errors_equal_the_array_formulas_bit_for_bit() -> None:
+    q_est = RNG.normal(size=(60, 7, 4)) * RNG.uniform(0.01, 100.0, size=(60, 7, 1))
+    q_ref = RNG.normal(size=(60, 7, 4))
+    q_est[3, 2] = np.nan
+    q_ref[5, 1, 0] = np.nan
+    q_est[7, 3] = 0.0  # zero quaternion: NaN, as 0/0 in numpy
+    q_ref[9] = -q_est[9]  # antipodal: the same rotation
+    q_est[11] = q_ref[11]
+    q_est[13, :, 1:] = 1e-9 * q_ref[13, :, 1:]  # near-identity and tiny components
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = (array_qad(q_est, q_ref), *array_heading_inclination(q_est, q_ref))
+        bcast = (array_qad(q_est, q_ref[0]), *array_heading_inclination(q_est, q_ref[0]))
+        q32 = q_est.astype(np.float32)  # float32 estimates are computed on in float64, as stored
+        want32 = (array_qad(q32, q_ref), *array_heading_inclination(q32, q_ref))
+    for degrees in (False, True):
+        scale = np.degrees if degrees else (lambda x: x)
+        np.testing.assert_array_equal(M.qad(q_est, q_ref, degrees=degrees), scale(want[0]))
+        for got, w in zip(M.heading_inclination(q_est, q_ref, degrees=degrees), want[1:], strict=True):
+            np.testing.assert_array_equal(got, scale(w))
+        for got, w in zip(M.orientation_errors(q_est, q_ref, degrees=degrees), want, strict=True):
+            np.testing.assert_array_equal(got, scale(w))
+        for got, w in zip(M.orientation_errors(q32, q_ref, degrees=degrees), want32, strict=True):
+            np.testing.assert_array_equal(got, scale(w))
+    for got, w in zip(M.orientation_errors(q_est, q_ref[0]), bcast, strict=True):
+        assert got.shape == (60, 7)
+        np.testing.assert_array_equal(got, w)
+    one = M.orientation_errors(q_est[0, 0], q_ref[0, 0], degrees=True)  # a single pair: numpy scalars
+    assert all(isinstance(x, np.float64) for x in one)
+    assert one[0] == np.degrees(array_qad(q_est[0, 0], q_ref[0, 0]))
+    assert M.qad(np.empty((0, 4)), np.empty((0, 4))).shape == (0,)
+    with pytest.raises(ValueError):
+        M.orientation_errors(np.ones(3), np.ones(3))
+
+
 # --- heading / inclination --------------------------------------------------------------------------------
 
 
@@ -256,6 +311,21 @@ def test_rms_equals_numpy_on_random_data() -> None:
     m = RNG.uniform(size=100) > 0.3
     assert float(M.rms(x, mask=m[:, None])) == pytest.approx(np.sqrt(np.mean(x[m] ** 2)), rel=1e-12)
     np.testing.assert_allclose(M.rms(x, axis=0), np.sqrt(np.mean(x**2, axis=0)), rtol=1e-12)
+
+
+def test_rms_equals_nanmean_bit_for_bit() -> None:
+    x = RNG.normal(size=(300, 5)) * 30.0
+    x[RNG.uniform(size=x.shape) < 0.1] = np.nan
+    x[:, 4] = np.nan  # an all-NaN column
+    m = RNG.uniform(size=300) > 0.3
+    for mask in (None, m[:, None], np.zeros((300, 1), bool)):
+        masked = x if mask is None else np.where(np.broadcast_to(mask, x.shape), x, np.nan)
+        for axis in (None, 0, 1):
+            with M._quiet_nan():
+                want = np.sqrt(np.nanmean(masked * masked, axis=axis))
+            got = M.rms(x, mask, axis=axis)
+            assert np.shape(got) == np.shape(want)
+            np.testing.assert_array_equal(got, want)
 
 
 @settings(max_examples=50, deadline=None)
