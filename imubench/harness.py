@@ -214,6 +214,20 @@ def _inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
 
 _WATCHING: list[int] = []
 
+#: How much a local worker process may grow before loky replaces it. loky's own bound (300 MB over the worker's
+#: size after its first task) takes this harness's bounded per-process caches (shared trials and reference
+#: keypoints, at most 768 MB together) and the lazy torch import of the learned baselines (~200 MB) for a memory
+#: leak: the replacement worker starts cold and loses them, and the user sees loky's "worker stopped" warning.
+WORKER_GROWTH_BYTES = 2 * 2**30
+
+
+def _allow_worker_caches() -> None:
+    """In a loky worker: raise loky's memory-leak bound to :data:`WORKER_GROWTH_BYTES` (a no-op elsewhere, and if
+    a joblib version moves that private setting, the worst case is loky's restarts, which lose nothing else)."""
+    executor = sys.modules.get("joblib.externals.loky.process_executor")
+    if executor is not None and getattr(executor, "_MAX_MEMORY_LEAK_SIZE", WORKER_GROWTH_BYTES) < WORKER_GROWTH_BYTES:
+        executor._MAX_MEMORY_LEAK_SIZE = WORKER_GROWTH_BYTES
+
 
 def _exit_with_parent(parent_pid: int) -> None:
     """In a worker process: exit as soon as ``parent_pid`` is gone, so killing ``imubench`` (even with -9) never
@@ -242,6 +256,7 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
     """
     if parent_pid is not None:
         _exit_with_parent(parent_pid)
+    _allow_worker_caches()
     try:
         trial = getattr(dataset, "shared_trial", dataset.trial)(trial_id)  # every estimator reads the same trials
         est = spec.build()
@@ -505,6 +520,7 @@ def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, ca
 def _probe_or_failure(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool,
                       strict: bool = False) -> dict[str, Any] | JobFailure:  # fmt: skip
     """:func:`_probe`, with an estimator's error returned as a :class:`JobFailure` (raised when ``strict``)."""
+    _allow_worker_caches()
     try:
         return _probe(spec, dataset, split, stream_check, cache)
     except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
@@ -588,6 +604,7 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
 def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput], probe: dict[str, Any],
                 out_dir: Path | None, wall_s: float) -> Result | str:
     """:func:`_build_result` in whatever process this runs; a predictions problem comes back as its message."""
+    _allow_worker_caches()
     try:
         return _build_result(spec, dataset, split, outputs, probe, out_dir, wall_s)
     except PredictionsError as err:

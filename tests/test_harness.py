@@ -3,6 +3,7 @@ runs in processes with the same result, and run_baselines resumes without recomp
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -152,3 +153,28 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
     scored = ("qad_mean_deg", "qad_std_deg", "heading_rmse_deg", "latency_ms_median")  # latency probe is cached too
     assert [[r.summary[k] for k in scored] for r in third.results] == [
         [r.summary[k] for k in scored] for r in second.results]
+
+
+def _leak_bound_in_worker() -> tuple[int, int]:
+    import joblib.externals.loky.process_executor as executor
+
+    harness._allow_worker_caches()
+    return int(executor._MAX_MEMORY_LEAK_SIZE), os.getpid()
+
+
+def test_local_workers_raise_lokys_leak_bound_above_the_bounded_caches() -> None:
+    """loky replaces a worker that grew 300 MB since its first task; the harness's workers hold up to 768 MB of
+    bounded caches (plus torch), so they raise that bound in themselves, and only there."""
+    from joblib import Parallel, delayed
+
+    out = Parallel(n_jobs=2)(delayed(_leak_bound_in_worker)() for _ in range(4))
+    assert all(bound >= harness.WORKER_GROWTH_BYTES for bound, _ in out)
+    assert all(pid != os.getpid() for _, pid in out)
+    assert harness_cache_bytes() < harness.WORKER_GROWTH_BYTES
+
+
+def harness_cache_bytes() -> int:
+    from imubench.data.dataset import SHARED_TRIALS_MAX_BYTES
+    from imubench.scoring import _REFERENCE_POSITIONS
+
+    return SHARED_TRIALS_MAX_BYTES + _REFERENCE_POSITIONS.max_bytes + 300 * 2**20  # + torch and the networks
