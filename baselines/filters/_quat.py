@@ -12,6 +12,8 @@ import math
 
 from numba import njit
 
+from imubench.rotations_numba import qmul  # the one scalar product, re-exported for the filters
+
 
 @njit(cache=True, inline="always")
 def qnormalize(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
@@ -21,19 +23,6 @@ def qnormalize(w: float, x: float, y: float, z: float) -> tuple[float, float, fl
         return 1.0, 0.0, 0.0, 0.0
     r = 1.0 / n
     return w * r, x * r, y * r, z * r
-
-
-@njit(cache=True, inline="always")
-def qmul(
-    aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
-) -> tuple[float, float, float, float]:
-    """Hamilton product ``a ⊗ b`` (apply ``b`` first)."""
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
 
 
 @njit(cache=True, inline="always")

@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from imubench.rotations_numba import qmul
+
 _EPS = 1e-12  # rotations_torch's default eps (normalize, safe norms)
 _TRIAD_EPS = 1e-9  # rotations_torch.from_acc_mag's eps
 _SMALL_ANGLE2 = 1e-12  # rotations_torch._SMALL_ANGLE ** 2
@@ -180,14 +182,6 @@ def cff_features(acc, gyr, mag, q, out):  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
-def _multiply(pw, px, py, pz, qw, qx, qy, qz):  # pragma: no cover
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)  # fmt: skip
-
-
-@njit(cache=True, inline="always")
 def _rotvec(rx, ry, rz):  # pragma: no cover
     """``rotations_torch.from_rotvec`` of one rotation vector (its Taylor branch below 1e-6 rad included)."""
     a2 = rx * rx + ry * ry + rz * rz
@@ -206,7 +200,7 @@ def correct(q, r, out):  # pragma: no cover
     """``out = q ⊗ from_rotvec(r)`` per segment: ``q`` ``(S, 4)``, ``r`` ``(S, 3)`` rad."""
     for s in range(q.shape[0]):
         pw, px, py, pz = _rotvec(r[s, 0], r[s, 1], r[s, 2])
-        out[s, 0], out[s, 1], out[s, 2], out[s, 3] = _multiply(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
+        out[s, 0], out[s, 1], out[s, 2], out[s, 3] = qmul(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
 
 
 @njit(cache=True, inline="always")
@@ -216,7 +210,7 @@ def _from_acc(ax, ay, az):  # pragma: no cover
     pitch = math.atan2(-ax, math.sqrt(ay * ay + az * az + _EPS * _EPS))
     cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
     cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    return _multiply(cp, 0.0, sp, 0.0, cr, sr, 0.0, 0.0)
+    return qmul(cp, 0.0, sp, 0.0, cr, sr, 0.0, 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -302,9 +296,9 @@ def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
     """
     for s in range(acc.shape[0]):
         pw, px, py, pz = _rotvec(gyr[s, 0] * dt, gyr[s, 1] * dt, gyr[s, 2] * dt)
-        gw, gx, gy, gz = _multiply(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
+        gw, gx, gy, gz = qmul(q[s, 0], q[s, 1], q[s, 2], q[s, 3], pw, px, py, pz)
         tw, tx, ty, tz = _triad(acc[s, 0], acc[s, 1], acc[s, 2], mag[s, 0], mag[s, 1], mag[s, 2])
-        cw, cx, cy, cz = _multiply(tw, tx, ty, tz, q_net[s, 0], q_net[s, 1], q_net[s, 2], q_net[s, 3])
+        cw, cx, cy, cz = qmul(tw, tx, ty, tz, q_net[s, 0], q_net[s, 1], q_net[s, 2], q_net[s, 3])
         q[s, 0], q[s, 1], q[s, 2], q[s, 3] = _blend(gw, gx, gy, gz, cw, cx, cy, cz, alpha[s])
         out[s, 0], out[s, 1], out[s, 2], out[s, 3] = q[s, 0], q[s, 1], q[s, 2], q[s, 3]
 

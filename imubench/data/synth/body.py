@@ -15,6 +15,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
+from imubench.rotations_numba import qmul
 
 Array = NDArray[np.float64]
 
@@ -255,15 +256,8 @@ _AXIS_INDEX = {"x": 1, "y": 2, "z": 3}
 
 @njit(cache=True, inline="always")
 def _qmul(p, q):  # pragma: no cover - compiled
-    """Hamilton product ``p ⊗ q`` of two 4-tuples, as :func:`imubench.rotations.multiply`."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    )
+    """Hamilton product ``p ⊗ q`` of two 4-tuples (:func:`imubench.rotations_numba.qmul`)."""
+    return qmul(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
 
 
 @njit(cache=True, inline="always")
