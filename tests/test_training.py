@@ -334,6 +334,31 @@ def test_step_and_estimate_run_the_numpy_stepper_not_the_torch_module(name, tiny
         est.step(tr.acc[0, :3], tr.gyr[0, :3], tr.mag[0, :3], 1 / 60)  # the kernels do no bounds checks
 
 
+def test_loaded_networks_are_shared_in_a_process_until_the_weights_file_changes(tiny_weights, small, tmp_path):
+    """The harness builds an estimator per job: the second one reuses the loaded network; a rewritten file (new
+    mtime) or other hyperparameters load it again."""
+    import os
+    import shutil
+
+    src = tiny_weights["lstm"]
+    path = tmp_path / src.name
+    shutil.copyfile(src, path)
+    shutil.copyfile(src.with_suffix(".json"), path.with_suffix(".json"))
+    spec = TrialSpec(small.segments, small.fs, small.name)
+    first, second = (imubench.make_estimator("lstm", weights=str(path), **TINY["lstm"]) for _ in range(2))
+    first.reset(spec)
+    second.reset(spec)
+    assert second._module is first._module
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    third = imubench.make_estimator("lstm", weights=str(path), **TINY["lstm"])
+    third.reset(spec)
+    assert third._module is not first._module
+    tr = small.trial(small.split("test")[0])
+    assert np.array_equal(third.estimate(tr.acc, tr.gyr, tr.mag, tr.dt()), first.estimate(tr.acc, tr.gyr, tr.mag,
+                                                                                          tr.dt()))  # fmt: skip
+
+
 def _randomised(name: str, segments: tuple[str, ...], seed: int = 0) -> torch.nn.Module:
     """The network of ``name`` (default sizes), float64, eval mode, with random weights and batch-norm statistics."""
     module = imubench.make_estimator(name).build_module(segments, TrainConfig()).double()

@@ -26,6 +26,7 @@ the stepper equals the torch module to rounding (~1e-15, tested), so either path
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 from pathlib import Path
 from typing import Any, ClassVar
@@ -43,6 +44,13 @@ from imubench.training.weights import load_weights, read_provenance
 
 # Parameters of the estimator that choose the weights, not the network.
 _LOADING_PARAMS = ("weights", "allow_other_dataset")
+
+#: Networks loaded in this process, keyed by estimator class, weights file (path, mtime, size) and hyperparameters:
+#: the harness builds a fresh estimator for every job, and loading (hash check, unpickling, building the module,
+#: extracting the numpy twin's weights) cost ~10 ms each time. The modules are inference-only (eval mode, used under
+#: ``inference_mode``), so estimators share them.
+_LOADED: dict[tuple[Any, ...], tuple[nn.Module, dict[str, Any]]] = {}
+_LOADED_MAX = 64
 
 
 def segment_set(segments: tuple[str, ...]) -> SegmentSet:
@@ -181,13 +189,20 @@ class TorchEstimator(BaseEstimator):
         # spin-wait (and oversubscribe the harness's worker processes).
         torch.set_num_threads(1)
         path = self.weights_for(spec.dataset)
-        key = (type(self), str(path.resolve()), path.stat().st_mtime_ns)
+        stat = path.stat()
+        key = (type(self), str(path.resolve()), stat.st_mtime_ns, stat.st_size,
+               json.dumps(self.hyperparameters(), sort_keys=True, default=repr))  # fmt: skip
         if getattr(self, "_loaded_key", None) != key:
-            self._check_compatible(read_provenance(path), spec, path)
-            self._module, self._provenance = self.module_from_weights(path)
+            loaded = _LOADED.get(key)
+            if loaded is None:
+                self._check_compatible(read_provenance(path), spec, path)
+                loaded = self.module_from_weights(path)
+                _LOADED[key] = loaded
+                while len(_LOADED) > _LOADED_MAX:
+                    _LOADED.pop(next(iter(_LOADED)))
+            self._module, self._provenance = loaded
             self._loaded_key = key
-        else:
-            self._check_compatible(self._provenance, spec, path)
+        self._check_compatible(self._provenance, spec, path)
         self._use_mag = bool(spec.use_magnetometer and self._provenance["recipe"].get("use_magnetometer", True))
         self._state: Any = None
         # The numpy twin of the module's step (its weights are extracted once per loaded module), or None.

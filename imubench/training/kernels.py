@@ -64,11 +64,13 @@ def graph_conv(a, wt, b, x, mixed, out):  # pragma: no cover
     """``out = relu((a @ x) @ wt + b)``: ``a`` ``(S, S)``, ``x`` ``(S, I)``, scratch ``mixed`` ``(S, I)``."""
     s, n_in = x.shape
     for i in range(s):
+        row = mixed[i]
         for f in range(n_in):
-            acc = 0.0
-            for j in range(s):
-                acc += a[i, j] * x[j, f]
-            mixed[i, f] = acc
+            row[f] = 0.0
+        for j in range(s):  # each mixed[i, f] adds its terms in j order; the inner loop over f vectorises
+            a_ij = a[i, j]
+            for f in range(n_in):
+                row[f] += a_ij * x[j, f]
     linear(wt, b, mixed, out, True)
 
 
