@@ -713,13 +713,34 @@ def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str
     return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 
 
+def absent_baselines_markdown(rows: list[Row]) -> str:
+    """A section naming every registered baseline with no row among ``rows``, with its registry reference (which
+    says why, e.g. no shipped weights); empty when every baseline has a row."""
+    from imubench.estimators import list_estimators
+
+    present = {r.name for r in rows}
+    missing = [i for i in list_estimators() if i.baseline and i.name not in present]
+    if not missing:
+        return ""
+    lines = ["## Registered baselines without a row", "",
+             "Registered and run by `imubench run-baselines`, but with no entry on this board:", "",
+             "| estimator | family | registered as |", "|---|---|---|"]  # fmt: skip
+    lines += [f"| {i.name} | {i.family} | {i.reference or i.description} |" for i in missing]
+    return "\n".join(lines)
+
+
 def _write_markdown_locked(lb: Path) -> Path:
-    # The reference board's page shows only its own entries; a local board's page shows both boards.
+    # The reference board's page shows only its own entries; a local board's page shows both boards. The reference
+    # page also names the registered baselines it has no row for (and why), so a missing row is never silent.
     ref = reference_dir()
     only_ref = ref is not None and ref.resolve() == lb.resolve()
     boards = [(lb, REFERENCE)] if only_ref else _boards(lb, True)
-    return atomic_write_text(lb / "LEADERBOARD.md", _with_sections(render(load_rows(lb, reference=not only_ref),
-                                                                          "md"), boards))  # fmt: skip
+    rows = load_rows(lb, reference=not only_ref)
+    text = _with_sections(render(rows, "md"), boards)
+    absent = absent_baselines_markdown(rows) if only_ref else ""
+    if absent:
+        text = text.rstrip("\n") + "\n\n" + absent + "\n"
+    return atomic_write_text(lb / "LEADERBOARD.md", text)
 
 
 def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:

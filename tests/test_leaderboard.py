@@ -146,3 +146,27 @@ def test_overview_has_the_paper_shape() -> None:
     assert "—" in lines[2]  # b has no mtw entry
     assert "7.00 ± 1.00" in lines[3] and "0.0200" in lines[3]
     assert "## Overview" in lb.render(rows, "md")
+
+
+def test_the_reference_page_names_registered_baselines_that_have_no_row(tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """A baseline with no entry on the reference board (e.g. no shipped weights) is listed with its registry
+    reference, which says why; one with an entry is not. A local board's page has no such section."""
+    from imubench.estimators import register_estimator, unregister_estimator
+
+    ds = make_toy_dataset(tmp_path / "toy.h5")
+    ref = tmp_path / "reference"
+    monkeypatch.setenv("IMUBENCH_REFERENCE_LEADERBOARD", str(ref))
+    register_estimator("toy-unshipped", ToyTilt, family="classical", baseline=True,
+                       reference="Toy filter; no shipped weights: see docs/toy.md")  # fmt: skip
+    try:
+        result = evaluate(ToyTilt(), ds, out_dir=tmp_path / "res", progress=False)
+        lb.write_entry(result, directory=ref)
+        page = lb.write_markdown(ref).read_text()
+        section = page.split("## Registered baselines without a row", 1)[1]
+        assert "| toy-unshipped | classical | Toy filter; no shipped weights: see docs/toy.md |" in section
+        assert f"| {result.estimator['name']} |" not in section
+        local = lb.write_markdown(tmp_path / "local").read_text()
+        assert "Registered baselines without a row" not in local
+    finally:
+        unregister_estimator("toy-unshipped")

@@ -25,9 +25,11 @@ if find_spec("imubench.training") is not None:
         (LSTM_MG_DETACH, "LSTM-MG-detach (Madgwick MARG; the network corrects its output)", True),
         (TGCN_MG_DETACH, "TGCN-MG-detach (Madgwick MARG; the network corrects its output)", True),
         (LSTM_MG_FEEDBACK, "LSTM-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-                           "weights: see docs/cff.md", False),
+                           "weights: trained end to end it diverges unless the residual is bounded near the filter's "
+                           "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)", False),
         (TGCN_MG_FEEDBACK, "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-                           "weights: see docs/cff.md", False),
+                           "weights: trained end to end it diverges unless the residual is bounded near the filter's "
+                           "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)", False),
     ):
         register_estimator(_cls.name, _cls, version="1.0", family="hybrid-cff", reference=_PAPER + _ref,
                            trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else (),
