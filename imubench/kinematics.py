@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from imubench import rotations as rot
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
 from imubench.errors import InputError, UnknownNameError
+from imubench.rotations_numba import qrotate
 
 Array = NDArray[np.float64]
 
@@ -266,14 +267,11 @@ def _walk(q, bone_segment, bone_start, bone_end, bones, root_index, root, pos): 
             w, x, y, z = q[i, s, 0], q[i, s, 1], q[i, s, 2], q[i, s, 3]
             n = math.sqrt(w * w + x * x + y * y + z * z)
             w, x, y, z = w / n, x / n, y / n, z / n
-            vx, vy, vz = bones[j, 0], bones[j, 1], bones[j, 2]
-            tx = 2.0 * (y * vz - z * vy)  # t = 2 u × v, then v + w t + u × t
-            ty = 2.0 * (z * vx - x * vz)
-            tz = 2.0 * (x * vy - y * vx)
+            rx, ry, rz = qrotate(w, x, y, z, bones[j, 0], bones[j, 1], bones[j, 2])
             a, e = bone_start[j], bone_end[j]
-            pos[i, e, 0] = pos[i, a, 0] + (vx + w * tx + (y * tz - z * ty))
-            pos[i, e, 1] = pos[i, a, 1] + (vy + w * ty + (z * tx - x * tz))
-            pos[i, e, 2] = pos[i, a, 2] + (vz + w * tz + (x * ty - y * tx))
+            pos[i, e, 0] = pos[i, a, 0] + rx
+            pos[i, e, 1] = pos[i, a, 1] + ry
+            pos[i, e, 2] = pos[i, a, 2] + rz
 
 
 @njit(cache=True)

@@ -16,6 +16,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import rotations as rot
+from imubench.rotations_numba import qmul
 
 Array = NDArray[np.float64]
 
@@ -63,11 +64,8 @@ def _error_terms(a, b, want_qad, want_split, out):  # pragma: no cover - compile
             out[0, i] = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
             out[1, i] = math.sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
         if want_split:
-            cx, cy, cz = -qx, -qy, -qz  # conjugate
-            w = abs(pw * qw - px * cx - py * cy - pz * cz)
-            x = abs(pw * cx + px * qw + py * cz - pz * cy)
-            y = abs(pw * cy - px * cz + py * qw + pz * cx)
-            z = abs(pw * cz + px * cy - py * cx + pz * qw)
+            w, x, y, z = qmul(pw, px, py, pz, qw, -qx, -qy, -qz)  # â ⊗ b̂*
+            w, x, y, z = abs(w), abs(x), abs(y), abs(z)
             out[2, i] = math.sqrt(x * x + y * y + z * z)
             out[3, i] = z
             out[4, i] = w

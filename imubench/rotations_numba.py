@@ -1,8 +1,9 @@
-"""Scalar quaternion arithmetic for numba kernels: the compiled twin of :mod:`imubench.rotations`' product.
+"""Scalar quaternion arithmetic for numba kernels: compiled twins of :mod:`imubench.rotations`' product and rotation.
 
 Components are plain floats and results tuples, so kernels keep quaternions in registers. Convention: ``(w, x,
-y, z)``, scalar first; ``a ⊗ b`` applies ``b`` first. The simulator, the learned step kernels and the classical
-filters all multiply through this one function, so a product is the same floating-point expression everywhere.
+y, z)``, scalar first; ``a ⊗ b`` applies ``b`` first. The simulator, the scorer, the kinematic model, the learned
+step kernels and the classical filters multiply and rotate through these functions, so a product or a rotation is
+the same floating-point expression (numpy's own operation order) everywhere.
 """
 
 from __future__ import annotations
@@ -22,4 +23,21 @@ def qmul(aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: f
     )
 
 
-__all__ = ["qmul"]
+@njit(cache=True, inline="always")
+def cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """``a × b`` of 3-vectors, as ``numpy.cross`` computes it (``a1 b2 − a2 b1``, ...)."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, inline="always")
+def qrotate(w: float, x: float, y: float, z: float, v0: float, v1: float,
+            v2: float) -> tuple[float, float, float]:  # fmt: skip
+    """``q ⊗ v ⊗ q*`` of a unit quaternion and a 3-vector, as :func:`imubench.rotations.rotate` (Rodrigues form
+    ``v + w t + u × t``, ``t = 2 u × v``, in its operation order)."""
+    c0, c1, c2 = cross(x, y, z, v0, v1, v2)
+    t0, t1, t2 = 2.0 * c0, 2.0 * c1, 2.0 * c2
+    e0, e1, e2 = cross(x, y, z, t0, t1, t2)
+    return v0 + w * t0 + e0, v1 + w * t1 + e1, v2 + w * t2 + e2
+
+
+__all__ = ["cross", "qmul", "qrotate"]

@@ -15,7 +15,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
-from imubench.rotations_numba import qmul
+from imubench.rotations_numba import qmul, qrotate
 
 Array = NDArray[np.float64]
 
@@ -261,19 +261,9 @@ def _qmul(p, q):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """``a × b`` of 3-vectors, as ``numpy.cross`` computes it (``a1 b2 − a2 b1``, ...)."""
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-
-@njit(cache=True, inline="always")
 def _qrot(q, v0, v1, v2):  # pragma: no cover - compiled
-    """``q ⊗ v ⊗ q*`` of a 4-tuple and a 3-vector, as :func:`imubench.rotations.rotate` (Rodrigues form)."""
-    w, x, y, z = q
-    c0, c1, c2 = _cross(x, y, z, v0, v1, v2)
-    t0, t1, t2 = 2.0 * c0, 2.0 * c1, 2.0 * c2
-    e0, e1, e2 = _cross(x, y, z, t0, t1, t2)
-    return v0 + w * t0 + e0, v1 + w * t1 + e1, v2 + w * t2 + e2
+    """``q ⊗ v ⊗ q*`` of a 4-tuple and a 3-vector (:func:`imubench.rotations_numba.qrotate`)."""
+    return qrotate(q[0], q[1], q[2], q[3], v0, v1, v2)
 
 
 @njit(cache=True, inline="always")
