@@ -21,8 +21,11 @@ from numpy.typing import NDArray
 
 from imubench.errors import ImubenchError
 
-#: Largest allowed component difference between the prefix run and the whole-trial run (float64 outputs).
-PREFIX_ATOL = 1e-6
+#: Largest allowed component difference between the prefix run and the whole-trial run. Float32 networks
+#: (torch, ONNX) recurring over a whole trial differ by about 1e-6 between input lengths (RIANN: 1.1e-6 on an
+#: MTw trial); 1e-5 per component is under 0.003° of rotation, below the board's 0.01° resolution, so a
+#: look-ahead that fits under it cannot move a score.
+PREFIX_ATOL = 1e-5
 
 
 class LookAheadError(ImubenchError):

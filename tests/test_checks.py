@@ -230,3 +230,21 @@ def test_checks_run_one_by_one_or_skipped_by_name() -> None:
     assert report["no_magnetometer"].skipped and report.passed
     with pytest.raises(KeyError, match="Did you mean 'no_reference'"):
         check_estimator(GyroIntegrator(), max_samples=200, skip=["no_refrence"])
+
+
+def test_the_prefix_tolerance_admits_float32_drift_and_nothing_that_moves_a_score() -> None:
+    from imubench import metrics
+    from imubench.causality import PREFIX_ATOL, LookAheadError, prefix_check
+
+    rng = np.random.default_rng(3)
+    full = rot.normalize(rng.normal(size=(500, 2, 4)))
+    drift = full + rng.uniform(-0.3, 0.3, size=full.shape) * PREFIX_ATOL  # last-digit float32 noise
+    record = prefix_check(lambda k: drift[:k], full, [250, 499], "riann-like")
+    assert 0 < record["max_abs_diff"] <= PREFIX_ATOL
+    # the largest difference the check lets through is below the board's 0.01° resolution
+    worst = rot.normalize(full + PREFIX_ATOL * np.sign(rng.normal(size=full.shape)))
+    assert float(np.degrees(metrics.qad(worst, full)).max()) < 0.003
+    peeked = full.copy()
+    peeked[300, 1, 0] += 3 * PREFIX_ATOL  # an output at sample 300 that used a later sample
+    with pytest.raises(LookAheadError, match=r"sample 300 \(segment 1\)"):
+        prefix_check(lambda k: peeked[:k], full, [400], "peeker")
