@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import platformdirs
@@ -53,6 +54,68 @@ def results_dir() -> Path:
 def cache_dir() -> Path:
     """Directory for resumable job outputs and other caches (``<home>/cache``)."""
     return _sub("cache")
+
+
+@dataclass(frozen=True)
+class Area:
+    """One top-level folder of the data home: what it holds and whether deleting it loses anything."""
+
+    name: str
+    holds: str
+    recomputable: bool  # True: every file in it is rebuilt on demand by the command that made it
+
+
+#: The data home's folders, in the order data flows (data → runs → results → board).
+AREAS: dict[str, Area] = {a.name: a for a in (
+    Area("datasets", "generated and imported datasets (imported real data needs its download to rebuild)", False),
+    Area("cache", "finished harness jobs (predictions per trial), robustness cells, fingerprints, site data", True),
+    Area("training", "training runs: checkpoints, weights, logs (imubench train)", False),
+    Area("studies", "ablation cells with their trained weights, study tables and plots", False),
+    Area("results", "result and predictions files (evaluate, run-baselines)", False),
+    Area("leaderboard", "the local leaderboard (rows of this machine)", False),
+)}  # fmt: skip
+
+
+def area_usage(home: Path | None = None) -> list[dict[str, object]]:
+    """One row per :data:`AREAS` folder (present or not), then one per other folder found in the home (e.g. a
+    maintainer script's runs): ``name, files, bytes, recomputable, holds, path``."""
+    root = home if home is not None else data_home()
+    others = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name not in AREAS
+                    and not p.name.startswith(".")) if root.is_dir() else []  # fmt: skip
+    rows: list[dict[str, object]] = []
+    for name in [*AREAS, *others]:
+        path = root / name
+        files = [f for f in path.rglob("*") if f.is_file()] if path.is_dir() else []
+        area = AREAS.get(name, Area(name, "not an imubench area (left as it is)", False))
+        rows.append({"name": name, "files": len(files), "bytes": sum(f.stat().st_size for f in files),
+                     "recomputable": area.recomputable, "holds": area.holds, "path": str(path)})  # fmt: skip
+    return rows
+
+
+def clear_area(name: str, home: Path | None = None) -> int:
+    """Delete the data home's folder ``name`` (one of :data:`AREAS`) and return the bytes freed.
+
+    The folder is first renamed aside, so a reader never sees it half deleted and a later command simply
+    starts it afresh; :class:`~imubench.errors.UnknownNameError` for a name that is not an area.
+    """
+    import shutil
+
+    from imubench.errors import UnknownNameError, storage_error
+
+    if name not in AREAS:
+        raise UnknownNameError.of("data-home area", name, AREAS, hint=f"Areas: {', '.join(AREAS)}.")
+    root = home if home is not None else data_home()
+    path = root / name
+    if not path.exists():
+        return 0
+    freed = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    doomed = root / f".{name}.deleting-{os.getpid()}"
+    try:
+        path.rename(doomed)
+        shutil.rmtree(doomed)
+    except OSError as err:
+        raise storage_error(err, f"delete the {name} area", path) from err
+    return freed
 
 
 #: Characters a name keeps when it becomes part of a file name; anything else becomes ``_``.

@@ -92,6 +92,7 @@ def test_check_command_passes_for_a_baseline() -> None:
         (["generate", "synth-ergowear", "--scale", "small", "--hardware", "quiet"],
          "unknown hardware variant 'quiet'; expected one of profile, noise-free"),
         (["reproduce", "--hardware", "quiet"], "unknown hardware variant 'quiet'"),
+        (["home", "--clear", "cache", "--clear", "cach"], "unknown data-home area 'cach'. Did you mean 'cache'"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Path) -> None:
@@ -112,3 +113,29 @@ def test_stats_tables_name_their_rows() -> None:
     assert [r["split"] for r in data["splits"]] == ["train", "val", "test"]
     code, out, _ = run("datasets", "--stats", "synth-mtwawinda", "--scale", "small")
     assert code == 0 and "| Gyr " in out and "| test " in out
+
+
+def test_home_sizes_each_area_and_clears_only_what_is_named(isolated_home: Path) -> None:
+    (isolated_home / "datasets" / "synth-ergowear").mkdir(parents=True)
+    (isolated_home / "datasets" / "synth-ergowear" / "d.h5").write_bytes(b"d" * 3000)
+    (isolated_home / "cache" / "jobs").mkdir(parents=True)
+    for i in range(3):
+        (isolated_home / "cache" / "jobs" / f"{i}.npz").write_bytes(b"j" * 1000)
+    (isolated_home / "shipped-runs").mkdir()
+    (isolated_home / "shipped-runs" / "w.pt").write_bytes(b"w" * 10)
+
+    code, out, _ = run("home", "--format", "json")
+    assert code == 0
+    areas = {a["name"]: a for a in json.loads(out)["areas"]}
+    assert (areas["datasets"]["bytes"], areas["cache"]["files"], areas["cache"]["bytes"]) == (3000, 3, 3000)
+    assert areas["cache"]["recomputable"] and not areas["datasets"]["recomputable"]
+    assert areas["shipped-runs"]["bytes"] == 10 and "not an imubench area" in areas["shipped-runs"]["holds"]
+
+    res = runner.invoke(app, ["home", "--clear", "datasets"], input="n\n")  # asked first: declined, kept
+    assert res.exit_code == 1 and (isolated_home / "datasets" / "synth-ergowear" / "d.h5").is_file()
+    code, out, err = run("home", "--clear", "cache", "--format", "json")  # recomputable: no question
+    assert code == 0 and "cleared cache: 3.0 kB freed" in err
+    areas = {a["name"]: a for a in json.loads(out)["areas"]}
+    assert not (isolated_home / "cache").exists() and areas["cache"]["bytes"] == 0
+    assert areas["datasets"]["bytes"] == 3000 and areas["shipped-runs"]["bytes"] == 10
+    assert not [p for p in isolated_home.iterdir() if p.name.startswith(".")]  # nothing left half deleted

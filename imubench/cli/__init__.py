@@ -19,7 +19,7 @@ app = typer.Typer(
 
 def _load_commands() -> None:
     # Imported for their @app.command side effects; each module owns one command group.
-    from imubench.cli import board, data, estimators_cmd, pose, run, study, train  # noqa: F401
+    from imubench.cli import board, data, estimators_cmd, home, pose, run, study, train  # noqa: F401
 
 
 _load_commands()

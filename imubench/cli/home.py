@@ -1,0 +1,51 @@
+"""``imubench home``: what the data home holds, how large each part is, and clearing a part on purpose."""
+
+from __future__ import annotations
+
+import typer
+
+from imubench.cli import app
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info, table
+from imubench.paths import AREAS, area_usage, clear_area, data_home
+
+CLEAR_HELP = f"delete this area (repeatable): {', '.join(AREAS)}"
+
+
+def _size(n: object) -> str:
+    b = float(n)  # type: ignore[arg-type]
+    for unit in ("B", "kB", "MB", "GB"):
+        if b < 1000 or unit == "GB":
+            return f"{b:.0f} {unit}" if unit == "B" else f"{b:.1f} {unit}"
+        b /= 1000
+    return ""  # unreachable
+
+
+@app.command()
+def home(
+    clear: list[str] = typer.Option([], "--clear", help=CLEAR_HELP),
+    yes: bool = typer.Option(False, "--yes", "-y", help="clear without asking"),
+    fmt: Format = FORMAT_OPTION,
+) -> None:
+    """The data home ($IMUBENCH_HOME): each area's size and file count, and --clear AREA to delete one.
+
+    Only `cache` is rebuilt without loss (a rerun recomputes its jobs); the other areas hold datasets,
+    trained weights, study cells and results that take time or a download to make again.
+    """
+    root = data_home()
+    for name in clear:
+        if name not in AREAS:
+            clear_area(name)  # raises the "unknown area, did you mean" error before anything is deleted
+    for name in dict.fromkeys(clear):
+        area = AREAS[name]
+        if not yes and not area.recomputable:
+            typer.confirm(f"delete {root / name} ({area.holds})? It is not rebuilt without cost", abort=True)
+        info(f"cleared {name}: {_size(clear_area(name))} freed")
+    rows = area_usage()
+    if fmt is Format.json:
+        emit_json({"home": str(root), "areas": rows})
+        return
+    typer.echo(f"data home: {root}")
+    typer.echo(table([{"area": r["name"], "size": _size(r["bytes"]), "files": r["files"],
+                       "rebuilt without loss": "yes" if r["recomputable"] else "no", "holds": r["holds"]}
+                      for r in rows], disable_numparse=True))  # fmt: skip
+    typer.echo(f"total: {_size(sum(int(r['bytes']) for r in rows))}")  # type: ignore[call-overload]
