@@ -118,6 +118,24 @@ def test_board_section_renders_and_survives_a_bad_file(toy, tmp_path: Path) -> N
     assert "· local board" in page  # the study wrote the local board, and the page says so
 
 
+def test_a_study_of_one_more_estimator_adds_its_row_to_the_section(toy, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    levels = [CLEAN, gyro_bias(4.0)]
+    lb = tmp_path / "board"
+    first = run_robustness(["integral", "madgwick-imu"], [toy], levels, progress=False)
+    (path,) = board.write_board(first, lb)[:-1]
+    before = json.loads(path.read_text())
+    board.write_board(run_robustness(["mahony-imu"], [toy], levels, progress=False), lb)
+    merged = json.loads(path.read_text())
+    assert [r["estimator"] for r in merged["rows"]] == [
+        r["estimator"] for r in sorted([*before["rows"], *run_robustness(["mahony-imu"], [toy], levels,
+                                        progress=False).summary("toy")], key=lambda r: r["graded_qad_deg"])]
+    assert merged["qad_mean_deg"]["integral"] == before["qad_mean_deg"]["integral"]  # kept as it was
+    assert set(merged["qad_mean_deg"]) == {"integral", "madgwick-imu", "mahony-imu"}
+    # Another study (other levels) replaces the section: its rows could not sit in one table with the old ones.
+    board.write_board(run_robustness(["mahony-imu"], [toy], [CLEAN, gyro_bias(2.0)], progress=False), lb)
+    assert [r["estimator"] for r in json.loads(path.read_text())["rows"]] == ["mahony-imu"]
+
+
 def test_select_estimators_by_family_and_name() -> None:
     classical = select_estimators(["classical"])
     assert "integral" in classical and "vqf-9d" not in classical

@@ -58,9 +58,37 @@ def write_board(study: Any, directory: str | os.PathLike[str] | None = None, ref
     for name in study.dataset_names():
         meta = next(d for d in study.datasets if d["name"] == name)
         folder = release_folder(meta.get("release") or release_of_record(meta))
-        paths.append(atomic_write_json(lb / FOLDER / f"{_safe(name)}-{_safe(folder)}.json", board_record(study, name)))
+        path = lb / FOLDER / f"{_safe(name)}-{_safe(folder)}.json"
+        paths.append(atomic_write_json(path, merge_records(board_record(study, name), path)))
     paths.append(leaderboard.write_markdown(lb))
     return paths
+
+
+#: What two records must share for their rows to sit in one table: the same trials under the same perturbations.
+SAME_STUDY = ("split", "n_trials", "seed", "levels")
+
+
+def merge_records(new: dict[str, Any], path: Path) -> dict[str, Any]:
+    """``new`` plus the rows of the record already at ``path`` for estimators ``new`` did not run, when both are
+    the same study (dataset hash and :data:`SAME_STUDY`); else ``new`` alone. So a study of one more estimator
+    (``-e NAME``) adds its row instead of replacing the section; a rerun replaces the rows it recomputed."""
+    from imubench.studies.robustness import rank_key
+
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return new  # none yet, or unreadable: the new record replaces it
+    if not isinstance(old, dict) or not isinstance(old.get("rows"), list):
+        return new
+    same = old.get("dataset", {}).get("sha256") == new["dataset"].get("sha256") and all(
+        old.get(k) == new.get(k) for k in SAME_STUDY)  # fmt: skip
+    if not same:
+        return new
+    ran = {r["estimator"] for r in new["rows"]}
+    kept = [r for r in old["rows"] if isinstance(r, dict) and r.get("estimator") not in ran]
+    per_level = {k: v for k, v in (old.get("qad_mean_deg") or {}).items() if k not in ran}
+    return {**new, "rows": sorted([*new["rows"], *kept], key=rank_key),
+            "qad_mean_deg": {**per_level, **new["qad_mean_deg"]}}
 
 
 def _cell(x: Any, signed: bool = False) -> str:

@@ -214,7 +214,7 @@ class RobustnessStudy:
             row["graded_qad_deg"] = (None if row["mean_increase_deg"] is None or clean.qad_mean_deg is None
                                      else clean.qad_mean_deg + row["mean_increase_deg"])  # fmt: skip
             rows.append(row)
-        return sorted(rows, key=lambda r: (r["graded_qad_deg"] is None, r["graded_qad_deg"] or 0.0, r["estimator"]))
+        return sorted(rows, key=rank_key)
 
     def _delta(self, dataset: str, name: str, level: str, clean: Cell) -> float | None:
         c = self.cell(dataset, name, level)
@@ -329,6 +329,11 @@ def _level_header(lv: Level) -> str:
     if lv.is_clean or lv.kind == "mag-off":
         return lv.id
     return f"{KINDS.get(lv.kind, lv.kind)} {lv.strength:g}"
+
+
+def rank_key(row: dict[str, Any]) -> tuple[bool, float, str]:
+    """Sort key of a summary row: by ``graded_qad_deg``, failures (``None``) last, then by name."""
+    return (row["graded_qad_deg"] is None, row["graded_qad_deg"] or 0.0, row["estimator"])
 
 
 def _mean(values: list[float | None]) -> float | None:
