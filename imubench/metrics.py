@@ -46,6 +46,17 @@ def _unit4(w: float, x: float, y: float, z: float) -> tuple[float, float, float,
     return w / n, x / n, y / n, z / n
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def qad_terms(pw: float, px: float, py: float, pz: float,
+              qw: float, qx: float, qy: float, qz: float) -> tuple[float, float]:  # fmt: skip
+    """``(|p − q̃|, |p + q̃|)`` of unit quaternions ``p``, ``q`` (w, x, y, z), ``q̃ = ±q`` sign-aligned to ``p``:
+    their QAD is ``4·atan2`` of the pair, exact near 0 and π. The one QAD core of the scorer and the env."""
+    s = -1.0 if pw * qw + px * qx + py * qy + pz * qz < 0 else 1.0
+    dw, dx, dy, dz = pw - qw * s, px - qx * s, py - qy * s, pz - qz * s
+    sw, sx, sy, sz = pw + qw * s, px + qx * s, py + qy * s, pz + qz * s
+    return math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz), math.sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
+
+
 @njit(cache=True, error_model="numpy")
 def _error_terms(a, b, want_qad, want_split, out):  # pragma: no cover - compiled
     """The atan2 arguments of the errors of ``(N, 4)`` ``a`` against ``b``, both normalised, into ``out`` ``(7, N)``.
@@ -58,11 +69,7 @@ def _error_terms(a, b, want_qad, want_split, out):  # pragma: no cover - compile
         pw, px, py, pz = _unit4(a[i, 0], a[i, 1], a[i, 2], a[i, 3])
         qw, qx, qy, qz = _unit4(b[i, 0], b[i, 1], b[i, 2], b[i, 3])
         if want_qad:
-            s = -1.0 if pw * qw + px * qx + py * qy + pz * qz < 0 else 1.0
-            dw, dx, dy, dz = pw - qw * s, px - qx * s, py - qy * s, pz - qz * s
-            sw, sx, sy, sz = pw + qw * s, px + qx * s, py + qy * s, pz + qz * s
-            out[0, i] = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
-            out[1, i] = math.sqrt(sw * sw + sx * sx + sy * sy + sz * sz)
+            out[0, i], out[1, i] = qad_terms(pw, px, py, pz, qw, qx, qy, qz)
         if want_split:
             w, x, y, z = qmul(pw, px, py, pz, qw, -qx, -qy, -qz)  # â ⊗ b̂*
             w, x, y, z = abs(w), abs(x), abs(y), abs(z)

@@ -1,7 +1,9 @@
 """The per-step scoring kernel of :class:`~imubench.envs.TrialEnv`: action checks and QAD in one pass.
 
-One compiled call per step keeps the env overhead to a few microseconds for 17 segments; it computes
-the same ``4·atan2(|u − b|, |u + b|)`` form as :func:`imubench.metrics.qad` (tested to agree).
+One compiled call per step keeps the env overhead to a few microseconds for 17 segments. The QAD is the
+scorer's own core, :func:`imubench.metrics.qad_terms`; only the normalisation is the env's, because an action is
+any float64 (it scales by the largest component first, so a huge finite action does not overflow the norm),
+while the scorer's inputs are stored float32.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import numba
 import numpy as np
 
 from imubench import scoring
+from imubench.metrics import qad_terms
 
 OK = 0
 NON_FINITE = 1
@@ -68,14 +71,8 @@ def score_step(action: np.ndarray, ref: np.ndarray, valid: np.ndarray, err_out: 
         if not valid[s]:
             err_out[s] = np.nan
             continue
-        bw = ref[s, 0]
-        bx = ref[s, 1]
-        by = ref[s, 2]
-        bz = ref[s, 3]
-        dm = (w - bw) ** 2 + (x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2
-        dp = (w + bw) ** 2 + (x + bx) ** 2 + (y + by) ** 2 + (z + bz) ** 2
-        # q and -q are the same rotation: the smaller of |u - b| and |u + b| is the sign-aligned one.
-        angle = 4.0 * np.arctan2(np.sqrt(min(dm, dp)), np.sqrt(max(dm, dp)))
+        d, e = qad_terms(w, x, y, z, ref[s, 0], ref[s, 1], ref[s, 2], ref[s, 3])
+        angle = 4.0 * np.arctan2(d, e)
         err_out[s] = angle
         total += angle
         n_valid += 1
