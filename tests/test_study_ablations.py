@@ -99,6 +99,26 @@ def test_interrupted_study_resumes_without_recomputing_the_finished_cell(tiny: D
     assert recs["baseline"]["qad_mean_deg"] == json.loads(before)["qad_mean_deg"]
 
 
+def test_a_cell_killed_mid_training_resumes_and_counts_all_its_training_time(tiny: Dataset, tmp_path: Path) -> None:
+    two = Budget("tiny-2", epochs=2, model_params=(("hidden", 4), ("layers", 1)), note="tests")
+    parts: list[float] = []
+
+    def killed_after_one_epoch(model: str, dataset: Any, config: Any, **kwargs: Any) -> Any:
+        from imubench.training import train
+
+        parts.append(train(model, dataset, config, max_epochs=1, **kwargs).provenance["training"]["wall_s"])
+        raise KeyboardInterrupt  # the worker dies after its first epoch's checkpoint
+
+    root = tmp_path / "study"
+    with pytest.raises(KeyboardInterrupt):
+        run_ablations([str(tiny.path)], ["lstm"], ["baseline"], two, root=root, trainer=killed_after_one_epoch,
+                      progress=False)  # fmt: skip
+    (rec,) = run_ablations([str(tiny.path)], ["lstm"], ["baseline"], two, root=root, progress=False).records
+    prov = json.loads(Path(rec["weights"]).with_suffix(".json").read_text())["training"]
+    assert rec["epochs_run"] == 2 and len(prov["history"]) == 2  # resumed at epoch 2, not restarted
+    assert rec["train_s"] == pytest.approx(prov["wall_s"]) and rec["train_s"] > parts[0] > 0
+
+
 def test_plan_follows_the_paper_s_filled_cells() -> None:
     cells = plan_cells(["synth-ergowear"], None, None)
     assert len(cells) == 42  # 11 + 11 + 5 + 5 + 10: the paper's "-" are left out

@@ -161,15 +161,17 @@ def run_cell(model: str, variant: str, dataset: Any, budget: Budget, root: str |
         run_dir = path.with_suffix("")  # the training run (checkpoint, weights) and the evaluation beside it
         outcome = train(model, ds, config, out_dir=run_dir / "train", resume=True,
                         model_params=dict(budget.model_params) or None, log=None)  # fmt: skip
-        t_train = time.perf_counter() - t0
+        t_eval = time.perf_counter()
         result = _evaluate(model, outcome.weights_path, ds, run_dir / "eval")
         prov = outcome.provenance.get("training", {})
+        # The training's own wall time, summed over every run that resumed it (a killed worker's epochs count).
+        t_train = float(prov.get("wall_s") or (t_eval - t0))
         rec = {
             **head, "recipe": config.to_dict(), "cached": False,
             "qad_mean_deg": result.summary["qad_mean_deg"], "qad_std_deg": result.summary["qad_std_deg"],
             "latency_ms_median": result.summary.get("latency_ms_median"),
             "latency_ms_std": result.summary.get("latency_ms_std"),
-            "train_s": t_train, "eval_s": time.perf_counter() - t0 - t_train,
+            "train_s": t_train, "eval_s": time.perf_counter() - t_eval,
             "epochs_run": prov.get("epochs_run"), "best_epoch": prov.get("best_epoch"),
             "optimizer_steps": prov.get("optimizer_steps"), "best_val_qad_deg": prov.get("best_val_qad_deg"),
             "weights": str(outcome.weights_path), "weights_sha256": result.provenance.get("weights_sha256"),
