@@ -10,6 +10,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import platformdirs
 
@@ -76,39 +77,49 @@ AREAS: dict[str, Area] = {a.name: a for a in (
 )}  # fmt: skip
 
 
-def area_usage(home: Path | None = None) -> list[dict[str, object]]:
+def area(name: str) -> Area:
+    """The :data:`AREAS` entry ``name``; :class:`~imubench.errors.UnknownNameError` (with close names) otherwise."""
+    from imubench.errors import UnknownNameError
+
+    if name not in AREAS:
+        raise UnknownNameError.of("data-home area", name, AREAS, hint=f"Areas: {', '.join(AREAS)}.")
+    return AREAS[name]
+
+
+def _files(folder: Path) -> list[Path]:
+    return [f for f in folder.rglob("*") if f.is_file()] if folder.is_dir() else []
+
+
+def area_usage(home: Path | None = None) -> list[dict[str, Any]]:
     """One row per :data:`AREAS` folder (present or not), then one per other folder found in the home (e.g. a
     maintainer script's runs): ``name, files, bytes, recomputable, holds, path``."""
     root = home if home is not None else data_home()
     others = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name not in AREAS
                     and not p.name.startswith(".")) if root.is_dir() else []  # fmt: skip
-    rows: list[dict[str, object]] = []
+    rows: list[dict[str, Any]] = []
     for name in [*AREAS, *others]:
         path = root / name
-        files = [f for f in path.rglob("*") if f.is_file()] if path.is_dir() else []
-        area = AREAS.get(name, Area(name, "not an imubench area (left as it is)", False))
+        files = _files(path)
+        info = AREAS.get(name, Area(name, "not an imubench area (left as it is)", False))
         rows.append({"name": name, "files": len(files), "bytes": sum(f.stat().st_size for f in files),
-                     "recomputable": area.recomputable, "holds": area.holds, "path": str(path)})  # fmt: skip
+                     "recomputable": info.recomputable, "holds": info.holds, "path": str(path)})  # fmt: skip
     return rows
 
 
 def clear_area(name: str, home: Path | None = None) -> int:
-    """Delete the data home's folder ``name`` (one of :data:`AREAS`) and return the bytes freed.
-
-    The folder is first renamed aside, so a reader never sees it half deleted and a later command simply
-    starts it afresh; :class:`~imubench.errors.UnknownNameError` for a name that is not an area.
-    """
+    """Delete the data home's folder ``name`` (one of :data:`AREAS`, else :func:`area`'s error) and return the
+    bytes freed. The folder is first renamed aside, so a reader never sees it half deleted and a later command
+    simply starts it afresh."""
     import shutil
 
-    from imubench.errors import UnknownNameError, storage_error
+    from imubench.errors import storage_error
 
-    if name not in AREAS:
-        raise UnknownNameError.of("data-home area", name, AREAS, hint=f"Areas: {', '.join(AREAS)}.")
+    area(name)
     root = home if home is not None else data_home()
     path = root / name
     if not path.exists():
         return 0
-    freed = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    freed = sum(f.stat().st_size for f in _files(path))
     doomed = root / f".{name}.deleting-{os.getpid()}"
     try:
         path.rename(doomed)

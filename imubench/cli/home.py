@@ -6,18 +6,19 @@ import typer
 
 from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info, table
-from imubench.paths import AREAS, area_usage, clear_area, data_home
+from imubench.paths import AREAS, area, area_usage, clear_area, data_home
 
 CLEAR_HELP = f"delete this area (repeatable): {', '.join(AREAS)}"
 
 
-def _size(n: object) -> str:
-    b = float(n)  # type: ignore[arg-type]
-    for unit in ("B", "kB", "MB", "GB"):
-        if b < 1000 or unit == "GB":
-            return f"{b:.0f} {unit}" if unit == "B" else f"{b:.1f} {unit}"
-        b /= 1000
-    return ""  # unreachable
+def _size(n: int) -> str:
+    """Bytes in decimal units: ``512 B``, ``3.0 kB``, ``1.9 GB``."""
+    if n < 1000:
+        return f"{n} B"
+    for unit, scale in (("kB", 1e3), ("MB", 1e6)):
+        if n < 1000 * scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n / 1e9:.1f} GB"
 
 
 @app.command()
@@ -32,13 +33,10 @@ def home(
     trained weights, study cells and results that take time or a download to make again.
     """
     root = data_home()
-    for name in clear:
-        if name not in AREAS:
-            clear_area(name)  # raises the "unknown area, did you mean" error before anything is deleted
-    for name in dict.fromkeys(clear):
-        area = AREAS[name]
-        if not yes and not area.recomputable:
-            typer.confirm(f"delete {root / name} ({area.holds})? It is not rebuilt without cost", abort=True)
+    chosen = {name: area(name) for name in clear}  # every name checked before anything is deleted
+    for name, what in chosen.items():
+        if not yes and not what.recomputable:
+            typer.confirm(f"delete {root / name} ({what.holds})? It is not rebuilt without cost", abort=True)
         info(f"cleared {name}: {_size(clear_area(name))} freed")
     rows = area_usage()
     if fmt is Format.json:
@@ -48,4 +46,4 @@ def home(
     typer.echo(table([{"area": r["name"], "size": _size(r["bytes"]), "files": r["files"],
                        "rebuilt without loss": "yes" if r["recomputable"] else "no", "holds": r["holds"]}
                       for r in rows], disable_numparse=True))  # fmt: skip
-    typer.echo(f"total: {_size(sum(int(r['bytes']) for r in rows))}")  # type: ignore[call-overload]
+    typer.echo(f"total: {_size(sum(r['bytes'] for r in rows))}")

@@ -17,7 +17,7 @@ from typing import Any
 
 from imubench._version import __version__
 from imubench.io import atomic_write_json
-from imubench.studies.robustness import _safe
+from imubench.studies.robustness import _safe, rank_key
 
 SCHEMA_VERSION = 1
 FOLDER = "robustness"
@@ -72,8 +72,6 @@ def merge_records(new: dict[str, Any], path: Path) -> dict[str, Any]:
     """``new`` plus the rows of the record already at ``path`` for estimators ``new`` did not run, when both are
     the same study (dataset hash and :data:`SAME_STUDY`); else ``new`` alone. So a study of one more estimator
     (``-e NAME``) adds its row instead of replacing the section; a rerun replaces the rows it recomputed."""
-    from imubench.studies.robustness import rank_key
-
     try:
         old = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
