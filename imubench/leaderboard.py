@@ -37,6 +37,7 @@ import json
 import math
 import os
 import re
+import statistics
 import warnings
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
@@ -54,6 +55,7 @@ from imubench.results import (
     jsonable,
     read_predictions,
     score_predictions,
+    seeds_problems,
     split_sha256,
     validate_result,
 )
@@ -268,6 +270,8 @@ def validate_meta(meta: Any) -> list[str]:
                     problems.append(p)
         elif isinstance(v, dict):
             problems += _param_problems(v)
+    if "seeds" in meta:
+        problems += seeds_problems(meta["seeds"], "metadata 'seeds'")
     if isinstance(meta.get("weights_sha256"), str) and not _HEX64.match(meta["weights_sha256"]):
         problems.append("metadata 'weights_sha256' must be 64 lowercase hex digits")
     from imubench.estimators import FAMILIES
@@ -348,9 +352,11 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
     """Score a predictions file with the suite's own scorer and add it to the leaderboard atomically.
 
     ``meta`` (dict or JSON file): ``version``, ``family``, ``trained_on``, ``tuned_on``, ``params``,
-    ``description``, ``reference``, ``authors``, ``url``. ``dataset`` overrides the catalog lookup of the
-    dataset named in the file (its hash is still checked). Raises :class:`SubmissionError` listing every
-    problem; then nothing is written. Submitting identical content again is a no-op.
+    ``description``, ``reference``, ``authors``, ``url``, ``seeds`` (a learned model's spread over training
+    seeds, in the form :func:`imubench.results.schema.seeds_problems` checks; shown beside the row).
+    ``dataset`` overrides the catalog lookup of the dataset named in the file (its hash is still checked).
+    Raises :class:`SubmissionError` listing every problem; then nothing is written. Submitting identical
+    content again is a no-op.
     """
     problems: list[str] = []
     if not isinstance(name, str) or not _NAME_RE.match(name):
@@ -404,7 +410,8 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,
-                    "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator},
+                    "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator,
+                    "training": {"seeds": m["seeds"]} if "seeds" in m else None},
     )  # fmt: skip
     d = _entry_dict(result, "submission", m)
     path = entry_path(lb, d["dataset"], name, version)
@@ -457,6 +464,33 @@ class Row:
     release: str = ""
     release_ok: bool = True
     board: str = LOCAL
+    #: Learned rows: how many training seeds were trained (1 where the entry records none), and the mean and
+    #: sample standard deviation of their test QAD (degrees; None with one seed). None for untrained rows.
+    training_seeds: int | None = None
+    seeds_qad_mean_deg: float | None = None
+    seeds_qad_sd_deg: float | None = None
+
+
+def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
+    """``(n seeds, mean, sd)`` of a learned entry's test QAD over its training seeds (see :class:`Row`)."""
+    training = d.get("provenance", {}).get("training")
+    if not isinstance(training, dict):
+        return None, None, None
+    seeds = training.get("seeds")
+    if not isinstance(seeds, dict) or seeds_problems(seeds):
+        return 1, None, None
+    values = [float(v) for v in seeds["test_qad_mean_deg"]]
+    if len(values) < 2:
+        return len(values), None, None
+    return len(values), statistics.fmean(values), statistics.stdev(values)
+
+
+def _seeds_cell(r: Row) -> str:
+    if r.training_seeds is None:
+        return "—"
+    if r.seeds_qad_mean_deg is None:
+        return f"{r.training_seeds} seed" + ("s" if r.training_seeds != 1 else "")
+    return f"{_f(r.seeds_qad_mean_deg)} ± {_f(r.seeds_qad_sd_deg)} ({r.training_seeds} seeds)"
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -548,6 +582,8 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 flagged=_flagged(d), date=d.get("date", ""), cpu=d.get("environment", {}).get("cpu"),
                 content_sha256=d["entry"].get("content_sha256", ""), release=g[1],
                 release_ok=release_key(d["dataset"])[1], board=d["entry"]["board"],
+                **dict(zip(("training_seeds", "seeds_qad_mean_deg", "seeds_qad_sd_deg"), _seed_spread(d),
+                           strict=True)),
             ))  # fmt: skip
     return rows
 
@@ -605,11 +641,12 @@ def _md_rows(rows: list[Row]) -> list[list[str]]:
              f"{_f(r.qad_mean_deg)} ± {_f(r.qad_std_deg)}", _f(r.heading_rmse_deg), _f(r.inclination_rmse_deg),
              _f(r.pos_mean_cm),
              "—" if r.latency_ms_median is None else f"{_f(r.latency_ms_median, 4)} ± {_f(r.latency_ms_std, 4)}",
-             md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
+             _seeds_cell(r), md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
-              "inclination RMSE (°)", "position (cm)", "latency (ms)", "source", "board"]  # fmt: skip
+              "inclination RMSE (°)", "position (cm)", "latency (ms)", "training seeds: test QAD (°) mean ± sd",
+              "source", "board"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:

@@ -17,7 +17,7 @@ from baselines.cff.networks import FeedbackCFF  # noqa: E402
 from baselines.filters.madgwick import madgwick  # noqa: E402
 from imubench.estimators import TrialSpec, estimator_info, make_estimator, run_trial  # noqa: E402
 from imubench.metrics import qad  # noqa: E402
-from imubench.training import TrainConfig, train  # noqa: E402
+from imubench.training import TrainConfig, read_provenance, train  # noqa: E402
 from imubench.training.estimator import segment_set  # noqa: E402
 
 
@@ -72,13 +72,19 @@ def test_trained_models_pass_check_estimator(name: str, small, trained: dict[str
     est = make_estimator(name, weights=str(trained[name]))
     report = check_estimator(est, small, max_samples=80)
     assert report.passed, str(report)
-    # Training moved the residual away from zero: the output is no longer the filter's.
     tr = small.trial(small.split("test")[0])
     spec = TrialSpec(tuple(tr.segments), tr.fs, small.name)
     args = (tr.acc.astype(float), tr.gyr.astype(float), tr.mag.astype(float), tr.dt())
     q = run_trial(est, *args, spec)
     plain = run_trial(make_estimator("madgwick-marg"), *args, spec)
-    assert np.max(qad(q, plain)) > 1e-6
+    # Training moved the residual away from zero, unless one epoch only made validation worse: then the
+    # untrained network (epoch 0, exactly the filter) is what was kept.
+    best_epoch = read_provenance(trained[name])["training"]["best_epoch"]
+    assert best_epoch > 0 or "feedback" in name  # the detached networks learn within the epoch
+    if best_epoch > 0:
+        assert np.max(qad(q, plain)) > 1e-6
+    else:
+        assert np.max(qad(q, plain)) < 1e-6
     # The detached networks stream through their numpy stepper; the feedback ones stay on the torch module.
     est.reset(spec)
     assert (est._stepper is not None) == ("detach" in name)

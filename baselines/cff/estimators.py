@@ -55,7 +55,7 @@ class LSTM_MG_DETACH(_Detached):  # noqa: N801 - named as the estimator it regis
 
     name = "lstm-mg-detach"
 
-    def __init__(self, hidden: int = 32, layers: int = 1, filter_beta: float = 0.041, weights: str | None = None,
+    def __init__(self, hidden: int = 64, layers: int = 1, filter_beta: float = 0.041, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
         self.hidden, self.layers, self.filter_beta = hidden, layers, filter_beta
         self.weights, self.allow_other_dataset = weights, allow_other_dataset

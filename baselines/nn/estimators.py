@@ -1,7 +1,8 @@
 """Estimator classes of the learned baselines: hyperparameters as constructor keywords, networks built on demand.
 
-Hidden sizes are not published; they are chosen so that each model trains with the full recipe (25 epochs,
-full trajectories, default scale) in well under 30 minutes on 2 CPU cores (docs/learned.md has the timings).
+Hidden sizes are not published; they are chosen so that each model trains with the suite's ``cpu`` recipe
+(batch 8, full trajectories, default scale) in about 30 minutes on 2 CPU cores, and wider than the first
+shipped networks (32), which the issue's measurements showed to cost accuracy (docs/learned.md has the timings).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ class _Recurrent(TorchEstimator):
     weights_root = WEIGHTS
     cell = "lstm"
 
-    def __init__(self, hidden: int = 32, layers: int = 2, weights: str | None = None,
+    def __init__(self, hidden: int = 64, layers: int = 2, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
         self.hidden, self.layers = hidden, layers
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
@@ -66,25 +67,26 @@ class _Complementary(TorchEstimator):
     ``alpha`` is the initial importance of the network's global orientation (per segment, learned in training).
     0.02 per sample at 60 Hz is a time constant of 0.8 s, the suite's classical complementary filter's choice
     (``tau=1`` s gives 0.0165): long enough to smooth the accelerometer's motion errors, short enough to stop
-    gyroscope drift. An untrained network is that classical filter.
+    An untrained network is that classical filter. ``gate`` lets the network set the importance per sample
+    (:class:`~baselines.nn.networks.ComplementaryNet`); ``gate=False`` is the earlier constant per segment.
     """
 
     weights_root = WEIGHTS
     cell = "lstm"
 
-    def __init__(self, hidden: int = 32, layers: int = 2, alpha: float = 0.02, weights: str | None = None,
-                 allow_other_dataset: bool = False):  # fmt: skip
-        self.hidden, self.layers, self.alpha = hidden, layers, alpha
+    def __init__(self, hidden: int = 64, layers: int = 2, alpha: float = 0.02, gate: bool = True,
+                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        self.hidden, self.layers, self.alpha, self.gate = hidden, layers, alpha, gate
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
     def backbone(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
         return ModelFreeNet(len(segments), self.cell, int(self.hidden), int(self.layers), config.dropout,
-                            config.output)  # fmt: skip
+                            config.output, extra=int(bool(self.gate)))  # fmt: skip
 
     def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
         if not 0.0 < float(self.alpha) < 1.0:
             raise ValueError(f"parameter 'alpha' must be in (0, 1), got {self.alpha!r}")
-        return ComplementaryNet(self.backbone(segments, config), len(segments), float(self.alpha))
+        return ComplementaryNet(self.backbone(segments, config), len(segments), float(self.alpha), bool(self.gate))
 
 
 class COMP_LSTM(_Complementary):  # noqa: N801 - named as the estimator it registers
@@ -104,14 +106,14 @@ class COMP_TGCN(_Complementary):  # noqa: N801
 
     name = "comp-tgcn"
 
-    def __init__(self, graph_hidden: int = 16, hidden: int = 24, alpha: float = 0.02, weights: str | None = None,
-                 allow_other_dataset: bool = False):  # fmt: skip
-        self.graph_hidden, self.hidden, self.alpha = graph_hidden, hidden, alpha
+    def __init__(self, graph_hidden: int = 16, hidden: int = 24, alpha: float = 0.02, gate: bool = True,
+                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        self.graph_hidden, self.hidden, self.alpha, self.gate = graph_hidden, hidden, alpha, gate
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
     def backbone(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
         return TGCNNet(segment_set(segments).parents, int(self.graph_hidden), int(self.hidden), config.dropout,
-                       config.output)  # fmt: skip
+                       config.output, extra=int(bool(self.gate)))  # fmt: skip
 
 
 LEARNED = ("lstm", "gru", "tgcn", "comp-lstm", "comp-gru", "comp-tgcn")

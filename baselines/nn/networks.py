@@ -53,22 +53,31 @@ def sensor_features(inputs: dict[str, Tensor]) -> Tensor:
 
 
 class ModelFreeNet(nn.Module):
-    """Dense input layer, ``layers`` recurrent layers of ``hidden`` units, linear output per segment."""
+    """Dense input layer, ``layers`` recurrent layers of ``hidden`` units, linear output per segment.
 
-    def __init__(self, n_segments: int, cell: str, hidden: int, layers: int, dropout: float, output: str):
+    ``extra`` adds that many raw output channels per segment after the orientation's (zero at the start), for a
+    model that builds on this one (the complementary network's gate); :meth:`raw` returns them.
+    """
+
+    def __init__(self, n_segments: int, cell: str, hidden: int, layers: int, dropout: float, output: str,
+                 extra: int = 0):  # fmt: skip
         super().__init__()
-        self.n_segments, self.output = n_segments, output
+        self.n_segments, self.output, self.extra = n_segments, output, extra
         self.input = Dense(n_segments * CHANNELS, hidden, dropout)
         self.rnn = Recurrent(cell, hidden, hidden, layers, dropout)
-        self.head = output_head(hidden, n_segments, output)
+        self.head = output_head(hidden, n_segments, output, extra)
 
-    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+    def raw(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        """The head's numbers ``(B, T, S, width + extra)`` and the recurrent state."""
         x = sensor_features(inputs)
         b, t, s, _ = x.shape
         valid = inputs["valid"]
         h, state = self.rnn(self.input(x.reshape(b, t, s * CHANNELS), valid), valid, state)
-        raw = self.head(h).reshape(b, t, s, OUTPUT_WIDTH[self.output])
-        return decode(raw, self.output), state
+        return self.head(h).reshape(b, t, s, OUTPUT_WIDTH[self.output] + self.extra), state
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        raw, state = self.raw(inputs, state)
+        return decode(raw[..., : OUTPUT_WIDTH[self.output]], self.output), state
 
     def numpy_stepper(self) -> QuatStepper | None:
         """The eval-mode streaming step in numpy (quaternion output only; None otherwise)."""
@@ -77,29 +86,34 @@ class ModelFreeNet(nn.Module):
         blocks = numpy_cached(self, lambda: (self.input.numpy(), self.rnn.numpy(), numpy_head(self.head)))
         if any(b is None for b in blocks):
             return None
-        return QuatStepper(FlatRecurrentStep(*blocks, n_segments=self.n_segments))
+        return QuatStepper(FlatRecurrentStep(*blocks, n_segments=self.n_segments), self.extra)
 
 
 class TGCNNet(nn.Module):
     """Graph convolutions over the kinematic tree ``parents``, then a per-segment GRU with shared weights."""
 
-    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float, output: str):
+    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float, output: str,
+                 extra: int = 0):  # fmt: skip
         super().__init__()
-        self.output = output
+        self.output, self.extra = output, extra
         adjacency = normalized_adjacency(parents)
         self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
         self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
         self.rnn = Recurrent("gru", graph_hidden, hidden, 1, dropout)
-        self.head = output_head(hidden, 1, output)
+        self.head = output_head(hidden, 1, output, extra)
 
-    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+    def raw(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        """The head's numbers ``(B, T, S, width + extra)`` and the recurrent state (as :class:`ModelFreeNet`)."""
         valid = inputs["valid"]
         g = self.gc2(self.gc1(sensor_features(inputs), valid), valid)  # (B, T, S, G)
         b, t, s, f = g.shape
         nodes = g.permute(0, 2, 1, 3).reshape(b * s, t, f)  # one sequence per (trial, segment)
         h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
-        h = h.reshape(b, s, t, -1).permute(0, 2, 1, 3)
-        return decode(self.head(h), self.output), state
+        return self.head(h.reshape(b, s, t, -1).permute(0, 2, 1, 3)), state
+
+    def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
+        raw, state = self.raw(inputs, state)
+        return decode(raw[..., : OUTPUT_WIDTH[self.output]], self.output), state
 
     def numpy_stepper(self) -> QuatStepper | None:
         """The eval-mode streaming step in numpy (quaternion output only; None otherwise)."""
@@ -109,49 +123,65 @@ class TGCNNet(nn.Module):
                                              numpy_head(self.head)))  # fmt: skip
         if any(b is None for b in blocks):
             return None
-        return QuatStepper(GraphRecurrentStep(*blocks))
+        return QuatStepper(GraphRecurrentStep(*blocks), self.extra)
 
 
 class QuatStepper:
-    """Numpy streaming step of a model-free network: MARG features in, the head's quaternions normalised out."""
+    """Numpy streaming step of a model-free network: MARG features in, the head's quaternions normalised out.
 
-    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep):
-        self.trunk = trunk
+    With ``extra`` channels (a complementary network's gate) the output is ``(..., S, 4 + extra)``: the
+    normalised quaternion, then those channels as the head gave them.
+    """
+
+    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep, extra: int = 0):
+        self.trunk, self.extra = trunk, extra
 
     def step(self, inputs: dict[str, Any]) -> np.ndarray:
         kernels.marg_features(inputs["acc"], inputs["gyr"], inputs["mag"], self.trunk.features)
-        q = np.empty((self.trunk.features.shape[0], 4))
-        kernels.normalize_rows(self.trunk(), q)
-        return q
+        return self._finish(self.trunk())
 
     def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
         """A whole trial (``acc``, ``gyr``, ``mag`` ``(T, S, 3)``) → ``(T, S, 4)``, as stepping sample by sample."""
-        raw = self.trunk.sequence(np.concatenate([inputs["acc"], inputs["gyr"], inputs["mag"]], axis=-1))
-        q = np.empty(raw.shape)
-        kernels.normalize_rows(raw.reshape(-1, 4), q.reshape(-1, 4))
-        return q
+        return self._finish(self.trunk.sequence(np.concatenate([inputs["acc"], inputs["gyr"], inputs["mag"]], -1)))
+
+    def _finish(self, raw: np.ndarray) -> np.ndarray:
+        q = np.empty(raw.shape[:-1] + (4,))
+        kernels.normalize_rows(np.ascontiguousarray(raw[..., :4]).reshape(-1, 4), q.reshape(-1, 4))
+        return np.concatenate([q, raw[..., 4:]], axis=-1) if self.extra else q
 
 
 class ComplementaryNet(nn.Module):
-    """``q_t = nlerp(q_{t-1} ⊗ exp(ω_t·dt_t/2), TRIAD_t ⊗ q_net_t; α_s)``, starting from the TRIAD orientation.
+    """``q_t = nlerp(q_{t-1} ⊗ exp(ω_t·dt_t/2), TRIAD_t ⊗ q_net_t; α_{t,s})``, from the TRIAD orientation.
 
-    ``α_s = sigmoid(logit_s)`` is the importance of the network's global orientation for segment ``s``; it
-    is initialised to ``alpha`` and learned with the network.
+    ``α_{t,s} = sigmoid(logit_s + z_{t,s})`` is the importance of the network's global orientation for segment
+    ``s`` at sample ``t``: ``logit_s`` is learned per segment, initialised to ``alpha``; with ``gate`` the
+    backbone also outputs ``z_{t,s}`` from what it has seen so far, so the network decides per sample how much
+    of each path to keep (trust the gyroscope through a magnetic disturbance or a fast movement, pull towards
+    the corrected TRIAD when the body is still). ``z`` starts at exactly zero: an untrained network is the
+    classical complementary filter. Without ``gate``, ``α`` is one constant per segment (the earlier design).
     """
 
-    def __init__(self, backbone: nn.Module, n_segments: int, alpha: float):
+    def __init__(self, backbone: nn.Module, n_segments: int, alpha: float, gate: bool = False):
         super().__init__()
-        self.backbone = backbone
+        self.backbone, self.gate = backbone, gate
+        if gate and getattr(backbone, "extra", 0) != 1:
+            raise ValueError("a gated complementary network needs a backbone built with extra=1 (its gate channel)")
         self.alpha_logit = nn.Parameter(torch.full((n_segments,), math.log(alpha / (1.0 - alpha))))
 
     def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
-        q_net, backbone_state = self.backbone(inputs, None if state is None else state["backbone"])
+        backbone_in = None if state is None else state["backbone"]
+        if self.gate:
+            raw, backbone_state = self.backbone.raw(inputs, backbone_in)
+            q_net = decode(raw[..., :-1], self.backbone.output)
+            alpha = torch.sigmoid(self.alpha_logit.to(raw.dtype)[:, None] + raw[..., -1:])  # (B, T, S, 1)
+        else:
+            q_net, backbone_state = self.backbone(inputs, backbone_in)
+            alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
         # q ⊗ Δq as a matrix product with Δq's right-multiplication matrix, built for all steps at once: the
         # sequential loop then costs a handful of tensor operations per step.
         step = right_multiplication_matrix(rt.from_rotvec(inputs["gyr"] * inputs["dt"][..., None, None]))
         q_global = rt.multiply(initial_orientation(inputs["acc"], inputs["mag"]), q_net)
         q0 = initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]) if state is None else state["q"]
-        alpha = torch.sigmoid(self.alpha_logit).to(q_net.dtype)[:, None]  # (S, 1)
         q = complementary_blend(step, q_global, q0, alpha)  # the sequential loop, with a hand-written backward
         return q, {"backbone": backbone_state, "q": q[:, -1]}
 
@@ -161,36 +191,43 @@ class ComplementaryNet(nn.Module):
         backbone = make() if make is not None and evaluating(self) else None
         if backbone is None:
             return None
-        alpha = np.ascontiguousarray(torch.sigmoid(self.alpha_logit.detach()).double().numpy())
-        return ComplementaryStepper(backbone, alpha)
+        logit = np.ascontiguousarray(self.alpha_logit.detach().double().numpy())
+        return ComplementaryStepper(backbone, logit, self.gate)
 
 
 class ComplementaryStepper:
     """Numpy streaming step of :class:`ComplementaryNet` (one call of ``kernels.complementary`` per sample).
 
     The first sample's TRIAD start comes from the torch function itself (one call per trial), so the sign of
-    the state, which every later output inherits, is the torch module's by construction.
+    the state, which every later output inherits, is the torch module's by construction. ``logit`` ``(S,)`` is
+    the per-segment importance logit; with ``gate`` the backbone's last channel is added to it per sample.
     """
 
-    def __init__(self, backbone: Any, alpha: np.ndarray):
-        self.backbone, self.alpha = backbone, alpha
+    def __init__(self, backbone: Any, logit: np.ndarray, gate: bool = False):
+        self.backbone, self.logit, self.gate = backbone, logit, gate
         self.q: np.ndarray | None = None
 
+    def _split(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_net, α)`` from the backbone's output: ``α`` per sample with the gate, else per segment."""
+        if self.gate:
+            return np.ascontiguousarray(raw[..., :4]), 1.0 / (1.0 + np.exp(-(self.logit + raw[..., 4])))
+        return raw, np.broadcast_to(1.0 / (1.0 + np.exp(-self.logit)), raw.shape[:-1])
+
     def step(self, inputs: dict[str, Any]) -> np.ndarray:
-        q_net = self.backbone.step(inputs)
+        q_net, alpha = self._split(self.backbone.step(inputs))
         self._start(inputs["acc"], inputs["mag"])
         out = np.empty_like(q_net)
-        kernels.complementary(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net, self.alpha, self.q,
-                              out)  # fmt: skip
+        kernels.complementary(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net,
+                              np.ascontiguousarray(alpha), self.q, out)  # fmt: skip
         return out
 
     def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
         """A whole trial (``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``dt`` ``(T,)``) → ``(T, S, 4)``, as stepping."""
-        q_net = self.backbone.sequence(inputs)
+        q_net, alpha = self._split(self.backbone.sequence(inputs))
         self._start(inputs["acc"][0], inputs["mag"][0])
         out = np.empty_like(q_net)
-        kernels.complementary_sequence(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net, self.alpha,
-                                       self.q, out)  # fmt: skip
+        kernels.complementary_sequence(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"], q_net,
+                                       np.ascontiguousarray(alpha), self.q, out)  # fmt: skip
         return out
 
     def _start(self, acc: np.ndarray, mag: np.ndarray) -> None:

@@ -14,14 +14,19 @@ from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info, parse_p
 def train(
     model: str = typer.Argument(..., help="a learned estimator (lstm, gru, tgcn, comp-lstm, ...)"),
     dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name (its train split trains, val selects)"),
-    epochs: int = typer.Option(25, help="epochs (the paper: 25)"),
-    batch: int = typer.Option(64, help="batch size in trials or windows (the paper: 64)"),
-    window: str = typer.Option("full", help="'full' trajectories (the paper) or a window length in samples"),
-    loss: str = typer.Option("qad", help="qad (the paper), qdist, mse or relqad"),
-    output: str = typer.Option("quat", help="network output representation: quat, 6d or euler"),
+    recipe: str = typer.Option("cpu", "--recipe", help="'cpu' (the suite's default, docs/learned.md) or 'paper' "
+                               "(the study's, exactly); the options below override its fields"),
+    epochs: int | None = typer.Option(None, help="epochs (cpu: 30, paper: 25)"),
+    batch: int | None = typer.Option(None, help="batch size in trials or windows (cpu: 8, paper: 64)"),
+    window: str | None = typer.Option(None, help="'full' trajectories (both recipes) or a window length in samples"),
+    loss: str | None = typer.Option(None, help="qad (both recipes), qdist, mse or relqad"),
+    output: str | None = typer.Option(None, help="network output representation: quat (both recipes), 6d or euler"),
     no_magnetometer: bool = typer.Option(False, "--no-magnetometer", help="train without magnetometer readings"),
     no_augment: bool = typer.Option(False, "--no-augment", help="no train-time augmentation"),
-    seed: int = typer.Option(0, help="training seed (initialisation, shuffling, augmentation, dropout)"),
+    seed: int | None = typer.Option(None, help="training seed (initialisation, shuffling, augmentation, dropout; "
+                                    "default 0)"),
+    set_fields: list[str] = typer.Option(None, "--set", help="any other recipe field name=value, e.g. lr=1e-3 "
+                                         "(repeatable; fields: imubench.training.TrainConfig)"),
     resume: bool = typer.Option(False, "--resume", help="continue from the last epoch checkpoint in --out"),
     out: Path | None = typer.Option(None, "--out", help="run folder (default: under the data home)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
@@ -29,25 +34,53 @@ def train(
     param: list[str] = typer.Option(None, "--param", "-p", help="model hyperparameter name=value (repeatable)"),
     micro_batch: int | None = typer.Option(None, "--micro-batch", help="bound memory: accumulate each batch's "
                                            "gradient over chunks of this many trials (batch norm sees chunks)"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="print the resolved recipe, hyperparameters and the "
+                                 "command recorded in the provenance, and train nothing"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
-    """Train a learned estimator with the paper's recipe; writes weights (.pt) and provenance (.json)."""
-    from imubench.errors import InputError
-    from imubench.training import TrainConfig
-    from imubench.training import train as run_training
+    """Train a learned estimator (the cpu recipe unless --recipe paper); writes weights (.pt) and provenance (.json).
 
-    if window == "full":
-        win = None
-    else:
-        try:
-            win = int(window)
-        except ValueError:
-            raise InputError(f"--window must be 'full' or a positive number of samples, got {window!r}") from None
-    config = TrainConfig(epochs=epochs, batch_size=batch, window=win, loss=loss, output=output,
-                         use_magnetometer=not no_magnetometer, augment=not no_augment, seed=seed)  # fmt: skip
+    Every option that changes the result is recorded in the provenance's command, so a run reproduces from
+    its own record.
+    """
+    from imubench.errors import InputError
+    from imubench.estimators import make_estimator
+    from imubench.training import train as run_training
+    from imubench.training.command import training_command
+    from imubench.training.config import parse_field
+    from imubench.training.config import recipe as named_recipe
+
+    overrides: dict[str, object] = {}
+    for item in set_fields or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InputError(f"--set expects field=value, got {item!r}")
+        overrides[key] = parse_field(key, value)
+    if window is not None:
+        overrides["window"] = parse_field("window", window)
+    explicit = {"epochs": epochs, "batch_size": batch, "loss": loss, "output": output, "seed": seed}
+    overrides.update({k: v for k, v in explicit.items() if v is not None})
+    if no_magnetometer:
+        overrides["use_magnetometer"] = False
+    if no_augment:
+        overrides["augment"] = False
+    config = named_recipe(recipe, **overrides)
+    params = parse_params(param)
+    if dry_run:
+        hyper = make_estimator(model, **params).hyperparameters()
+        scale_value = parse_scale(scale)
+        command = training_command(model, dataset, config, recipe, scale=scale_value, data_seed=data_seed,
+                                   hyperparameters=hyper, micro_batch=micro_batch)  # fmt: skip
+        if fmt is Format.json:
+            emit_json({"model": model, "dataset": dataset, "recipe_name": recipe, "recipe": config.to_dict(),
+                       "hyperparameters": hyper, "scale": scale_value, "data_seed": data_seed,
+                       "micro_batch": micro_batch, "command": command})  # fmt: skip
+        else:
+            typer.echo(f"recipe {recipe}: {config.to_dict()}\nhyperparameters: {hyper}\ncommand: {command}")
+        return
     outcome = run_training(model, dataset, config, out_dir=out, resume=resume, scale=parse_scale(scale),
-                           seed_data=data_seed, model_params=parse_params(param), log=info,
-                           micro_batch=micro_batch)  # fmt: skip
+                           seed_data=data_seed, model_params=params, log=info, micro_batch=micro_batch,
+                           recipe_name=recipe)  # fmt: skip
     if fmt is Format.json:
         emit_json({"weights": str(outcome.weights_path), "provenance": outcome.provenance})
     else:

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -82,6 +83,48 @@ def _check(value: Any, spec: Any, where: str, problems: list[str]) -> None:
             problems.append(f"{where}: expected {want}, got {type(value).__name__} {value!r:.40}")
 
 
+def seeds_problems(rec: Any, where: str = "seeds") -> list[str]:
+    """Every problem of a training-seeds record (empty when valid): ``{"n": k, "test_qad_mean_deg": [k finite
+    numbers >= 0, degrees], "val_qad_mean_deg": [k such numbers], "shipped": a seed}``, optionally ``"seeds"``
+    (the k seed values, distinct integers; ``shipped`` must be one of them) and ``"selected_on"`` (``"val"``:
+    a shipped seed chosen on test is refused)."""
+    if not isinstance(rec, dict):
+        return [f"{where}: expected an object, got {type(rec).__name__}"]
+    problems = []
+    known = {"n", "seeds", "test_qad_mean_deg", "val_qad_mean_deg", "shipped", "selected_on"}
+    problems += [f"{where}.{k}: unknown key; expected some of {sorted(known)}"
+                 for k in sorted(set(rec) - known, key=str)]
+    n = rec.get("n")
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 1000:
+        problems.append(f"{where}.n: expected the number of training seeds (an integer 1-1000), got {n!r:.40}")
+        n = None
+    for key in ("test_qad_mean_deg", "val_qad_mean_deg"):
+        values = rec.get(key)
+        if not isinstance(values, list) or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                                   and math.isfinite(v) and v >= 0 for v in values):  # fmt: skip
+            problems.append(f"{where}.{key}: expected a list of finite QAD values >= 0 in degrees, one per seed, "
+                            f"got {values!r:.60}")  # fmt: skip
+        elif n is not None and len(values) != n:
+            problems.append(f"{where}.{key}: has {len(values)} values for n = {n} seeds")
+    seeds = rec.get("seeds")
+    if seeds is not None and (not isinstance(seeds, list) or not all(isinstance(k, int) and not isinstance(k, bool)
+                                                                    for k in seeds)
+                              or len(set(seeds)) != len(seeds) or (n is not None and len(seeds) != n)):  # fmt: skip
+        problems.append(f"{where}.seeds: expected {n if n is not None else 'n'} distinct integer seeds, "
+                        f"got {seeds!r:.60}")  # fmt: skip
+        seeds = None
+    shipped = rec.get("shipped")
+    if not isinstance(shipped, int) or isinstance(shipped, bool):
+        problems.append(f"{where}.shipped: expected the seed whose weights are shipped (an integer), "
+                        f"got {shipped!r:.40}")
+    elif isinstance(seeds, list) and shipped not in seeds:
+        problems.append(f"{where}.shipped: seed {shipped} is not one of the trained seeds {seeds}")
+    if rec.get("selected_on", "val") != "val":
+        problems.append(f"{where}.selected_on: the shipped seed must be chosen on the validation split ('val'), "
+                        f"got {rec.get('selected_on')!r:.40}")  # fmt: skip
+    return problems
+
+
 def validate_result(d: Any, source: str = "result") -> None:
     """Raise :class:`ResultSchemaError` listing every schema problem of a result dict."""
     problems: list[str] = []
@@ -91,6 +134,10 @@ def validate_result(d: Any, source: str = "result") -> None:
         raise ResultSchemaError(f"schema_version {d['schema_version']} is not supported "
                                 f"(expected {SCHEMA_VERSION}; {hint})", source)  # fmt: skip
     _check(d, _SCHEMA, "result", problems)
+    training = d.get("provenance", {}).get("training") if isinstance(d, dict) and isinstance(d.get("provenance"),
+                                                                                              dict) else None
+    if isinstance(training, dict) and training.get("seeds") is not None:
+        problems += seeds_problems(training["seeds"], "result.provenance.training.seeds")
     if problems:
         raise ResultSchemaError(problems, source, f"not a valid imubench result (schema {SCHEMA_VERSION})")
 

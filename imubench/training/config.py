@@ -1,6 +1,8 @@
 """The training recipe: every switch of the pipeline in one frozen, JSON-serialisable record.
 
-Defaults are the Deep Inertial Pose recipe (Experimental Protocol, Hyperparameters / Augmentation / Loss):
+``TrainConfig()``'s defaults are the Deep Inertial Pose recipe, kept exactly as ``recipe("paper")``; the suite's
+default, ``recipe("cpu")``, departs from it where our splits and 2-core machines need it (see :data:`RECIPES`).
+The paper's recipe is (Experimental Protocol, Hyperparameters / Augmentation / Loss):
 AdamW, lr 2e-3 decayed to 1e-5 over 25 epochs by cosine annealing after a warmup, batch 64, gradient values
 clipped to [-0.2, 0.2], dropout 0.2, weight decay 1e-5, QAD loss, full trajectories (back-propagation through
 time), augmentation whose strength grows each epoch, best epoch by validation loss.
@@ -14,7 +16,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from imubench.errors import ProblemsError
+from imubench.errors import ProblemsError, UnknownNameError
 
 LOSSES = ("qad", "qdist", "mse", "relqad")
 OUTPUTS = ("quat", "6d", "euler")
@@ -93,7 +95,61 @@ class TrainConfig:
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)
 
+    def differences(self, base: TrainConfig) -> dict[str, Any]:
+        """The fields whose value differs from ``base``'s, as ``{name: value}``."""
+        other = base.to_dict()
+        return {k: v for k, v in self.to_dict().items() if other[k] != v}
+
     def key(self) -> str:
         """Short stable hash of the recipe (names run directories)."""
         blob = json.dumps(self.to_dict(), sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+
+#: Named recipes. ``paper`` is the study's, exactly. ``cpu`` (the default of ``imubench train`` and of the shipped
+#: weights) departs in two measured ways (docs/learned.md has the evidence): batch 8 instead of 64, because 64
+#: whole trajectories give only 3 (Ergowear) or 2 (MTw) optimizer steps per epoch on our 184/117-trial train
+#: splits (50-75 in all), and the networks stop long before they converge; and 20 epochs, which with the
+#: smaller batch fit the issue's 30-minute bound per model on 2 cores. Everything else is the paper's.
+RECIPES: dict[str, TrainConfig] = {
+    "paper": TrainConfig(),
+    "cpu": TrainConfig(batch_size=8, epochs=20),
+}
+DEFAULT_RECIPE = "cpu"
+
+
+def recipe(name: str = DEFAULT_RECIPE, **overrides: Any) -> TrainConfig:
+    """The named recipe (``paper`` or ``cpu``), with ``overrides`` of any of its fields."""
+    if name not in RECIPES:
+        raise UnknownNameError.of("training recipe", name, RECIPES, hint=f"Known recipes: {', '.join(RECIPES)}.")
+    return RECIPES[name].replace(**overrides) if overrides else RECIPES[name]
+
+
+def nearest_recipe(config: TrainConfig) -> str:
+    """The name of the named recipe ``config`` differs from in the fewest fields (``paper`` on a tie)."""
+    return min(RECIPES, key=lambda name: (len(config.differences(RECIPES[name])), name != "paper"))
+
+
+def parse_field(name: str, text: str) -> Any:
+    """The value of recipe field ``name`` read from ``text`` by the field's type (``"none"`` for an empty window);
+    a field that does not exist or text that does not parse is an error naming what was expected."""
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    if name not in fields:
+        raise UnknownNameError.of("recipe field", name, fields)
+    default = fields[name].default
+    try:
+        if name == "window":
+            return None if text.lower() in ("none", "full") else int(text)
+        if isinstance(default, bool):
+            lowered = text.lower()
+            if lowered not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
+                raise ValueError
+            return lowered in ("true", "1", "yes", "on")
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        return text
+    except ValueError:
+        kind = "true or false" if isinstance(default, bool) else type(default).__name__
+        raise ProblemsError([f"recipe field {name!r} expects {kind}, got {text!r}"], "training recipe") from None

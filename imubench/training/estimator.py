@@ -146,6 +146,8 @@ class TorchEstimator(BaseEstimator):
             "optimizer_steps": t.get("optimizer_steps"), "best_epoch": t.get("best_epoch"),
             "best_val_qad_deg": t.get("best_val_qad_deg"), "wall_s": t.get("wall_s"),
             "git_commit": prov.get("environment", {}).get("git_commit"), "command": prov.get("command"),
+            "recipe_name": t.get("recipe_name", "paper"), "initial_val_qad_deg": (t.get("initial") or {}).get(
+                "val_qad_deg"), "seeds": t.get("seeds"),
         }  # fmt: skip
 
     def _check_compatible(self, prov: dict[str, Any], spec: TrialSpec, path: Path) -> None:

@@ -274,7 +274,7 @@ def _blend(gw, gx, gy, gz, cw, cx, cy, cz, a):  # pragma: no cover
 def blend_trial(m, g_glob, q0, alpha, out):  # pragma: no cover
     """The complementary blend over whole trials (``baselines.nn.recurrence``, inference): ``m`` ``(B, T, S, 4, 4)``
     right-multiplication matrices of the gyro steps, ``g_glob`` ``(B, T, S, 4)``, ``q0`` ``(B, S, 4)``, ``alpha``
-    ``(S,)``, ``out`` ``(B, T, S, 4)``; the same update as :func:`complementary`, one sample at a time."""
+    ``(B, T, S)`` (each sample's gate), ``out`` ``(B, T, S, 4)``; the same update as :func:`complementary`."""
     for b in range(g_glob.shape[0]):
         for s in range(g_glob.shape[2]):
             qw, qx, qy, qz = q0[b, s, 0], q0[b, s, 1], q0[b, s, 2], q0[b, s, 3]
@@ -285,8 +285,63 @@ def blend_trial(m, g_glob, q0, alpha, out):  # pragma: no cover
                 gy = k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz
                 gz = k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz
                 c = g_glob[b, t, s]
-                qw, qx, qy, qz = _blend(gw, gx, gy, gz, c[0], c[1], c[2], c[3], alpha[s])
+                qw, qx, qy, qz = _blend(gw, gx, gy, gz, c[0], c[1], c[2], c[3], alpha[b, t, s])
                 out[b, t, s, 0], out[b, t, s, 1], out[b, t, s, 2], out[b, t, s, 3] = qw, qx, qy, qz
+
+
+@njit(cache=True)
+def blend_trial_train(m, g_glob, q0, alpha, out, gyro, flip, norm):  # pragma: no cover
+    """:func:`blend_trial` for training: also keeps each step's gyro prediction ``gyro`` ``(B, T, S, 4)``, whether
+    the global orientation was flipped ``flip`` ``(B, T, S)`` and the norm before normalising ``norm``
+    ``(B, T, S)``, which the hand-written backward (``baselines.nn.recurrence``) needs."""
+    for b in range(g_glob.shape[0]):
+        for s in range(g_glob.shape[2]):
+            qw, qx, qy, qz = q0[b, s, 0], q0[b, s, 1], q0[b, s, 2], q0[b, s, 3]
+            for t in range(g_glob.shape[1]):
+                k = m[b, t, s]
+                gw = k[0, 0] * qw + k[0, 1] * qx + k[0, 2] * qy + k[0, 3] * qz
+                gx = k[1, 0] * qw + k[1, 1] * qx + k[1, 2] * qy + k[1, 3] * qz
+                gy = k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz
+                gz = k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz
+                cw, cx, cy, cz = g_glob[b, t, s, 0], g_glob[b, t, s, 1], g_glob[b, t, s, 2], g_glob[b, t, s, 3]
+                flipped = gw * cw + gx * cx + gy * cy + gz * cz < 0
+                if flipped:
+                    cw, cx, cy, cz = -cw, -cx, -cy, -cz
+                a = alpha[b, t, s]
+                uw, ux, uy, uz = gw + a * (cw - gw), gx + a * (cx - gx), gy + a * (cy - gy), gz + a * (cz - gz)
+                n = math.sqrt(max(uw * uw + ux * ux + uy * uy + uz * uz, _EPS * _EPS))
+                qw, qx, qy, qz = uw / n, ux / n, uy / n, uz / n
+                out[b, t, s, 0], out[b, t, s, 1], out[b, t, s, 2], out[b, t, s, 3] = qw, qx, qy, qz
+                gyro[b, t, s, 0], gyro[b, t, s, 1], gyro[b, t, s, 2], gyro[b, t, s, 3] = gw, gx, gy, gz
+                flip[b, t, s] = flipped
+                norm[b, t, s] = n
+
+
+@njit(cache=True)
+def blend_adjoint(grad_q, m, q, norm, alpha, grad_u, carry):  # pragma: no cover
+    """The blend's sequential adjoint (``baselines.nn.recurrence``): for ``t`` from the last sample back,
+    ``γ = ∂L/∂q_t + carry``, ``∂L/∂u_t = (γ − q_t ⟨q_t, γ⟩) / |u_t|`` (``⟨·⟩`` dropped where the norm was clamped
+    at eps), ``carry = (1 − α_t) M_tᵀ ∂L/∂u_t``. Writes ``grad_u`` ``(B, T, S, 4)`` and the final ``carry``
+    ``(B, S, 4)`` (the gradient of the start ``q0``)."""
+    for b in range(q.shape[0]):
+        for s in range(q.shape[2]):
+            c0 = c1 = c2 = c3 = 0.0
+            for t in range(q.shape[1] - 1, -1, -1):
+                g0, g1, g2, g3 = grad_q[b, t, s, 0] + c0, grad_q[b, t, s, 1] + c1, grad_q[b, t, s, 2] + c2, \
+                    grad_q[b, t, s, 3] + c3
+                q0_, q1_, q2_, q3_ = q[b, t, s, 0], q[b, t, s, 1], q[b, t, s, 2], q[b, t, s, 3]
+                n = norm[b, t, s]
+                radial = 0.0 if n <= _EPS else q0_ * g0 + q1_ * g1 + q2_ * g2 + q3_ * g3
+                u0, u1, u2, u3 = (g0 - q0_ * radial) / n, (g1 - q1_ * radial) / n, (g2 - q2_ * radial) / n, \
+                    (g3 - q3_ * radial) / n
+                grad_u[b, t, s, 0], grad_u[b, t, s, 1], grad_u[b, t, s, 2], grad_u[b, t, s, 3] = u0, u1, u2, u3
+                beta = 1.0 - alpha[b, t, s]
+                k = m[b, t, s]
+                c0 = beta * (k[0, 0] * u0 + k[1, 0] * u1 + k[2, 0] * u2 + k[3, 0] * u3)
+                c1 = beta * (k[0, 1] * u0 + k[1, 1] * u1 + k[2, 1] * u2 + k[3, 1] * u3)
+                c2 = beta * (k[0, 2] * u0 + k[1, 2] * u1 + k[2, 2] * u2 + k[3, 2] * u3)
+                c3 = beta * (k[0, 3] * u0 + k[1, 3] * u1 + k[2, 3] * u2 + k[3, 3] * u3)
+            carry[b, s, 0], carry[b, s, 1], carry[b, s, 2], carry[b, s, 3] = c0, c1, c2, c3
 
 
 @njit(cache=True)
@@ -308,9 +363,10 @@ def complementary(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
 @njit(cache=True)
 def complementary_sequence(acc, gyr, mag, dt, q_net, alpha, q, out):  # pragma: no cover
     """:func:`complementary` at every sample: ``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` s,
-    ``q_net`` ``(T, S, 4)``, state ``q`` ``(S, 4)`` carried, ``out`` ``(T, S, 4)``."""
+    ``q_net`` ``(T, S, 4)``, ``alpha`` ``(T, S)`` (each sample's gate), state ``q`` ``(S, 4)`` carried, ``out``
+    ``(T, S, 4)``."""
     for t in range(acc.shape[0]):
-        complementary(acc[t], gyr[t], mag[t], dt[t], q_net[t], alpha, q, out[t])
+        complementary(acc[t], gyr[t], mag[t], dt[t], q_net[t], alpha[t], q, out[t])
 
 
 def empty(*shape: int) -> np.ndarray:

@@ -159,18 +159,22 @@ class GraphConv(nn.Module):
         return None if lin is None else NumpyGraphConv(_array(self.adjacency), lin)
 
 
-def output_head(n_in: int, n_segments: int, output: str) -> nn.Linear:
-    """The output layer: ``OUTPUT_WIDTH[output]`` numbers per segment, initialised to predict identity.
+def output_head(n_in: int, n_segments: int, output: str, extra: int = 0) -> nn.Linear:
+    """The output layer: ``OUTPUT_WIDTH[output] + extra`` numbers per segment, initialised to predict identity.
 
     Small random weights and a bias equal to the identity rotation's representation, so an untrained network
-    starts at the calibration pose (T-pose, identity) instead of a random orientation.
+    starts at the calibration pose (T-pose, identity) instead of a random orientation. The ``extra`` channels
+    (e.g. a complementary network's gate) start at exactly zero, weights and bias, so they change nothing
+    until training moves them (their gradient is not zero).
     """
     width = OUTPUT_WIDTH[output]
-    head = nn.Linear(n_in, n_segments * width)
+    head = nn.Linear(n_in, n_segments * (width + extra))
     nn.init.normal_(head.weight, std=1e-3)
-    bias = {"quat": [1.0, 0, 0, 0], "6d": [1.0, 0, 0, 0, 1.0, 0], "euler": [0.0, 0, 0]}[output]
+    bias = {"quat": [1.0, 0, 0, 0], "6d": [1.0, 0, 0, 0, 1.0, 0], "euler": [0.0, 0, 0]}[output] + [0.0] * extra
     with torch.no_grad():
         head.bias.copy_(torch.tensor(bias).repeat(n_segments))
+        if extra:
+            head.weight.view(n_segments, width + extra, n_in)[:, width:].zero_()
     return head
 
 

@@ -4,7 +4,8 @@ One epoch: raise the augmentation strength, augment every training trial with a 
 ``(seed, epoch)``, compute the estimator's extra inputs, cut windows (or keep full trajectories), shuffle into
 batches, and for each batch run forward, the masked loss, backward (through time), gradient value clipping
 and one AdamW step at the scheduled learning rate. Then score the validation split (full trajectories, no
-augmentation) and checkpoint. The best epoch by validation loss is kept; the test split is never read.
+augmentation) and checkpoint. The best epoch by validation loss is kept, the untrained network (epoch 0)
+included; the test split is never read.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from imubench.io import atomic_write_bytes
 from imubench.paths import data_home
 from imubench.results.identity import split_record
 from imubench.training.augment import augment, strength
-from imubench.training.config import TrainConfig
+from imubench.training.command import training_command
+from imubench.training.config import DEFAULT_RECIPE, RECIPES, TrainConfig, nearest_recipe, recipe
 from imubench.training.data import TrialTensors, batch_groups, batches, collate, cut_windows, load_split
 from imubench.training.estimator import TorchEstimator
 from imubench.training.losses import get_loss, qad_loss
@@ -149,11 +151,14 @@ def train(
     max_epochs: int | None = None,
     threads: int | None = 1,
     micro_batch: int | None = None,
+    recipe_name: str | None = None,
 ) -> TrainOutcome:
     """Train the registered learned estimator ``model`` on ``dataset``'s train split, selecting on val.
 
     ``dataset`` is a catalog name (``scale``/``seed_data`` pick the synthetic release), a path or a Dataset.
-    ``config`` is the recipe (default: the paper's). ``model_params`` are the estimator's hyperparameters.
+    ``config`` is the recipe (default: ``recipe(recipe_name or "cpu")``); ``recipe_name`` names the recipe it
+    derives from in the provenance and its command (default: the nearest named one). ``model_params`` are the
+    estimator's hyperparameters. The untrained network (epoch 0) is a candidate for the best checkpoint.
     Writes ``<out_dir>/<model>__<dataset>.pt`` (best ``state_dict``) and ``.json`` (provenance), and a
     checkpoint every epoch; ``resume=True`` continues from that checkpoint and gives the same result as an
     uninterrupted run. ``max_epochs`` stops early (after that many epochs in total) for interruption tests.
@@ -164,7 +169,12 @@ def train(
     """
     from imubench.data.catalog import open_dataset
 
-    config = config or TrainConfig()
+    if config is None:
+        config, recipe_name = recipe(recipe_name or DEFAULT_RECIPE), recipe_name or DEFAULT_RECIPE
+    elif recipe_name is None:
+        recipe_name = nearest_recipe(config)
+    elif recipe_name not in RECIPES:
+        recipe(recipe_name)  # the error naming the known recipes
     say = log or (lambda _msg: None)
     if threads is not None:
         torch.set_num_threads(threads)
@@ -199,6 +209,7 @@ def train(
 
     start_epoch, step, history = 0, 0, []
     best: dict[str, Any] = {"loss": math.inf, "qad_deg": math.nan, "epoch": -1, "state": None}
+    initial: dict[str, float] | None = None
     wall_before = 0.0
     if resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -211,6 +222,7 @@ def train(
         best = {"loss": float(ckpt["best_loss"]), "qad_deg": float(ckpt["best_qad_deg"]),
                 "epoch": int(ckpt["best_epoch"]), "state": ckpt["best_state"]}  # fmt: skip
         wall_before = float(ckpt["wall_s"])
+        initial = ckpt.get("initial")
         say(f"resuming {model} from epoch {start_epoch + 1}/{config.epochs} ({ckpt_path})")
 
     n_params = sum(p.numel() for p in module.parameters())
@@ -219,6 +231,13 @@ def train(
         f"output {config.output}, magnetometer {'on' if config.use_magnetometer else 'off'}, "
         f"augment {'on' if config.augment else 'off'}")  # fmt: skip
     t0 = time.perf_counter()
+    if start_epoch == 0:
+        # The untrained network is a candidate too: a hybrid or complementary network starts as a filter, and
+        # training must never ship something worse on validation than that start (epoch 0).
+        val_loss, val_qad = evaluate_split(module, val_items, config)
+        initial = {"val_loss": val_loss, "val_qad_deg": val_qad}
+        best = {"loss": val_loss, "qad_deg": val_qad, "epoch": 0, "state": copy.deepcopy(module.state_dict())}
+        say(f"epoch   0/{config.epochs}  (untrained)  val {val_loss:.4f} ({val_qad:.2f} deg) *")
     last_epoch = config.epochs if max_epochs is None else min(config.epochs, max_epochs)
     for epoch in range(start_epoch, last_epoch):
         t_epoch = time.perf_counter()
@@ -251,7 +270,7 @@ def train(
             "model": module.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch, "step": step,
             "history": history, "best_loss": best["loss"], "best_qad_deg": best["qad_deg"],
             "best_epoch": best["epoch"], "best_state": best["state"], "recipe": config.to_dict(),
-            "dataset_sha256": ds.sha256, "wall_s": wall_before + time.perf_counter() - t0,
+            "dataset_sha256": ds.sha256, "wall_s": wall_before + time.perf_counter() - t0, "initial": initial,
         })  # fmt: skip
 
     from imubench import sysinfo
@@ -271,7 +290,8 @@ def train(
         "recipe": config.to_dict(),
         "training": {
             "epochs_run": epochs_run, "complete": epochs_run == config.epochs, "optimizer_steps": step,
-            "steps_per_epoch": steps_per_epoch, "micro_batch": micro_batch, "best_epoch": best["epoch"],
+            "steps_per_epoch": steps_per_epoch, "micro_batch": micro_batch, "recipe_name": recipe_name,
+            "initial": initial, "best_epoch": best["epoch"],
             "best_val_loss": best["loss"],
             "best_val_qad_deg": best["qad_deg"], "wall_s": wall,
             "minutes_per_epoch": wall / 60 / epochs_run if epochs_run else None, "history": history,
@@ -279,7 +299,9 @@ def train(
         "environment": {**sysinfo.environment(), "machine": platform.machine(),
                         "torch_threads": torch.get_num_threads()},  # fmt: skip
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "command": f"imubench train {model} --dataset {ds.name}" + (f" --scale {scale}" if scale is not None else ""),
+        "command": training_command(model, ds.name, config, recipe_name, scale=identity.get("scale"),
+                                    data_seed=identity.get("seed"), hyperparameters=est.hyperparameters(),
+                                    micro_batch=micro_batch),  # fmt: skip
     }
     weights_path = out / f"{model}__{ds.name}.pt"
     if best["state"] is None:
