@@ -197,3 +197,12 @@ def test_a_learned_row_without_a_seeds_record_says_one_seed(small, tmp_path):
     (row,) = [r for r in lb.load_rows(tmp_path / "lb", reference=False) if r.name == "lstm"]
     assert row.training_seeds == 1 and row.seeds_qad_mean_deg is None
     assert re.search(r"\| 1 seed +\|", lb.render([row]))
+
+
+def test_a_gate_given_as_text_is_refused_not_read_as_true(small):
+    est = imubench.make_estimator("comp-lstm", hidden=4, gate="False")  # what `-p gate=False` used to give
+    with pytest.raises(ImubenchError, match="'gate' must be true or false, got 'False'"):
+        est.build_module(tuple(small.segments), TrainConfig())
+    result = runner.invoke(app, ["train", "comp-lstm", "-d", "synth-mtwawinda", "--scale", "small", "-p", "gate=false",
+                                 "--dry-run", "--format", "json"])  # JSON's false is a boolean  # fmt: skip
+    assert result.exit_code == 0 and json.loads(result.stdout)["hyperparameters"]["gate"] is False

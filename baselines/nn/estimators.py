@@ -12,6 +12,7 @@ from pathlib import Path
 from torch import nn
 
 from baselines.nn.networks import ComplementaryNet, ModelFreeNet, TGCNNet
+from imubench.errors import ParameterError
 from imubench.training import TorchEstimator, TrainConfig, segment_set
 
 WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
@@ -85,7 +86,9 @@ class _Complementary(TorchEstimator):
 
     def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
         if not 0.0 < float(self.alpha) < 1.0:
-            raise ValueError(f"parameter 'alpha' must be in (0, 1), got {self.alpha!r}")
+            raise ParameterError(f"{self.name}: parameter 'alpha' must be in (0, 1), got {self.alpha!r}")
+        if not isinstance(self.gate, bool):  # the text "False" would otherwise be truthy
+            raise ParameterError(f"{self.name}: parameter 'gate' must be true or false, got {self.gate!r}")
         return ComplementaryNet(self.backbone(segments, config), len(segments), float(self.alpha), bool(self.gate))
 
 
