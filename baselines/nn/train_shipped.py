@@ -21,6 +21,8 @@ import argparse
 import json
 import multiprocessing
 import shutil
+import signal
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -186,6 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <data home>/shipped-runs)")
     parser.add_argument("--micro-batch", nargs="*", default=[], metavar="MODEL:N",
                         help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16")
+    parser.add_argument("--task", nargs="+", default=None, metavar="MODEL:DATASET:SEED",
+                        help="train exactly these runs, in this order (instead of --models x --datasets x --seeds)")
     parser.add_argument("--summary", action="store_true", help="print the shipped files' training summary and exit")
     parser.add_argument("--curves", type=Path, default=None, metavar="PNG",
                         help="plot the runs' validation curves (and --before's) to PNG and exit")
@@ -203,6 +207,11 @@ def main(argv: list[str] | None = None) -> None:
     # Seed-major order: every pair's first seed before any second seed, so a short session ships every pair.
     tasks = [(m, d, s, args.recipe, str(runs), micro.get(m)) for s in args.seeds for m in args.models
              for d in args.datasets]  # fmt: skip
+    if args.task:
+        tasks = [(m, d, int(s), args.recipe, str(runs), micro.get(m)) for m, d, s in (t.split(":") for t in args.task)]
+    # A stopped scheduler stops its trainings (the pool's exit terminates its workers), so no orphaned worker
+    # keeps writing a run's checkpoint beside the resumed one.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
         for finished in pool.imap_unordered(train_one, tasks):
