@@ -26,7 +26,7 @@ import sys
 import time
 import traceback
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -229,7 +229,7 @@ def _allow_worker_caches() -> None:
         executor._MAX_MEMORY_LEAK_SIZE = WORKER_GROWTH_BYTES
 
 
-def _exit_with_parent(parent_pid: int) -> None:
+def exit_with_parent(parent_pid: int) -> None:
     """In a worker process: exit as soon as ``parent_pid`` is gone, so killing ``imubench`` (even with -9) never
     leaves workers computing for minutes. One daemon thread per process polls the parent id twice a second."""
     import threading
@@ -255,7 +255,7 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
     ``parent_pid`` (local worker processes): the worker exits when that process dies.
     """
     if parent_pid is not None:
-        _exit_with_parent(parent_pid)
+        exit_with_parent(parent_pid)
     _allow_worker_caches()
     try:
         trial = getattr(dataset, "shared_trial", dataset.trial)(trial_id)  # every estimator reads the same trials
@@ -348,7 +348,31 @@ def _has_estimate(spec: EstimatorSpec) -> bool:
     return callable(getattr(est, "estimate", None))
 
 
-def _iter_local(calls: list[tuple[Any, ...]], jobs: int, fn: Any = run_job) -> Iterator[Any]:
+@dataclass(frozen=True)
+class RunOptions:
+    """Where :func:`run_calls` runs its calls: ``backend`` ``"local"`` (this process when ``jobs`` is 1, else
+    ``jobs`` worker processes; None: the available cores) or ``"dask"`` (``scheduler``: an address or a
+    ``distributed.Client`` of a running cluster)."""
+
+    backend: str = "local"
+    jobs: int | None = 1
+    scheduler: Any = None
+
+
+def run_calls(fn: Callable[..., Any], calls: list[tuple[Any, ...]], *, options: RunOptions) -> Iterator[Any]:
+    """``fn(*call)`` for every call, as they finish, on the backend ``options`` names; the harness, the
+    robustness study and the ablations all dispatch through here. Locally ``fn`` takes a ``parent_pid`` keyword,
+    as :func:`run_job` does (a worker exits when its parent dies). An unknown backend raises :class:`InputError`
+    at once, before any call runs."""
+    if options.backend == "local":
+        jobs = default_jobs(None) if options.jobs is None else max(1, int(options.jobs))
+        return _iter_local(calls, jobs, fn)
+    if options.backend == "dask":
+        return _iter_dask(calls, options.scheduler, fn)
+    raise InputError(f"backend must be 'local' or 'dask', got {options.backend!r}")
+
+
+def _iter_local(calls: list[tuple[Any, ...]], jobs: int, fn: Callable[..., Any]) -> Iterator[Any]:
     """``fn(*call)`` for every call, in this process (``jobs=1``) or in ``jobs`` local processes, as they finish.
     ``fn`` takes a ``parent_pid`` keyword, as :func:`run_job` does (a worker exits when its parent dies)."""
     if jobs == 1 or len(calls) <= 1:
@@ -361,7 +385,7 @@ def _iter_local(calls: list[tuple[Any, ...]], jobs: int, fn: Any = run_job) -> I
     yield from par(delayed(fn)(*c, parent_pid=os.getpid()) for c in calls)
 
 
-def _iter_dask(calls: list[tuple[Any, ...]], scheduler: Any, fn: Any = run_job) -> Iterator[Any]:
+def _iter_dask(calls: list[tuple[Any, ...]], scheduler: Any, fn: Callable[..., Any]) -> Iterator[Any]:
     """``fn(*call)`` for every call on a Dask cluster (an address or a ``Client``), as they finish."""
     try:
         from distributed import Client, as_completed
@@ -382,16 +406,18 @@ def _iter_dask(calls: list[tuple[Any, ...]], scheduler: Any, fn: Any = run_job) 
 
 
 @dataclass
-class _Stats:
+class JobStats:
+    """How many jobs a run asked for, found in the job cache and computed."""
+
     n_jobs: int = 0
     n_cached: int = 0
     n_computed: int = 0
 
 
-def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: str, scheduler: Any,
-             progress: bool, cache: bool, stats: _Stats,
-             causality: bool = True) -> dict[tuple[str, str, str], JobOutput]:  # fmt: skip
-    """Run ``calls`` (spec, dataset, trial), reusing and filling the job cache; keyed by (spec, sha, trial).
+def run_jobs(calls: list[tuple[EstimatorSpec, Any, str]], *, options: RunOptions, progress: bool, cache: bool,
+             stats: JobStats, causality: bool = True) -> dict[tuple[str, str, str], JobOutput]:
+    """Run ``calls`` (spec, dataset, trial) through :func:`run_calls`, reusing and filling the job cache; keyed by
+    (spec, sha, trial); ``stats`` counts them.
 
     A cached job is reused only when it passed every check asked for now (a job stored without the
     causality check is recomputed when the check is on)."""
@@ -410,12 +436,7 @@ def _execute(calls: list[tuple[EstimatorSpec, Any, str]], jobs: int, backend: st
     stats.n_jobs += len(calls)
     stats.n_cached += len(calls) - len(todo)
     by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, _ in todo}
-    if backend == "local":
-        it = _iter_local(todo, default_jobs(jobs))
-    elif backend == "dask":
-        it = _iter_dask(todo, scheduler)
-    else:
-        raise InputError(f"backend must be 'local' or 'dask', got {backend!r}")
+    it = run_calls(run_job, todo, options=options)
     with tqdm(total=len(calls), initial=len(calls) - len(todo), disable=not progress, file=sys.stderr,
               desc="jobs (estimator x trial)", unit="job", leave=False) as bar:  # fmt: skip
         for out in it:
@@ -491,25 +512,25 @@ def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int 
             "latency_warmup_steps": warmup, "latency_trial": trial.id}  # fmt: skip
 
 
-def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool) -> dict[str, Any]:
+def probe(spec: EstimatorSpec, dataset: Any, split: str, *, stream_check: bool, cache: bool) -> dict[str, Any]:
     """Stream check + latency on the first trial of the split; cached with the jobs when ``cache``."""
     first = dataset.split(split)[0]
     path = _job_cache_path(spec, dataset, first).with_name(f"_probe__{safe_name(split)}.json")
     if cache and path.exists():
         try:
-            probe = json.loads(path.read_text())
-            lat, stream = probe["latency"], probe["stream"]
+            stored = json.loads(path.read_text())
+            lat, stream = stored["latency"], stored["stream"]
             ok = isinstance(lat.get("latency_ms_median"), float) and isinstance(stream.get("checked"), bool)
             if ok and (stream["checked"] or not stream_check):
-                return probe
+                return stored
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
             pass  # damaged: measured again below
     trial = dataset.trial(first)
     stream = check_stream(spec, dataset, trial) if stream_check else {"checked": False, "reason": "disabled"}
-    probe = {"stream": stream, "latency": measure_latency(spec, dataset, trial)}
+    measured = {"stream": stream, "latency": measure_latency(spec, dataset, trial)}
     if cache:
-        atomic_write_json(path, probe)
-    return probe
+        atomic_write_json(path, measured)
+    return measured
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -519,10 +540,10 @@ def _probe(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, ca
 
 def _probe_or_failure(spec: EstimatorSpec, dataset: Any, split: str, stream_check: bool, cache: bool,
                       strict: bool = False) -> dict[str, Any] | JobFailure:  # fmt: skip
-    """:func:`_probe`, with an estimator's error returned as a :class:`JobFailure` (raised when ``strict``)."""
+    """:func:`probe`, with an estimator's error returned as a :class:`JobFailure` (raised when ``strict``)."""
     _allow_worker_caches()
     try:
-        return _probe(spec, dataset, split, stream_check, cache)
+        return probe(spec, dataset, split, stream_check=stream_check, cache=cache)
     except Exception as err:  # noqa: BLE001 - the estimator's own error is a job failure, not a crash
         failure = JobFailure(spec.name, dataset.name, "(stream check / latency)", f"{type(err).__name__}: {err}",
                              traceback.format_exc())  # fmt: skip
@@ -531,12 +552,6 @@ def _probe_or_failure(spec: EstimatorSpec, dataset: Any, split: str, stream_chec
         if strict:
             raise EvaluationError([failure]) from err
         return failure
-
-
-def _resolve_dataset(dataset: Any, scale: Any = None) -> Any:
-    from imubench.data.catalog import open_dataset
-
-    return open_dataset(dataset, scale=scale)
 
 
 def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
@@ -611,10 +626,10 @@ def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str
         return str(err)
 
 
-def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, jobs: int | None, backend: str,
-              scheduler: Any, stream_check: bool, progress: bool, cache: bool, out_dir: Path | None,
-              strict: bool, phases: dict[str, float] | None = None,
-              ) -> tuple[list[Result], list[JobFailure], _Stats]:  # fmt: skip
+def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *, options: RunOptions,
+              stream_check: bool = True, progress: bool = True, cache: bool = False, out_dir: Path | None = None,
+              strict: bool = False, phases: dict[str, float] | None = None,
+              ) -> tuple[list[Result], list[JobFailure], JobStats]:  # fmt: skip
     """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
     both run through here. Returns results, failures and job counts; raises on a failure when ``strict``.
     ``phases`` (if given) receives the wall time of each phase in seconds."""
@@ -627,6 +642,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     calls = []
     # Stream check and latency per estimator and dataset (numba kernels compile here on first use). Each probe
     # steps a whole trial, so with several workers they run in parallel, one per worker (each on its own core).
+    jobs, backend = options.jobs, options.backend
     n_probe = default_jobs(jobs) if backend == "local" and not strict else 1
     bar = tqdm(total=len(specs_and_datasets), desc="stream check + latency", unit="estimator", leave=False,
                disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr)  # fmt: skip
@@ -647,8 +663,9 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, j
     bar.close()
     phases["stream check + latency"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    stats = _Stats()
-    done = _execute(calls, jobs, backend, scheduler, progress, cache, stats, causality=stream_check)
+    stats = JobStats()
+    local = RunOptions(backend, default_jobs(jobs), options.scheduler) if backend == "local" else options
+    done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
     phases["jobs"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     tasks = []
@@ -706,9 +723,12 @@ def evaluate(
     :class:`StreamMismatchError` when ``estimate`` differs from stepping, :class:`EvaluationError` when a
     job fails.
     """
-    ds = _resolve_dataset(dataset, scale)
+    from imubench.data.catalog import open_dataset
+
+    ds = open_dataset(dataset, scale=scale)
     ds.split(split)  # unknown split: clear KeyError before any work
     spec = resolve_estimator(estimator_or_name, params)
-    results, _, _ = run_pairs([(spec, ds)], split, jobs, backend, scheduler, stream_check, progress, cache,
-                         Path(out_dir) if out_dir is not None else None, strict=True)  # fmt: skip
+    results, _, _ = run_pairs([(spec, ds)], split, options=RunOptions(backend, jobs, scheduler),
+                              stream_check=stream_check, progress=progress, cache=cache,
+                              out_dir=Path(out_dir) if out_dir is not None else None, strict=True)
     return results[0]

@@ -152,7 +152,7 @@ def rms(x: ArrayLike, mask: ArrayLike | None = None, axis: int | tuple[int, ...]
         return np.sqrt(np.where(keep, x2, 0.0).sum(axis=axis) / keep.sum(axis=axis))
 
 
-class _quiet_nan:
+class quiet_nan:
     """Silence numpy's 'mean of empty slice' warning: an all-NaN group is reported as NaN on purpose."""
 
     def __enter__(self) -> None:

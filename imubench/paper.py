@@ -23,6 +23,8 @@ class PaperRow:
 
 #: Our synthetic dataset for each of the paper's datasets.
 DATASET_FOR = {"ergowear": "synth-ergowear", "mtwawinda": "synth-mtwawinda"}
+#: The datasets ``run-baselines`` and the studies cover by default: the simulated twins of the paper's two datasets.
+DEFAULT_DATASETS = tuple(DATASET_FOR.values())
 
 #: The paper's classical-filter rows in its order: (label, our estimator).
 PAPER_ESTIMATORS: tuple[tuple[str, str], ...] = (

@@ -135,6 +135,17 @@ _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]")
 MAX_NAME_PART = 64
 
 
+#: Longest :func:`plain_name`.
+MAX_PLAIN_PART = 80
+
+
+def plain_name(part: object) -> str:
+    """``part`` with every character outside ``[A-Za-z0-9._+-]`` replaced by ``_``, cut at :data:`MAX_PLAIN_PART`
+    characters, without :func:`safe_name`'s hash: the file names of study cells and of a board's robustness
+    records, which are looked up by these names and so must not change (new paths use :func:`safe_name`)."""
+    return _UNSAFE.sub("_", str(part))[:MAX_PLAIN_PART]
+
+
 def safe_name(part: object) -> str:
     """``part`` as one safe file-name component: no separator, no ``..``, no leading dot, at most
     :data:`MAX_NAME_PART` characters. A name that had to change gets a short hash of the original, so two

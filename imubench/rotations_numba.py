@@ -40,4 +40,16 @@ def qrotate(w: float, x: float, y: float, z: float, v0: float, v1: float,
     return v0 + w * t0 + e0, v1 + w * t1 + e1, v2 + w * t2 + e2
 
 
-__all__ = ["cross", "qmul", "qrotate"]
+@njit(cache=True, inline="always")
+def qmul_tuple(p, q):  # pragma: no cover - compiled
+    """Hamilton product ``p ⊗ q`` of two 4-tuples ``(w, x, y, z)`` (:func:`qmul` on packed arguments)."""
+    return qmul(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
+
+
+@njit(cache=True, inline="always")
+def qrotate_tuple(q, v0, v1, v2):  # pragma: no cover - compiled
+    """``q ⊗ v ⊗ q*`` of a 4-tuple ``(w, x, y, z)`` and a 3-vector (:func:`qrotate` on a packed quaternion)."""
+    return qrotate(q[0], q[1], q[2], q[3], v0, v1, v2)
+
+
+__all__ = ["cross", "qmul", "qmul_tuple", "qrotate", "qrotate_tuple"]

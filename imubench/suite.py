@@ -19,12 +19,9 @@ from imubench import leaderboard
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset, open_dataset
 from imubench.errors import ImubenchError
 from imubench.estimators import list_estimators
-from imubench.harness import JobFailure, default_jobs, resolve_estimator, run_pairs
-from imubench.paper import DATASET_FOR
+from imubench.harness import JobFailure, RunOptions, default_jobs, resolve_estimator, run_pairs
+from imubench.paper import DEFAULT_DATASETS
 from imubench.results import Result
-
-#: The datasets ``run-baselines`` covers by default: the simulated twins of the paper's two datasets.
-DEFAULT_DATASETS = tuple(DATASET_FOR.values())
 
 
 @dataclass
@@ -117,8 +114,9 @@ def run_baselines(
             raise ImubenchError(f"refusing to write the reference board from {d.path}: {check.describe()}")
     phases["release check"] = time.perf_counter() - t1
     pairs = [(s, d) for d in dsets for s in specs if _runs_on(s, d, progress)]
-    results, failures, stats = run_pairs(pairs, split, n_workers, backend, scheduler, True, progress, cache, None,
-                                         strict=False, phases=phases)  # fmt: skip
+    results, failures, stats = run_pairs(pairs, split, options=RunOptions(backend, n_workers, scheduler),
+                                         stream_check=True, progress=progress, cache=cache, out_dir=None,
+                                         strict=False, phases=phases)
     t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
     entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]

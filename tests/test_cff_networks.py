@@ -135,7 +135,7 @@ def test_feedback_residual_is_bounded(small) -> None:  # type: ignore[no-untyped
 
 
 def test_detached_prepare_is_the_numba_filter_and_streams(small) -> None:  # type: ignore[no-untyped-def]
-    from baselines.filters._base import initial_orientation
+    from baselines.filters.base import initial_orientation
 
     tr = small.trial(small.split("test")[0])
     acc, gyr, mag = (np.asarray(x, np.float64) for x in (tr.acc, tr.gyr, tr.mag))

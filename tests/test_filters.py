@@ -7,7 +7,7 @@ import pytest
 
 import baselines  # noqa: F401  (registers the filters)
 from baselines.filters import CLASSICAL, madgwick
-from baselines.filters._base import initial_orientation
+from baselines.filters.base import initial_orientation
 from imubench import rotations as rot
 from imubench.estimators import TrialSpec, make_estimator
 from imubench.metrics import qad

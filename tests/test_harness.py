@@ -113,8 +113,8 @@ def test_probes_in_worker_processes_report_a_mismatch_and_score_the_rest(toy: Da
     """With several workers the stream checks run in parallel; a fast path that differs from stepping is a failure
     of that estimator only, named as such, and the other estimator is still scored (same result as one worker)."""
     pairs = [(harness.resolve_estimator(Drifting()), toy), (harness.resolve_estimator(ToyTilt(yaw_deg=5.0)), toy)]
-    results, failures, _ = harness.run_pairs(pairs, "test", 2, "local", None, True, False, False, tmp_path / "two",
-                                             strict=False)  # fmt: skip
+    results, failures, _ = harness.run_pairs(pairs, "test", options=harness.RunOptions("local", 2), stream_check=True,
+                                             progress=False, cache=False, out_dir=tmp_path / "two", strict=False)
     assert [f.trial for f in failures] == ["(stream check / latency)"]
     assert "StreamMismatchError" in failures[0].error and "differs from stepping" in failures[0].error
     alone = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "one")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.filters._base import initial_orientation
+from baselines.filters.base import initial_orientation
 from baselines.filters.madgwick import madgwick
 from baselines.filters.madgwick_torch import madgwick_sequence, madgwick_step
 from imubench import rotations as rot

@@ -321,7 +321,7 @@ def test_rms_equals_nanmean_bit_for_bit() -> None:
     for mask in (None, m[:, None], np.zeros((300, 1), bool)):
         masked = x if mask is None else np.where(np.broadcast_to(mask, x.shape), x, np.nan)
         for axis in (None, 0, 1):
-            with M._quiet_nan():
+            with M.quiet_nan():
                 want = np.sqrt(np.nanmean(masked * masked, axis=axis))
             got = M.rms(x, mask, axis=axis)
             assert np.shape(got) == np.shape(want)

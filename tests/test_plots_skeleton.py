@@ -17,7 +17,7 @@ from imubench.envs import TrialEnv
 from imubench.envs.toy import write_toy_dataset
 from imubench.harness import evaluate
 from imubench.plots import plot_result
-from imubench.plots_skeleton import VIEWS, TrialFrames, animate, facing, skeleton_figure
+from imubench.plots.skeleton import VIEWS, TrialFrames, animate, facing, skeleton_figure
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_plot_skeleton_png_and_gif_animation(result, ergo, tmp_path: Path) -> No
 
 
 def test_mp4_animation_when_ffmpeg_is_there(result, ergo, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    from imubench.plots_skeleton import _ffmpeg
+    from imubench.plots.skeleton import _ffmpeg
 
     if _ffmpeg() is None:
         pytest.skip("no ffmpeg on PATH and imageio-ffmpeg not installed")

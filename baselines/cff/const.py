@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.filters.madgwick import MadgwickIMU, MadgwickMARG, _Madgwick
+from baselines.filters.madgwick import MadgwickBase, MadgwickIMU, MadgwickMARG
 from imubench import rotations as rot
 from imubench.errors import InputError
 from imubench.estimators import BaseEstimator, TrialSpec, register_estimator
@@ -88,7 +88,7 @@ class _ConstCorrected(BaseEstimator):
     """A Madgwick filter whose output is multiplied by one fitted constant rotation per segment."""
 
     name: ClassVar[str] = ""
-    filter_cls: ClassVar[type[_Madgwick]] = MadgwickMARG
+    filter_cls: ClassVar[type[MadgwickBase]] = MadgwickMARG
 
     def __init__(self, corrections: str | None = None, allow_other_dataset: bool = False) -> None:
         self.corrections = corrections

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from torch import nn
 
 from baselines.cff.networks import DetachedLSTM, DetachedTGCN, FeedbackCFF
-from baselines.filters._base import initial_orientation
+from baselines.filters.base import initial_orientation
 from baselines.filters.madgwick import MadgwickMARG, madgwick
 from imubench.estimators import TrialSpec
 from imubench.training import TorchEstimator, TrainConfig, segment_set

@@ -17,8 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
-from baselines.filters._base import KernelFilter, as_batch, check_positive, initial_orientation
 from baselines.filters._quat import qnormalize, rotate, usable, vec_norm
+from baselines.filters.base import KernelFilter, as_batch, check_positive, initial_orientation
 from imubench.estimators import register_estimator
 
 

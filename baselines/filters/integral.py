@@ -12,8 +12,8 @@ import math
 import numpy as np
 from numba import njit
 
-from baselines.filters._base import KernelFilter, as_batch
 from baselines.filters._quat import exp_step, store
+from baselines.filters.base import KernelFilter, as_batch
 from imubench.estimators import register_estimator
 
 

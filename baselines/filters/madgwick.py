@@ -25,8 +25,8 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from baselines.filters._base import KernelFilter, as_batch, check_band, check_positive
 from baselines.filters._quat import gyro_derivative, qnormalize, rotate, store, usable, vec_norm
+from baselines.filters.base import KernelFilter, as_batch, check_band, check_positive
 from imubench.estimators import register_estimator
 
 
@@ -154,7 +154,7 @@ def madgwick(
     return out
 
 
-class _Madgwick(KernelFilter):
+class MadgwickBase(KernelFilter):
     """Shared estimator wrapper; subclasses fix whether the magnetometer is used and the defaults."""
 
     _band_default: ClassVar[tuple[float, float] | None] = None
@@ -175,7 +175,7 @@ class _Madgwick(KernelFilter):
 
 @register_estimator("madgwick-imu", version="1.0", family="classical",
                     reference="Madgwick 2010, gradient descent, IMU update (ahrs default beta 0.033)")
-class MadgwickIMU(_Madgwick):
+class MadgwickIMU(MadgwickBase):
     """Madgwick IMU filter (gyro + acc); heading is only integrated. ``beta`` in rad/s."""
 
     uses_mag = False
@@ -186,7 +186,7 @@ class MadgwickIMU(_Madgwick):
 
 @register_estimator("madgwick-marg", version="1.0", family="classical",
                     reference="Madgwick 2010, gradient descent, MARG update (ahrs default beta 0.041)")
-class MadgwickMARG(_Madgwick):
+class MadgwickMARG(MadgwickBase):
     """Madgwick MARG filter (gyro + acc + mag); ``beta`` rad/s.
 
     ``broad_compat=True`` reproduces BROAD's published C code: the reference field without its factor 2
@@ -201,7 +201,7 @@ class MadgwickMARG(_Madgwick):
 
 @register_estimator("madgwick-marg-reject", version="1.0", family="classical",
                     reference="Madgwick 2010 MARG with magnetic rejection on the field norm (paper)")
-class MadgwickMARGReject(_Madgwick):
+class MadgwickMARGReject(MadgwickBase):
     """Madgwick MARG that falls back to the IMU update while ``|m|`` (normalised) is outside ``band``."""
 
     uses_mag = True

@@ -16,7 +16,7 @@ import time
 import numpy as np
 import torch
 
-from baselines.filters._base import initial_orientation
+from baselines.filters.base import initial_orientation
 from baselines.filters.madgwick import madgwick
 from baselines.filters.madgwick_torch import madgwick_sequence
 

@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from baselines.filters._base import KernelFilter, as_batch, check_positive
 from baselines.filters._quat import gyro_derivative, qnormalize, rotate, rotate_inv, store, usable, vec_norm
+from baselines.filters.base import KernelFilter, as_batch, check_positive
 from imubench.estimators import register_estimator
 
 

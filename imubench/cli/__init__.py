@@ -7,14 +7,7 @@ import sys
 
 import typer
 
-app = typer.Typer(
-    name="imubench",
-    help="Benchmark suite for full-body inertial (MARG) orientation estimation.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,  # usage errors print as plain lines, not a box
-)
+from imubench.cli.app import app
 
 
 def _load_commands() -> None:

@@ -7,8 +7,8 @@ from typing import Any
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, resolve_jobs, table
+from imubench.cli.app import app
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset
 from imubench.data.dataset import Dataset
 from imubench.paths import datasets_dir

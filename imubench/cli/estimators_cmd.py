@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, table
+from imubench.cli.app import app
 from imubench.estimators import list_estimators
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info, table
+from imubench.cli.app import app
 from imubench.paths import AREAS, area, area_usage, clear_area, data_home
 
 CLEAR_HELP = f"delete this area (repeatable): {', '.join(AREAS)}"

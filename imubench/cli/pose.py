@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, table
+from imubench.cli.app import app
 
 
 @app.command()
@@ -21,7 +21,7 @@ def animate(
     dpi: int = typer.Option(80, help="resolution (80 gives about 860 x 460 pixels)"),
 ) -> None:
     """Animate the estimated vs reference skeleton of one trial, with a QAD/position strip under it."""
-    from imubench.plots_skeleton import animate as do_animate
+    from imubench.plots.skeleton import animate as do_animate
 
     typer.echo(str(do_animate(result, trial=trial, out=out, fps=fps, start=start, end=end, dpi=dpi)))
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale, resolve_jobs
+from imubench.cli.app import app
 
 BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
 JOBS_HELP = "parallel worker processes (default: the available CPU cores; the results do not depend on it)"

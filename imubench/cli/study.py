@@ -7,8 +7,8 @@ from typing import Any
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale
+from imubench.cli.app import app
 from imubench.cli.run import BACKEND_HELP, JOBS_HELP
 
 study_app = typer.Typer(help="Studies as one command: robustness under perturbations, the paper's ablations.",

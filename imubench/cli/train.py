@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info, parse_params, parse_scale
+from imubench.cli.app import app
 
 
 @app.command()

@@ -48,7 +48,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
     last observation and carries ``info["summary"]`` (pooled mean/std/RMSE QAD in degrees).
 
     Render modes: ``"ansi"`` (one text line) and ``"rgb_array"``: an ``(H, W, 3)`` uint8 picture of the
-    skeleton (:mod:`imubench.plots_skeleton`, front and side views) of the last action over the reference
+    skeleton (:mod:`imubench.plots.skeleton`, front and side views) of the last action over the reference
     of that same, already scored sample, bones coloured by their QAD; blank panels before the first
     action. It shows references the estimator has been scored on, so it is for people (gymnasium's
     ``RecordVideo``/``HumanRendering``), never for an estimator; the harness does not render.
@@ -201,7 +201,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
 
     def _render_rgb(self) -> NDArray[np.uint8]:
         from imubench import kinematics as kin
-        from imubench.plots_skeleton import SkeletonCanvas, facing
+        from imubench.plots.skeleton import SkeletonCanvas, facing
 
         sk = kin.skeleton_for(self.dataset.segments)
         if self._canvas is None:

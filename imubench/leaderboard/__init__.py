@@ -76,6 +76,8 @@ class SubmissionError(ProblemsError):
         super().__init__(problems, source="submission")
 
     def format(self) -> str:
+        if len(self.problems) == 1:  # one problem, one line
+            return f"submission rejected (leaderboard unchanged): {self.problems[0]}"
         lines = "\n".join(f"  - {p}" for p in self.problems)
         return f"submission rejected, {len(self.problems)} problem(s) (leaderboard unchanged):\n{lines}"
 
@@ -744,7 +746,7 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
 
 def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None) -> str:
     """The markdown page plus the study sections stored beside the entries (robustness)."""
-    from imubench.studies.board import robustness_markdown
+    from imubench.leaderboard.sections import robustness_markdown
 
     extra = robustness_markdown(boards, datasets)
     return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"

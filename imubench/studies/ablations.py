@@ -24,8 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from imubench.io import atomic_write_json
+from imubench.paths import plain_name
+from imubench.results.identity import jsonable
 from imubench.studies.paper_ablations import PAPER_DATASETS, PAPER_MODELS, PAPER_VARIANTS, paper_cell, paper_cells
-from imubench.studies.robustness import _safe
 
 #: Each variant as its changes to the paper's recipe (TrainConfig fields).
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -108,8 +109,8 @@ def cell_path(root: Path, budget: Budget, dataset: Any, model: str, variant: str
     import json
 
     key = hashlib.sha256(json.dumps(budget.record(), sort_keys=True).encode()).hexdigest()[:8]
-    return Path(root) / f"{_safe(budget.name)}-{key}" / f"{_safe(dataset.name)}-{dataset.sha256[:12]}" / \
-        f"{_safe(model)}__{_safe(variant)}.json"
+    return Path(root) / f"{plain_name(budget.name)}-{key}" / f"{plain_name(dataset.name)}-{dataset.sha256[:12]}" / \
+        f"{plain_name(model)}__{plain_name(variant)}.json"
 
 
 def _load(path: Path) -> dict[str, Any] | None:
@@ -133,9 +134,9 @@ def run_cell(model: str, variant: str, dataset: Any, budget: Budget, root: str |
     worker processes): the worker exits when that process dies, as the harness's jobs do.
     """
     if parent_pid is not None:
-        from imubench.harness import _exit_with_parent
+        from imubench.harness import exit_with_parent
 
-        _exit_with_parent(parent_pid)
+        exit_with_parent(parent_pid)
     t0 = time.perf_counter()
     head = {"model": model, "variant": variant, "budget": budget.record()}
     try:
@@ -178,7 +179,7 @@ def run_cell(model: str, variant: str, dataset: Any, budget: Budget, root: str |
             "predictions_sha256": result.provenance.get("predictions_sha256"),
             "cpu": result.environment.get("cpu"), "torch_threads": torch.get_num_threads(),
         }  # fmt: skip
-        atomic_write_json(path, _finite(rec))
+        atomic_write_json(path, jsonable(rec))
         return rec
     except Exception as err:  # noqa: BLE001 - a failing cell is reported, the others go on
         return {**head, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(),
@@ -195,12 +196,6 @@ def _evaluate(model: str, weights: Path, ds: Any, out_dir: Path) -> Any:
     if pred:
         Path(pred).unlink(missing_ok=True)  # 20-35 MB per cell at scale 1; the scores are what the study keeps
     return result
-
-
-def _finite(obj: Any) -> Any:
-    from imubench.studies.robustness import _finite as finite
-
-    return finite(obj)
 
 
 @dataclass
@@ -272,7 +267,7 @@ class AblationStudy:
         return "\n\n".join(parts)
 
     def to_dict(self) -> dict[str, Any]:
-        return _finite({"study": "ablations", "budget": self.budget.record(), "budget_text": self.budget.describe(),
+        return jsonable({"study": "ablations", "budget": self.budget.record(), "budget_text": self.budget.describe(),
                         "models": self.models, "variants": self.variants, "datasets": self.datasets,
                         "wall_s": self.wall_s, "compute_s": self.compute_s, "failures": self.failures,
                         "records": [{k: v for k, v in r.items() if k != "traceback"} for r in self.records]})
@@ -282,7 +277,7 @@ class AblationStudy:
         from imubench.io import atomic_write_text
 
         out = Path(out_dir)
-        stem = f"ablations-{_safe(self.budget.name)}"
+        stem = f"ablations-{plain_name(self.budget.name)}"
         return [atomic_write_json(out / f"{stem}.json", self.to_dict()),
                 atomic_write_text(out / f"{stem}.md", "# Ablation study\n\n" + self.format() + "\n")]
 
@@ -350,7 +345,7 @@ def run_ablations(
     from imubench import harness
     from imubench.data.catalog import open_dataset
     from imubench.estimators import estimator_info
-    from imubench.suite import DEFAULT_DATASETS
+    from imubench.paper import DEFAULT_DATASETS
 
     t0 = time.perf_counter()
     b = get_budget(budget)
@@ -369,12 +364,7 @@ def run_ablations(
             records.append({**done, "cached": True})
         else:
             todo.append(call)
-    if backend == "local":
-        it = harness._iter_local(todo, max(1, int(jobs)), fn=run_cell)
-    elif backend == "dask":
-        it = harness._iter_dask(todo, scheduler, fn=run_cell)
-    else:
-        raise ValueError(f"backend must be 'local' or 'dask', got {backend!r}")
+    it = harness.run_calls(run_cell, todo, options=harness.RunOptions(backend, max(1, int(jobs)), scheduler))
     from tqdm.auto import tqdm
 
     failures = []

@@ -30,6 +30,12 @@ from imubench.data.trial import Trial
 #: Wrapper classes a level may name (those of imubench.envs.wrappers that perturb readings).
 WRAPPERS = ("MagneticDisturbance", "SensorDropout", "GyroBias", "ExtraNoise", "NoMagnetometer")
 CHANNELS = ("acc", "gyr", "mag")
+#: Perturbation kinds in table order, with the column header of their mean QAD increase.
+KINDS = {"magnetic": "magnetic", "dropout": "dropout", "gyro-bias": "gyro bias", "mag-off": "mag off"}
+#: Kinds whose levels are graded strengths: the overall mean increase is taken over their levels. Mag-off
+#: is reported on its own: without a magnetometer the absolute heading is unobservable, so every estimator's
+#: world-frame QAD jumps to tens of degrees and would swamp the ranking.
+GRADED_KINDS = ("magnetic", "dropout", "gyro-bias")
 
 
 @dataclass(frozen=True)

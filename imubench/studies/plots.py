@@ -18,7 +18,7 @@ from imubench.io import atomic_path
 
 def degradation_figure(study: Any, dataset: str) -> Figure:
     """The degradation curves of ``dataset`` in ``study`` (a :class:`~imubench.studies.robustness.RobustnessStudy`)."""
-    from imubench.studies.robustness import KINDS
+    from imubench.studies.perturb import KINDS
 
     kinds = [k for k in KINDS if any(lv.kind == k for lv in study.levels)]
     fig = Figure(figsize=(3.4 * max(1, len(kinds)) + 2.6, 4.0), layout="constrained")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 import sys
 import time
 from collections.abc import Sequence
@@ -29,18 +28,14 @@ from typing import Any
 import numpy as np
 
 from imubench._version import __version__
+from imubench.errors import InputError, UnknownNameError
 from imubench.io import atomic_write_json
-from imubench.paths import cache_dir
-from imubench.studies.perturb import Level, PerturbedDataset, default_levels
+from imubench.paths import cache_dir, plain_name
+from imubench.results.identity import jsonable
+from imubench.studies.perturb import GRADED_KINDS, KINDS, Level, PerturbedDataset, default_levels
 
 #: Families a default study leaves out: user-registered estimators (name them to include them).
 EXCLUDED_FAMILIES = ("user",)
-#: Perturbation kinds in table order, with the column header of their mean QAD increase.
-KINDS = {"magnetic": "magnetic", "dropout": "dropout", "gyro-bias": "gyro bias", "mag-off": "mag off"}
-#: Kinds whose levels are graded strengths: the overall mean increase is taken over their levels. Mag-off
-#: is reported on its own: without a magnetometer the absolute heading is unobservable, so every estimator's
-#: world-frame QAD jumps to tens of degrees and would swamp the ranking.
-GRADED_KINDS = ("magnetic", "dropout", "gyro-bias")
 #: Estimators per batch of clean jobs (the harness holds a batch's predictions in memory: float32, about
 #: 35 MB per estimator on synth-ergowear's test split at scale 1).
 CLEAN_BATCH = 8
@@ -60,7 +55,8 @@ def select_estimators(names: Sequence[str] | None = None) -> list[str]:
         if n in FAMILIES and n not in {i.name for i in infos}:
             members = sorted(i.name for i in infos if i.family == n)
             if not members:
-                raise KeyError(f"no registered estimator has family {n!r}")
+                raise UnknownNameError(f"no registered estimator has family {n!r} (name estimators, or register "
+                                       "one of that family first)")
             out += members
         else:
             out.append(estimator_info(n).name)  # unknown names: the registry's error with "did you mean"
@@ -87,10 +83,6 @@ class Cell:
     cached: bool = False
 
 
-def _safe(part: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+-]", "_", part)[:80]
-
-
 def _trials_sha(ids: Sequence[str]) -> str:
     return hashlib.sha256(json.dumps(list(ids)).encode()).hexdigest()
 
@@ -98,8 +90,9 @@ def _trials_sha(ids: Sequence[str]) -> str:
 def _cell_path(spec: Any, ds: Any, level: Level, ids: Sequence[str], seed: int) -> Path:
     seeded = "" if level.is_clean else f"__seed{seed}"
     return (cache_dir() / "studies" / "robustness" / f"v{__version__}" / ds.sha256[:16]
-            / f"{_safe(level.id)}-{level.key[:12]}"
-            / f"{_safe(spec.name)}__{_safe(spec.version)}__{spec.key[:16]}__{_trials_sha(ids)[:12]}{seeded}.json")
+            / f"{plain_name(level.id)}-{level.key[:12]}"
+            / (f"{plain_name(spec.name)}__{plain_name(spec.version)}__{spec.key[:16]}__{_trials_sha(ids)[:12]}"
+               f"{seeded}.json"))
 
 
 def _load_cell(path: Path) -> Cell | None:
@@ -319,9 +312,10 @@ class RobustnessStudy:
         from imubench.studies.plots import save_degradation
 
         out = Path(out_dir)
-        paths = [atomic_write_json(out / "robustness.json", _finite(self.to_dict())),
+        paths = [atomic_write_json(out / "robustness.json", jsonable(self.to_dict())),
                  atomic_write_text(out / "robustness.md", "# Robustness study\n\n" + self.format() + "\n")]
-        paths += [save_degradation(self, name, out / f"robustness-{_safe(name)}.png") for name in self.dataset_names()]
+        paths += [save_degradation(self, name, out / f"robustness-{plain_name(name)}.png")
+                  for name in self.dataset_names()]
         return paths
 
 
@@ -345,17 +339,6 @@ def _f(x: float | None, signed: bool = False) -> str:
     if x is None:
         return "—"
     return f"{x:+.2f}" if signed else f"{x:.2f}"
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe: NaN/inf become None (a segment without reference can make a mean NaN)."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def run_robustness(
@@ -382,21 +365,22 @@ def run_robustness(
     ``failures``; the other cells go on.
     """
     from imubench import harness
-    from imubench.suite import DEFAULT_DATASETS
+    from imubench.data.catalog import open_dataset
+    from imubench.paper import DEFAULT_DATASETS
 
     t0 = time.perf_counter()
+    if trials is not None and trials < 1:  # before any dataset is opened (or generated)
+        raise InputError(f"--trials must be a positive count of trials, got {trials}")
     names = select_estimators(estimators)
     if not names:
         raise RuntimeError("no estimators are registered (is the 'baselines' package installed?)")
     jobs = harness.default_jobs(jobs)
-    dsets = [harness._resolve_dataset(d, scale) for d in (datasets or DEFAULT_DATASETS)]
+    dsets = [open_dataset(d, scale=scale) for d in (datasets or DEFAULT_DATASETS)]
     lvls = list(levels) if levels else default_levels()
     if not any(lv.is_clean for lv in lvls):
         lvls.insert(0, Level("clean", 0.0, ""))
     if len({lv.id for lv in lvls}) != len(lvls):
-        raise ValueError(f"levels must have distinct ids, got {[lv.id for lv in lvls]}")
-    if trials is not None and trials < 1:
-        raise ValueError(f"trials must be a positive count, got {trials}")
+        raise InputError(f"levels must have distinct ids, got {[lv.id for lv in lvls]}")
     specs, unbuildable = [], []
     for n in names:
         try:
@@ -409,10 +393,11 @@ def run_robustness(
 
         client, own_client = Client(scheduler), True
     study = RobustnessStudy([], lvls, [], [s.name for s in specs], int(seed), split, {}, failures=unbuildable)
-    stats = harness._Stats()
+    stats = harness.JobStats()
+    options = harness.RunOptions(backend, jobs, client)
     try:
         for ds in dsets:
-            _run_dataset(study, ds, specs, split, trials, jobs, backend, client, progress, cache, stats)
+            _run_dataset(study, ds, specs, split, trials, options, progress, cache, stats)
     finally:
         if own_client:
             client.close()
@@ -424,8 +409,8 @@ def run_robustness(
     return study
 
 
-def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, trials: int | None, jobs: int,
-                 backend: str, client: Any, progress: bool, cache: bool, stats: Any) -> None:  # fmt: skip
+def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, trials: int | None,
+                 options: Any, progress: bool, cache: bool, stats: Any) -> None:
     from tqdm.auto import tqdm
 
     from imubench import harness, metrics
@@ -436,7 +421,8 @@ def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, 
     ok = []
     for spec in specs:
         try:
-            harness._probe(spec, ds, split, True, cache)  # stream check on clean data (cached with the jobs)
+            # the stream check on clean data (cached with the jobs)
+            harness.probe(spec, ds, split, stream_check=True, cache=cache)
             ok.append(spec)
         except Exception as err:  # noqa: BLE001 - one estimator's failure must not stop the study
             study.failures.append(f"{spec.name} on {ds.name}: stream check failed: {type(err).__name__}: {err}")
@@ -453,7 +439,7 @@ def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, 
         cell = score.cell()
         if cell.error is None:
             if cache:
-                atomic_write_json(_cell_path(score.spec, ds, score.level, ids, study.seed), _finite(asdict(cell)))
+                atomic_write_json(_cell_path(score.spec, ds, score.level, ids, study.seed), jsonable(asdict(cell)))
         else:
             study.failures.append(f"{score.spec.name} on {ds.name} at {score.level.id}: {cell.error}")
         study.cells.append(cell)
@@ -464,7 +450,7 @@ def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, 
     for i in range(0, len(clean), CLEAN_BATCH):  # the harness holds a batch's predictions (~35 MB each) in memory
         batch = clean[i : i + CLEAN_BATCH]
         calls = [(sc.spec, ds, tid) for tid in ids for sc in batch]
-        done = harness._execute(calls, jobs, backend, client, progress, cache, stats)
+        done = harness.run_jobs(calls, options=options, progress=progress, cache=cache, stats=stats)
         for sc in batch:
             for tid in ids:
                 out = done[(sc.spec.key, ds.sha256, tid)]
@@ -482,8 +468,7 @@ def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, 
     stats.n_computed += len(calls)
     if not calls:
         return
-    it = (harness._iter_local(calls, max(1, int(jobs)), fn=scored_job) if backend == "local"
-          else harness._iter_dask(calls, client, fn=scored_job))  # fmt: skip
+    it = harness.run_calls(scored_job, calls, options=options)
     with tqdm(total=len(calls), disable=not progress, desc=f"perturbed jobs on {ds.name}", unit="job",
               leave=False, file=sys.stderr) as bar:  # fmt: skip
         for key, sha, tid, err, compute_s, error in it:

@@ -15,7 +15,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SegmentSet
-from imubench.rotations_numba import qmul, qrotate
+from imubench.rotations_numba import qmul_tuple, qrotate_tuple
 
 Array = NDArray[np.float64]
 
@@ -255,18 +255,6 @@ _AXIS_INDEX = {"x": 1, "y": 2, "z": 3}
 
 
 @njit(cache=True, inline="always")
-def _qmul(p, q):  # pragma: no cover - compiled
-    """Hamilton product ``p ⊗ q`` of two 4-tuples (:func:`imubench.rotations_numba.qmul`)."""
-    return qmul(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
-
-
-@njit(cache=True, inline="always")
-def _qrot(q, v0, v1, v2):  # pragma: no cover - compiled
-    """``q ⊗ v ⊗ q*`` of a 4-tuple and a 3-vector (:func:`imubench.rotations_numba.qrotate`)."""
-    return qrotate(q[0], q[1], q[2], q[3], v0, v1, v2)
-
-
-@njit(cache=True, inline="always")
 def _qelem(axis, c, s):  # pragma: no cover - compiled
     """Elementary rotation ``(c, s·e_axis)`` (``axis`` 1, 2, 3 = x, y, z; ``c``/``s`` the half-angle cos/sin)."""
     if axis == 1:
@@ -289,8 +277,8 @@ def _fk_kernel(cos_h, sin_h, axes, seg_start, parents, offsets, root_pos, quat, 
     n = cos_h.shape[0]
     n_seg = parents.shape[0]
     for m in range(n):
-        q_yx = _qmul((cos_h[m, 1], 0.0, sin_h[m, 1], 0.0), (cos_h[m, 2], sin_h[m, 2], 0.0, 0.0))
-        q = _qmul((cos_h[m, 0], 0.0, 0.0, sin_h[m, 0]), q_yx)
+        q_yx = qmul_tuple((cos_h[m, 1], 0.0, sin_h[m, 1], 0.0), (cos_h[m, 2], sin_h[m, 2], 0.0, 0.0))
+        q = qmul_tuple((cos_h[m, 0], 0.0, 0.0, sin_h[m, 0]), q_yx)
         quat[m, 0, 0], quat[m, 0, 1], quat[m, 0, 2], quat[m, 0, 3] = q
         pos[m, 0, 0], pos[m, 0, 1], pos[m, 0, 2] = root_pos[m, 0], root_pos[m, 1], root_pos[m, 2]
         for i in range(1, n_seg):
@@ -299,11 +287,11 @@ def _fk_kernel(cos_h, sin_h, axes, seg_start, parents, offsets, root_pos, quat, 
             if j1 > j0:
                 local = _qelem(axes[j0], cos_h[m, 3 + j0], sin_h[m, 3 + j0])
                 for j in range(j0 + 1, j1):
-                    local = _qmul(local, _qelem(axes[j], cos_h[m, 3 + j], sin_h[m, 3 + j]))
+                    local = qmul_tuple(local, _qelem(axes[j], cos_h[m, 3 + j], sin_h[m, 3 + j]))
             par = parents[i]
             qp = (quat[m, par, 0], quat[m, par, 1], quat[m, par, 2], quat[m, par, 3])
-            quat[m, i, 0], quat[m, i, 1], quat[m, i, 2], quat[m, i, 3] = _qmul(qp, local)
-            r0, r1, r2 = _qrot(qp, offsets[i, 0], offsets[i, 1], offsets[i, 2])
+            quat[m, i, 0], quat[m, i, 1], quat[m, i, 2], quat[m, i, 3] = qmul_tuple(qp, local)
+            r0, r1, r2 = qrotate_tuple(qp, offsets[i, 0], offsets[i, 1], offsets[i, 2])
             pos[m, i, 0] = pos[m, par, 0] + r0
             pos[m, i, 1] = pos[m, par, 1] + r1
             pos[m, i, 2] = pos[m, par, 2] + r2

@@ -23,10 +23,11 @@ from numpy.typing import NDArray
 
 from imubench import rotations as rot
 from imubench.data.synth import bspline
-from imubench.data.synth.body import Body, _qmul, _qrot, forward_kinematics
+from imubench.data.synth.body import Body, forward_kinematics
 from imubench.data.synth.field import MagneticField
 from imubench.data.synth.motion import KNOT_RATE, Motion
 from imubench.data.synth.profiles import HardwareProfile
+from imubench.rotations_numba import qmul_tuple, qrotate_tuple
 
 Array = NDArray[np.float64]
 
@@ -145,10 +146,10 @@ def _sensor_kernel(q_seg, p_seg, s2s, q_slip, r, dp, wobble, q_sens, p_sens):  #
     for m in range(n):
         for i in range(n_seg):
             qs = (q_seg[m, i, 0], q_seg[m, i, 1], q_seg[m, i, 2], q_seg[m, i, 3])
-            s2s_t = _qmul((s2s[i, 0], s2s[i, 1], s2s[i, 2], s2s[i, 3]),
+            s2s_t = qmul_tuple((s2s[i, 0], s2s[i, 1], s2s[i, 2], s2s[i, 3]),
                           (q_slip[m, i, 0], q_slip[m, i, 1], q_slip[m, i, 2], q_slip[m, i, 3]))
-            q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3] = _qmul(qs, s2s_t)
-            v0, v1, v2 = _qrot(qs, r[i, 0] + dp[m, i, 0], r[i, 1] + dp[m, i, 1], r[i, 2] + dp[m, i, 2])
+            q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3] = qmul_tuple(qs, s2s_t)
+            v0, v1, v2 = qrotate_tuple(qs, r[i, 0] + dp[m, i, 0], r[i, 1] + dp[m, i, 1], r[i, 2] + dp[m, i, 2])
             p_sens[m, i, 0] = p_seg[m, i, 0] + v0 + wobble[m, i, 0]
             p_sens[m, i, 1] = p_seg[m, i, 1] + v1 + wobble[m, i, 1]
             p_sens[m, i, 2] = p_seg[m, i, 2] + v2 + wobble[m, i, 2]
@@ -189,18 +190,19 @@ def _gyr_acc_kernel(q_sens, q_first, p_sens, p_minus, p_plus, step2, g, dq, acc)
             else:
                 pw, px, py, pz = q_sens[m - 1, i, 0], q_sens[m - 1, i, 1], q_sens[m - 1, i, 2], q_sens[m - 1, i, 3]
             q = (q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3])
-            dq[m, i, 0], dq[m, i, 1], dq[m, i, 2], dq[m, i, 3] = _qmul((pw, -px, -py, -pz), q)
+            dq[m, i, 0], dq[m, i, 1], dq[m, i, 2], dq[m, i, 3] = qmul_tuple((pw, -px, -py, -pz), q)
             a0 = (p_plus[m, i, 0] - 2.0 * p_sens[m, i, 0] + p_minus[m, i, 0]) / step2 + 0.0
             a1 = (p_plus[m, i, 1] - 2.0 * p_sens[m, i, 1] + p_minus[m, i, 1]) / step2 + 0.0
             a2 = (p_plus[m, i, 2] - 2.0 * p_sens[m, i, 2] + p_minus[m, i, 2]) / step2 + g
-            acc[m, i, 0], acc[m, i, 1], acc[m, i, 2] = _qrot((q[0], -q[1], -q[2], -q[3]), a0, a1, a2)
+            acc[m, i, 0], acc[m, i, 1], acc[m, i, 2] = qrotate_tuple((q[0], -q[1], -q[2], -q[3]), a0, a1, a2)
 
 
 @njit(cache=True)
 def _rotate_inverse_kernel(q, v, out):  # pragma: no cover - compiled
     """World vectors ``v`` ``(N, 3)`` into the frames ``q`` ``(N, 4)``: ``q* ⊗ v ⊗ q``, into ``out`` ``(N, 3)``."""
     for k in range(q.shape[0]):
-        out[k, 0], out[k, 1], out[k, 2] = _qrot((q[k, 0], -q[k, 1], -q[k, 2], -q[k, 3]), v[k, 0], v[k, 1], v[k, 2])
+        conj = (q[k, 0], -q[k, 1], -q[k, 2], -q[k, 3])
+        out[k, 0], out[k, 1], out[k, 2] = qrotate_tuple(conj, v[k, 0], v[k, 1], v[k, 2])
 
 
 @dataclass

@@ -18,17 +18,14 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from imubench import metrics
-from imubench.errors import InputError, UnknownNameError
-from imubench.results import Result, read_predictions
-
-
-def _as_result(result: Result | str | os.PathLike[str]) -> Result:
-    return result if isinstance(result, Result) else Result.load(result)
+from imubench.errors import InputError
+from imubench.plots.source import as_result, default_dir, result_stem, trial_estimate
+from imubench.results import Result
 
 
 def boxplot_figure(result: Result | str | os.PathLike[str]) -> Figure:
     """QAD (degrees) per segment as boxes built from the result's percentiles."""
-    r = _as_result(result)
+    r = as_result(result)
     stats = [{"label": s["segment"], "med": s["qad_median_deg"], "q1": s["qad_q25_deg"], "q3": s["qad_q75_deg"],
               "whislo": s["qad_p05_deg"], "whishi": s["qad_p95_deg"], "mean": s["qad_mean_deg"], "fliers": []}
              for s in r.per_segment if s.get("qad_median_deg") is not None]  # fmt: skip
@@ -46,41 +43,6 @@ def boxplot_figure(result: Result | str | os.PathLike[str]) -> Figure:
                  f"{s['qad_std_deg']:.2f}°  (whiskers 5-95 %)", fontsize=10)  # fmt: skip
     ax.grid(axis="y", alpha=0.3)
     return fig
-
-
-def _dataset_for(r: Result, dataset: Any) -> Any:
-    if dataset is not None:
-        return dataset
-    from imubench.data import Dataset, load_dataset
-
-    path = r.files.get("dataset")
-    if path and Path(path).exists():
-        ds = Dataset(path)
-    else:
-        ds = load_dataset(r.dataset["name"], scale=r.dataset.get("scale"), seed=r.seeds.get("dataset") or 0,
-                          generate=False)  # fmt: skip
-    if ds.sha256 != r.dataset["sha256"]:
-        raise InputError(f"dataset {ds.name} at {ds.path} has sha256 {ds.sha256[:12]}, the result was scored on "
-                         f"{r.dataset['sha256'][:12]}")  # fmt: skip
-    return ds
-
-
-def trial_estimate(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
-                   predictions: Any = None) -> tuple[Result, Any, np.ndarray]:  # fmt: skip
-    """The result, the :class:`~imubench.data.Trial` and its estimate ``(T, S, 4)`` (w, x, y, z, segment→NWU
-    world, float64) for ``trial`` (default: the first of the predictions), from the result's predictions file."""
-    r = _as_result(result)
-    if predictions is None:
-        path = r.files.get("predictions")
-        if not path:
-            raise InputError("the result names no predictions file; pass predictions= or re-run evaluate")
-        predictions = read_predictions(path)
-    arrays = predictions.arrays if hasattr(predictions, "arrays") else predictions
-    trial = trial or sorted(arrays)[0]
-    if trial not in arrays:
-        raise UnknownNameError(f"trial {trial!r} is not in the predictions; available: {sorted(arrays)[:5]} ...")
-    tr = _dataset_for(r, dataset).trial(trial)
-    return r, tr, np.asarray(arrays[trial], np.float64)
 
 
 def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None = None, dataset: Any = None,
@@ -110,35 +72,18 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     return fig
 
 
-def result_stem(r: Result) -> str:
-    """File-name stem shared by every picture of one result: estimator, version, dataset and its hash, split."""
-    from imubench.paths import safe_name  # every part safe: no name can write outside the plots folder
-
-    return "__".join(safe_name(x) for x in (r.name, r.estimator["version"],
-                                             f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"]))
-
-
-def default_dir(result: Result | str | os.PathLike[str]) -> Path:
-    """Where a result's pictures go by default: beside the result file, else ``results_dir()/plots``."""
-    from imubench.paths import results_dir
-
-    r = _as_result(result)
-    res = r.files.get("result") or (str(result) if not isinstance(result, Result) else None)
-    return Path(res).parent if res else results_dir() / "plots"
-
-
 def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None,
                 trial: str | None = None, dataset: Any = None, dpi: int = 120,
                 skeleton: bool = False, skeleton_time: float | None = None) -> list[Path]:  # fmt: skip
     """Write the boxplot PNG and, when predictions are available, the QAD-over-time PNG; returns the paths.
 
     ``skeleton`` adds the skeleton picture of ``trial`` at ``skeleton_time`` seconds (default: mid-trial;
-    :func:`imubench.plots_skeleton.skeleton_figure`). ``out_dir`` defaults to the folder of the result file
+    :func:`imubench.plots.skeleton.skeleton_figure`). ``out_dir`` defaults to the folder of the result file
     (or ``results_dir()/plots``).
     """
     from imubench.io import atomic_path
 
-    r = _as_result(result)
+    r = as_result(result)
     out = Path(out_dir) if out_dir is not None else default_dir(result)
     stem = result_stem(r)
     figs = [(out / f"{stem}__qad_box.png", boxplot_figure(r))]
@@ -150,7 +95,7 @@ def plot_result(result: Result | str | os.PathLike[str], out_dir: str | os.PathL
         name = safe_name(trial)
         figs.append((out / f"{stem}__qad_time__{name}.png", fig))
         if skeleton:
-            from imubench.plots_skeleton import skeleton_figure
+            from imubench.plots.skeleton import skeleton_figure
 
             sfig = skeleton_figure(r, trial=trial, time_s=skeleton_time, dataset=dataset)
             at = sfig.get_label()  # the instant drawn, e.g. "t12.5s"

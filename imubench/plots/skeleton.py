@@ -54,7 +54,7 @@ def _reach(sk: kin.Skeleton) -> float:
 
 
 def _top(x: Array) -> float:
-    with metrics._quiet_nan():
+    with metrics.quiet_nan():
         m = float(np.nanmax(x)) if np.size(x) else float("nan")
     return m if np.isfinite(m) and m > 0 else 1.0
 
@@ -203,7 +203,7 @@ class TrialFrames:
         self.qad = metrics.qad(q_est, q_ref, degrees=True)  # (T, S)
         self.p_est, self.p_ref = facing(q_est, q_ref, self.skeleton)
         err = kin.keypoint_errors(q_est, q_ref, self.skeleton)[:, kin.scored_keypoints(self.skeleton)]
-        with metrics._quiet_nan():
+        with metrics.quiet_nan():
             self.pos_cm = np.nanmean(err, axis=1)
             self.mean_qad = np.nanmean(self.qad, axis=1)
         self.time = (np.arange(trial.n_samples) / trial.fs if trial.time is None
@@ -225,7 +225,7 @@ class TrialFrames:
         animation's axes never move."""
         h, v = (np.asarray(a) for a in VIEWS[view])
         pts = np.concatenate([self.p_est, self.p_ref], axis=1)
-        with metrics._quiet_nan():
+        with metrics.quiet_nan():
             xs, ys = pts @ h, pts @ v
             box = [np.nanmin(xs), np.nanmax(xs), np.nanmin(ys), np.nanmax(ys)]
         x0, x1, y0, y1 = (float(b) if np.isfinite(b) else d for b, d in zip(box, (-1, 1, -1, 1), strict=True))
@@ -238,7 +238,7 @@ class TrialFrames:
 
 
 def _frames_for(result: Any, trial: str | None, dataset: Any, predictions: Any) -> TrialFrames:
-    from imubench.plots import trial_estimate
+    from imubench.plots.source import trial_estimate
 
     r, tr, q = trial_estimate(result, trial, dataset, predictions)
     return TrialFrames(q, tr, estimator=r.name, dataset=r.dataset["name"])
@@ -337,7 +337,7 @@ def animate(result: Any, trial: str | None = None, out: str | os.PathLike[str] |
 
 
 def _default_path(result: Any, frames: TrialFrames, kind: str, suffix: str) -> Path:
-    from imubench.plots import _as_result, default_dir, result_stem
+    from imubench.plots.source import as_result, default_dir, result_stem
 
-    stem = result_stem(_as_result(result))
+    stem = result_stem(as_result(result))
     return default_dir(result) / f"{stem}__{kind}__{frames.trial.id.replace('/', '_')}{suffix}"
