@@ -93,6 +93,8 @@ def test_check_command_passes_for_a_baseline() -> None:
          "unknown hardware variant 'quiet'; expected one of profile, noise-free"),
         (["reproduce", "--hardware", "quiet"], "unknown hardware variant 'quiet'"),
         (["home", "--clear", "cache", "--clear", "cach"], "unknown data-home area 'cach'. Did you mean 'cache'"),
+        (["study", "robustness", "-e", "user", "--trials", "1"], "no registered estimator has family 'user'"),
+        (["study", "robustness", "-e", "integral", "--trials", "0"], "--trials must be a positive count"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Path) -> None:
@@ -103,6 +105,15 @@ def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Pa
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_submitting_a_text_file_is_one_line_naming_the_problem_once(tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("not predictions\n")
+    proc = subprocess.run([sys.executable, "-c", "from imubench.cli import main; main()", "submit", "notes.txt",
+                           "-n", "mine"], capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and proc.stderr.count("submission rejected") == 1, proc.stderr
+    assert proc.stderr.startswith("error: submission rejected (leaderboard unchanged): not a readable HDF5 file")
 
 
 def test_stats_tables_name_their_rows() -> None:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from imubench.cli import app
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json
+from imubench.cli.app import app
 
 
 @app.command()
@@ -25,7 +25,7 @@ def submit(
     try:
         outcome = do_submit(predictions, name, meta=str(meta) if meta else None)
     except SubmissionError as err:
-        typer.echo(f"error: submission rejected:\n{err}", err=True)
+        typer.echo(f"error: {err}", err=True)  # the message starts with "submission rejected"
         raise typer.Exit(2) from None
     if fmt is Format.json:
         emit_json({"entry": str(outcome.path), "created": outcome.created, "result": outcome.result.to_dict()})
