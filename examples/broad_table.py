@@ -19,7 +19,7 @@ from imubench.data.catalog import dataset_path
 from imubench.data.dataset import Dataset
 from imubench.data.importers.broad import import_broad
 from imubench.estimators import list_estimators
-from imubench.tune import evaluate_split
+from imubench.studies.tune import evaluate_split
 
 DEFAULT_SOURCE = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"
 

@@ -23,7 +23,7 @@ import pandas as pd
 
 from imubench.data.catalog import HARDWARE_VARIANTS
 from imubench.io import atomic_write_text
-from imubench.reproduce import format_reproduction, reproduce
+from imubench.studies.reproduce import format_reproduction, reproduce
 
 
 def main(argv: list[str] | None = None) -> pd.DataFrame:

@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import imubench
-from imubench import compare, leaderboard
+from imubench import leaderboard
+from imubench.leaderboard import compare
 
 HERE = Path(__file__).resolve().parent
 DATASET = "synth-mtwawinda"

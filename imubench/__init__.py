@@ -12,6 +12,11 @@ Public API::
 
 from __future__ import annotations
 
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+import warnings
 from typing import Any
 
 from imubench._version import __version__
@@ -27,8 +32,8 @@ from imubench.estimators import (
 
 
 def check_estimator(estimator: Any, dataset: Any = None, **kwargs: Any) -> Any:
-    """Run the conformance suite on ``estimator`` (see :func:`imubench.checks.check_estimator`)."""
-    from imubench.checks import check_estimator as _check
+    """Run the conformance suite on ``estimator`` (see :func:`imubench.estimators.checks.check_estimator`)."""
+    from imubench.estimators.checks import check_estimator as _check
 
     return _check(estimator, dataset=dataset, **kwargs)
 
@@ -39,6 +44,48 @@ def evaluate(estimator: Any, dataset: Any, split: str = "test", params: dict[str
     from imubench.harness import evaluate as _evaluate
 
     return _evaluate(estimator, dataset, split=split, params=params, jobs=jobs, **kwargs)
+
+
+#: Modules the layout of issue 25 moved into the packages of their stage: old import path -> new one. The old
+#: paths still import (a stand-in module that forwards every attribute), with a DeprecationWarning.
+MOVED_MODULES = {
+    "imubench.kinematics": "imubench.body.kinematics",
+    "imubench.kinematics_torch": "imubench.body.kinematics_torch",
+    "imubench.data.synth.truth": "imubench.body.floor",
+    "imubench.checks": "imubench.estimators.checks",
+    "imubench.causality": "imubench.estimators.causality",
+    "imubench.plots_skeleton": "imubench.plots.skeleton",
+    "imubench.bench_learned": "imubench.bench.learned",
+    "imubench.envs.overhead": "imubench.bench.overhead",
+    "imubench.envs.toy": "imubench.data.toy",
+    "imubench.compare": "imubench.leaderboard.compare",
+    "imubench.suite": "imubench.studies.suite",
+    "imubench.tune": "imubench.studies.tune",
+    "imubench.reproduce": "imubench.studies.reproduce",
+    "imubench.reproduce_nn": "imubench.studies.reproduce_nn",
+}
+
+
+class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finds only the old paths of :data:`MOVED_MODULES` (it is asked last, after the real files)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        return importlib.util.spec_from_loader(fullname, self) if fullname in MOVED_MODULES else None
+
+    def create_module(self, spec: Any) -> None:
+        return None  # a plain module, filled in below
+
+    def exec_module(self, module: Any) -> None:
+        new = MOVED_MODULES[module.__name__]
+        warnings.warn(f"{module.__name__} moved to {new}; import it from there", DeprecationWarning, stacklevel=2)
+        real = importlib.import_module(new)
+        module.__doc__ = real.__doc__
+        module.__getattr__ = lambda name: getattr(real, name)  # type: ignore[method-assign]
+        module.__dir__ = lambda: dir(real)  # type: ignore[method-assign]
+
+
+if not any(isinstance(f, _MovedModules) for f in sys.meta_path):
+    sys.meta_path.append(_MovedModules())
 
 
 def _register_envs() -> None:

@@ -10,7 +10,7 @@ segment of the split (the paper's figure). ``rmse_*`` are per trial, RMS over th
 (all samples when it has none, BROAD's definition); ``summary.rmse_total_deg/heading_rmse_deg/
 inclination_rmse_deg`` are their mean over trials. Reference samples that are NaN are skipped.
 
-Position rules (segment sets with a kinematic model, :mod:`imubench.kinematics`): both poses go through the
+Position rules (segment sets with a kinematic model, :mod:`imubench.body.kinematics`): both poses go through the
 same model with its default lengths and the root (pelvis) at the origin; ``summary.pos_*_cm`` are pooled over
 every valid sample and non-root keypoint of the split (the root is 0 by construction), ``per_trial[].pos_mean_cm``
 over the trial's samples and keypoints, ``per_keypoint`` over the split's samples, all in centimetres.
@@ -26,7 +26,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from imubench import kinematics, metrics
+from imubench import metrics
+from imubench.body import kinematics
 from imubench.errors import ProblemsError
 from imubench.memo import BytesBoundedCache
 

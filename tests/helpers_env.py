@@ -13,7 +13,7 @@ import pytest
 from imubench.data import Dataset
 from imubench.data.catalog import DATASETS, dataset_path
 from imubench.data.segments import ERGOWEAR, MTWAWINDA, SINGLE_IMU
-from imubench.envs.toy import write_toy_dataset
+from imubench.data.toy import write_toy_dataset
 
 SEGMENTS = {"cip-ergowear": ERGOWEAR.segments, "cip-mtwawinda": MTWAWINDA.segments, "broad": SINGLE_IMU.segments}
 

@@ -86,7 +86,7 @@ def test_fit_lowers_the_training_error_and_records_provenance(small_fit: tuple[P
 
 def test_check_estimator_passes_with_fitted_corrections(small_fit: tuple[Path, dict]) -> None:
     import imubench
-    from imubench.checks import check_estimator
+    from imubench.estimators.checks import check_estimator
 
     est = make_estimator("madgwick-marg-const", corrections=str(small_fit[0]))
     report = check_estimator(est, imubench.load_dataset("synth-mtwawinda", scale="small"), max_samples=200)

@@ -67,7 +67,7 @@ def trained(small, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 @pytest.mark.parametrize("name", CFF)
 def test_trained_models_pass_check_estimator(name: str, small, trained: dict[str, Path]) -> None:  # type: ignore[no-untyped-def]
-    from imubench.checks import check_estimator
+    from imubench.estimators.checks import check_estimator
 
     est = make_estimator(name, weights=str(trained[name]))
     report = check_estimator(est, small, max_samples=80)

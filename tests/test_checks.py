@@ -11,9 +11,9 @@ from helpers_env import toy_file
 
 import imubench
 from imubench import rotations as rot
-from imubench.checks import CheckReport, EstimatorCheckError, check_estimator
 from imubench.data import Dataset
 from imubench.estimators import TrialSpec, register_estimator, unregister_estimator
+from imubench.estimators.checks import CheckReport, EstimatorCheckError, check_estimator
 
 CHECKS = ["interface", "step_output", "estimate_output", "estimate_matches_step", "causality_step",
           "causality_estimate", "causality_prefix", "reset_determinism", "no_magnetometer", "no_reference"]  # fmt: skip
@@ -222,9 +222,9 @@ def test_a_look_ahead_starting_late_in_the_recording_is_caught() -> None:
 
 
 def test_checks_run_one_by_one_or_skipped_by_name() -> None:
-    from imubench import checks
+    from imubench.estimators import checks
 
-    ctx = checks.CheckContext(GyroIntegrator(), list(checks._recordings(None, None, 1, 200)))
+    ctx = checks.check_context(GyroIntegrator(), max_samples=200)
     assert checks.run_check("causality_prefix", ctx).passed
     report = check_estimator(GyroIntegrator(), max_samples=200, skip=["no_magnetometer"])
     assert report["no_magnetometer"].skipped and report.passed
@@ -234,7 +234,7 @@ def test_checks_run_one_by_one_or_skipped_by_name() -> None:
 
 def test_the_prefix_tolerance_admits_float32_drift_and_nothing_that_moves_a_score() -> None:
     from imubench import metrics
-    from imubench.causality import PREFIX_ATOL, LookAheadError, prefix_check
+    from imubench.estimators.causality import PREFIX_ATOL, LookAheadError, prefix_check
 
     rng = np.random.default_rng(3)
     full = rot.normalize(rng.normal(size=(500, 2, 4)))

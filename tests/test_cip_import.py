@@ -341,11 +341,11 @@ def test_imported_fixture_runs_through_datasets_baselines_and_submit(which: str,
 
     from typer.testing import CliRunner
 
-    from imubench import suite
     from imubench.cli import app
     from imubench.data.catalog import dataset_path, load_dataset
     from imubench.leaderboard import load_rows, submit
     from imubench.results import write_predictions
+    from imubench.studies import suite
 
     _fx, rep = request.getfixturevalue(which)
     name = "cip-ergowear" if which == "ergo" else "cip-mtwawinda"

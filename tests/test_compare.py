@@ -9,9 +9,9 @@ import pytest
 from test_results import ToyTilt, make_toy_dataset, offset_predictions
 
 from imubench import leaderboard as lb
-from imubench.compare import compare, format_comparison
 from imubench.data import Dataset
 from imubench.harness import evaluate
+from imubench.leaderboard.compare import compare, format_comparison
 from imubench.results import Result, score_predictions
 
 

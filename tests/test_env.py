@@ -17,9 +17,9 @@ from imubench import metrics
 from imubench import rotations as rot
 from imubench.data import DatasetNotFoundError
 from imubench.data.catalog import DATASETS
+from imubench.data.toy import write_toy_dataset
 from imubench.envs import ENV_IDS, InvalidActionError, TrialEnv
 from imubench.envs._score import score_step
-from imubench.envs.toy import write_toy_dataset
 
 # The only check_env warnings a TrialEnv may raise: unbounded observation Boxes (readings have no true
 # bound) and, for an env built without gymnasium.make, that alternative render modes cannot be tested.
@@ -256,7 +256,7 @@ def test_ansi_render(toy) -> None:
 def test_nan_reference_rows_are_skipped_not_nan_rewards(tmp_path: Path) -> None:
     from imubench.data import Trial
     from imubench.data.format import DatasetMeta, DatasetWriter
-    from imubench.envs.toy import toy_trial
+    from imubench.data.toy import toy_trial
 
     trial: Trial = toy_trial(n_samples=10, segments=("a", "b"), trial_id="t_walk_1", subject="t")
     trial.quat[3, 0] = np.nan

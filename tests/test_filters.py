@@ -227,8 +227,8 @@ def test_defaults_are_the_papers() -> None:
 
 @pytest.mark.parametrize("name", [*CLASSICAL, "vqf-9d", "vqf-6d"])
 def test_check_estimator_passes(name: str) -> None:
-    from imubench.checks import check_estimator
     from imubench.estimators import estimator_info
+    from imubench.estimators.checks import check_estimator
 
     try:
         estimator_info(name)

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from test_results import ToyTilt, make_toy_dataset
 
-from imubench import harness, suite
+from imubench import harness
 from imubench.data import Dataset
 from imubench.estimators import register_estimator, unregister_estimator
 from imubench.results import read_predictions, score_predictions
+from imubench.studies import suite
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +159,7 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
 def _leak_bound_in_worker() -> tuple[int, int]:
     import joblib.externals.loky.process_executor as executor
 
-    harness._allow_worker_caches()
+    harness.allow_worker_caches()
     return int(executor._MAX_MEMORY_LEAK_SIZE), os.getpid()
 
 

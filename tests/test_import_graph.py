@@ -44,3 +44,19 @@ def test_the_tool_finds_a_cycle_and_a_private_use(tmp_path: Path) -> None:
     assert report["cycles"] == [["imubench.a", "imubench.b"]]
     assert [u.split(": ", 1)[1] for u in report["private_uses"]] == ["imubench.b._helper"]
     assert report["flat_modules"] == ["a.py", "b.py"]
+
+
+def test_moved_modules_still_import_from_their_old_path_with_a_warning() -> None:
+    import importlib
+
+    import pytest
+
+    import imubench
+    from imubench.body import kinematics
+
+    for old, new in imubench.MOVED_MODULES.items():
+        assert importlib.util.find_spec(new) is not None, f"{old} -> {new}"
+    sys.modules.pop("imubench.kinematics", None)
+    with pytest.warns(DeprecationWarning, match="moved to imubench.body.kinematics"):
+        from imubench.kinematics import forward_kinematics
+    assert forward_kinematics is kinematics.forward_kinematics

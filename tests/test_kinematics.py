@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from imubench import kinematics as K
-from imubench import kinematics_torch as KT
 from imubench import rotations as R
+from imubench.body import kinematics as K
+from imubench.body import kinematics_torch as KT
 from imubench.data.segments import ERGOWEAR, MTWAWINDA
 
 RNG = np.random.default_rng(5)
@@ -271,9 +271,9 @@ def test_true_keypoints_and_the_model_floor_against_the_simulator(name: str) -> 
     """The simulator's stored origins are keypoints 0..S-1; its distal ends sit one (scaled) bone beyond."""
     from helpers_env import synth_small
 
+    from imubench.body.floor import model_floor, true_keypoints
     from imubench.data.synth.body import REFERENCE_HEIGHT
     from imubench.data.synth.population import subject_height
-    from imubench.data.synth.truth import model_floor, true_keypoints
 
     ds = synth_small(name)
     sk = K.skeleton_for(ds.segments)
@@ -369,7 +369,7 @@ def test_the_scorers_reference_cache_never_outlives_the_file_it_was_read_from(tm
 
 def test_scorer_has_no_position_error_without_a_kinematic_model(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from imubench.data import Dataset
-    from imubench.envs.toy import write_toy_dataset
+    from imubench.data.toy import write_toy_dataset
     from imubench.scoring import score_predictions
 
     ds = Dataset(write_toy_dataset(tmp_path / "one.h5", segments=("imu",), splits={"test": 1}, n_samples=20))

@@ -44,11 +44,11 @@ def test_directory_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     checkout = tmp_path / "checkout"
     (checkout / "leaderboard").mkdir(parents=True)
     (checkout / "pyproject.toml").write_text("")
-    monkeypatch.setattr(lb, "source_root", lambda: checkout)
+    monkeypatch.setattr(lb.store, "source_root", lambda: checkout)
     assert lb.reference_dir() == checkout / "leaderboard"
     assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
     # ... an installed package has no reference board.
-    monkeypatch.setattr(lb, "source_root", lambda: tmp_path / "site-packages")
+    monkeypatch.setattr(lb.store, "source_root", lambda: tmp_path / "site-packages")
     assert lb.reference_dir() is None
     assert lb.leaderboard_dir() == tmp_path / "home" / "leaderboard"
     assert sysinfo.source_root().name  # the real helper still resolves

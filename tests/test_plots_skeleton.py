@@ -9,12 +9,12 @@ import pytest
 from PIL import Image
 from test_results import ToyTilt
 
-from imubench import kinematics as kin
 from imubench import metrics
+from imubench.body import kinematics as kin
 from imubench.data import Dataset
 from imubench.data.segments import ERGOWEAR, MTWAWINDA
+from imubench.data.toy import write_toy_dataset
 from imubench.envs import TrialEnv
-from imubench.envs.toy import write_toy_dataset
 from imubench.harness import evaluate
 from imubench.plots import plot_result
 from imubench.plots.skeleton import VIEWS, TrialFrames, animate, facing, skeleton_figure

@@ -211,7 +211,7 @@ def test_reference_and_local_rows_share_one_release_table(ergo_small: Dataset, t
 
 
 def test_baselines_are_data_driven_and_include_vqf() -> None:
-    from imubench.suite import baseline_names
+    from imubench.studies.suite import baseline_names
 
     names = baseline_names()
     assert {"vqf-9d", "vqf-6d", "madgwick-marg", "integral"} <= set(names)

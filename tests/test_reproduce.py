@@ -2,7 +2,7 @@
 
 import pytest
 
-from imubench.reproduce import (
+from imubench.studies.reproduce import (
     PAPER_CLASSICAL,
     PAPER_ESTIMATORS,
     build_table,
@@ -84,7 +84,7 @@ def test_orderings_are_per_dataset_and_seed():
 def test_beside_paper_from_results_keeps_only_paper_rows() -> None:
     from types import SimpleNamespace
 
-    from imubench.reproduce import format_beside_paper, table_from_results
+    from imubench.studies.reproduce import format_beside_paper, table_from_results
 
     def res(ds: str, est: str, mean: float) -> SimpleNamespace:
         return SimpleNamespace(dataset={"name": ds, "seed": 0, "scale": 1.0}, estimator={"name": est},

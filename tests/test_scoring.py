@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from imubench import kinematics as K
 from imubench import metrics as M
 from imubench import scoring
+from imubench.body import kinematics as K
 from imubench.data.segments import MTWAWINDA
 
 RNG = np.random.default_rng(11)

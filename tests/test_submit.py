@@ -16,7 +16,7 @@ from test_results import ToyTilt, make_toy_dataset, offset_predictions
 from imubench import leaderboard as lb
 from imubench.data import Dataset
 from imubench.estimators import run_trial
-from imubench.harness import _inputs, _trial_spec, evaluate
+from imubench.harness import evaluate, trial_inputs, trial_spec
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_hand_written_predictions_score_like_evaluate(toy: Dataset, tmp_path: Pa
     arrays = {}
     for tid in toy.split("test"):
         tr = toy.trial(tid)
-        arrays[tid] = run_trial(est, *_inputs(tr), _trial_spec(toy, tr))  # float64, outside the harness
+        arrays[tid] = run_trial(est, *trial_inputs(tr), trial_spec(toy, tr))  # float64, outside the harness
     path = _hand_write(tmp_path / "mine.h5", arrays, {"name": "toy", "sha256": toy.sha256})
     out = lb.submit(path, "my-tilt", meta={"version": "2"}, directory=tmp_path / "lb", dataset=toy)
     ref = evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "ev")

@@ -12,7 +12,7 @@ from imubench import rotations as rot
 from imubench.data.dataset import Dataset
 from imubench.data.format import DatasetMeta, DatasetWriter
 from imubench.data.trial import Trial
-from imubench.tune import TEST_LABEL, format_result, parse_grid, tune
+from imubench.studies.tune import TEST_LABEL, format_result, parse_grid, tune
 
 FS = 50.0
 

@@ -32,15 +32,24 @@ from pathlib import Path
 
 ROOTS = ("imubench", "baselines")
 
-#: The stages of the flow, earliest first; a module may import its own stage and earlier ones.
-#: Matched by the longest dotted prefix. Modules outside every prefix (foundation modules, cli, tools) take
-#: no part in the upward check.
+#: The stages of the flow, earliest first; a module may import its own stage and earlier ones, never a later one.
+#: Matched by the longest dotted prefix; the foundation modules directly in ``imubench/`` (errors, paths, io,
+#: rotations*, metrics, scoring, paper, ...) are below every stage and take no part in the check. ``results``
+#: (the record types: identity, predictions files, the result schema) sits below the harness that fills them;
+#: the gymnasium view of a trial (``envs``) uses the estimator contract and the skeleton picture, and only the
+#: studies and benchmarks use it, so it sits above both.
 STAGES: tuple[tuple[str, ...], ...] = (
     ("imubench.data",),
+    ("imubench.body",),
     ("imubench.estimators",),
-    ("imubench.harness",),
     ("imubench.results",),
+    ("imubench.harness",),
     ("imubench.leaderboard",),
+    ("imubench.plots",),
+    ("imubench.envs",),
+    ("imubench.training",),
+    ("imubench.bench", "imubench.studies", "imubench.site", "baselines"),
+    ("imubench.cli",),
 )
 
 
@@ -308,8 +317,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result, indent=2, ensure_ascii=False))
         return 0
     print(f"{result['modules']} modules, {result['edges']} import edges (imubench/, baselines/)")
+    flow = " → ".join("/".join(p.split(".")[-1] for p in stage) for stage in STAGES)
     for key, title in (("cycles", "import cycles"), ("private_uses", "uses of another module's _private names"),
-                       ("upward_imports", "upward imports (" + " → ".join(s[0] for s in STAGES) + ")")):
+                       ("upward_imports", f"upward imports ({flow})")):
         items = result[key]
         print(f"\n{len(items)} {title}")
         for item in items:

@@ -82,8 +82,8 @@ def compare(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI over trials."""
-    from imubench.compare import compare as do_compare
-    from imubench.compare import format_comparison
+    from imubench.leaderboard.compare import compare as do_compare
+    from imubench.leaderboard.compare import format_comparison
 
     result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed)
     if fmt is Format.json:

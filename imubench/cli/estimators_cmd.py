@@ -49,9 +49,9 @@ def check(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Run the conformance suite (shape, unit norm, estimate == step, causality, determinism, no leaks)."""
-    from imubench.checks import check_estimator
     from imubench.cli._common import parse_params
     from imubench.estimators import make_estimator
+    from imubench.estimators.checks import check_estimator
 
     report = check_estimator(make_estimator(estimator, **parse_params(param)), dataset, raise_on_failure=False)
     if fmt is Format.json:

@@ -36,8 +36,8 @@ def kinematics_floor(
 ) -> None:
     """Position error (cm, root-relative) of the kinematic model fed the reference orientations, against the
     simulator's true keypoints: the floor under any estimator's position error."""
+    from imubench.body.floor import model_floor
     from imubench.data import load_dataset
-    from imubench.data.synth.truth import model_floor
 
     ds = load_dataset(dataset, scale=scale, generate=False)
     floor = model_floor(ds, split, subject_lengths=subject_lengths)

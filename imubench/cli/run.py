@@ -51,7 +51,7 @@ def run_baselines(
 ) -> None:
     """Every baseline on the test split of each dataset; entries on your local board (data home), printed
     beside the committed reference rows of the same dataset release."""
-    from imubench.suite import run_baselines as run
+    from imubench.studies.suite import run_baselines as run
 
     if reference and scale is not None and parse_scale(scale) not in (None, 1.0, "1.0", "1"):
         fail("--reference holds the default releases only (scale 1.0); drop --scale")
@@ -76,7 +76,7 @@ def run_baselines(
 
 def _beside_paper(report: object) -> str:
     """Our classical-filter means beside the paper's table, for the synthetic datasets that were run."""
-    from imubench.reproduce import format_beside_paper
+    from imubench.studies.reproduce import format_beside_paper
 
     return format_beside_paper(getattr(report, "results", []))
 
@@ -95,8 +95,8 @@ def reproduce(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
-    from imubench import reproduce as repro
-    from imubench import reproduce_nn
+    from imubench.studies import reproduce as repro
+    from imubench.studies import reproduce_nn
 
     if budget:
         workers = None if jobs is None else resolve_jobs(jobs)
@@ -132,7 +132,7 @@ def tune(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Trial-agnostic tuning: one parameter set minimising the mean per-trial error on a non-test split."""
-    from imubench import tune as tuning
+    from imubench.studies import tune as tuning
 
     result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs),
                          scale=parse_scale(scale))
@@ -154,7 +154,7 @@ def bench(
 ) -> None:
     """Speed of every baseline (streaming and batch) beside ahrs and vqf, in one run, with ratios."""
     from imubench import bench as benchmark
-    from imubench import bench_learned
+    from imubench.bench import learned as bench_learned
 
     if segments < 1 or seconds <= 0 or fs <= 0 or repeats < 1:
         fail("--segments, --seconds, --fs and --repeats must be positive")

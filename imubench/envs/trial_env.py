@@ -80,7 +80,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
             raise InputError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self._canvas: Any = None
-        from imubench.kinematics import KinematicsError, skeleton_for
+        from imubench.body.kinematics import KinematicsError, skeleton_for
 
         modes = list(type(self).metadata["render_modes"])
         try:
@@ -200,7 +200,7 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         return f"trial {self._loaded} sample {self._k}/{self._t} mean QAD {qad:.2f} deg\n"
 
     def _render_rgb(self) -> NDArray[np.uint8]:
-        from imubench import kinematics as kin
+        from imubench.body import kinematics as kin
         from imubench.plots.skeleton import SkeletonCanvas, facing
 
         sk = kin.skeleton_for(self.dataset.segments)

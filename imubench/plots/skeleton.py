@@ -1,6 +1,6 @@
 """Skeleton pictures: the estimated pose over the reference one, from a few viewpoints (Agg, headless).
 
-Both poses go through :mod:`imubench.kinematics` with the root (pelvis) at the origin and are turned by the
+Both poses go through :mod:`imubench.body.kinematics` with the root (pelvis) at the origin and are turned by the
 *reference* pelvis heading, so the front view always faces the body; a heading error of the estimate stays
 visible as a turned estimate. Views are orthographic: ``front`` (looking at the body, its left on the right of
 the picture), ``side`` (from its right, forward to the right) and ``top`` (from above, forward up). The
@@ -26,9 +26,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from numpy.typing import NDArray
 
-from imubench import kinematics as kin
 from imubench import metrics
 from imubench import rotations as rot
+from imubench.body import kinematics as kin
 from imubench.errors import InputError
 
 Array = NDArray[np.float64]

@@ -3,7 +3,7 @@
 Rows come from :func:`imubench.leaderboard.load_rows` (deduplicated and ranked exactly as the Markdown
 board), the full entry of each row from :func:`imubench.leaderboard.load_entries` by its content hash.
 Nothing here knows estimator names: families, sources and optional columns (position error) are read from
-the rows and entries, and the paper's published values from :mod:`imubench.reproduce`.
+the rows and entries, and the paper's published values from :mod:`imubench.studies.reproduce`.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def position_cm(row: lb.Row, entry: dict[str, Any]) -> float | None:
 
 def _paper_for(dataset: str) -> dict[str, Any]:
     """``{estimator: PaperRow}`` of the paper's table for a dataset name; {} where the paper has none."""
-    from imubench import reproduce
+    from imubench.studies import reproduce
 
     try:
         return dict(reproduce.PAPER_CLASSICAL[reproduce.family_of(dataset)])

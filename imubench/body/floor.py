@@ -1,5 +1,5 @@
 """What the simulator knows beyond the stored file: the true keypoint positions of a synthetic trial, and
-how far the suite's kinematic model (:mod:`imubench.kinematics`) is from them (the floor of any position error).
+how far the suite's kinematic model (:mod:`imubench.body.kinematics`) is from them (the floor of any position error).
 
 A synthetic trial stores the true segment origins (``pos``, m, NWU world); those are keypoints ``0..S-1``.
 The distal keypoints (head top, fingertips, toes) are the ends of the simulator's own bones, scaled to the
@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imubench import kinematics as kin
 from imubench import rotations as rot
+from imubench.body import kinematics as kin
 from imubench.data.synth.body import REFERENCE_HEIGHT, SKELETONS
 from imubench.data.synth.population import subject_height
 from imubench.data.trial import Trial
@@ -25,7 +25,7 @@ Array = NDArray[np.float64]
 
 def true_keypoints(trial: Trial, seed: int) -> Array:
     """The simulator's keypoint positions ``(T, K, 3)`` (m, NWU world) of a synthetic trial made with ``seed``,
-    in the keypoint order of :func:`imubench.kinematics.skeleton_for` ``(trial.segments)``."""
+    in the keypoint order of :func:`imubench.body.kinematics.skeleton_for` ``(trial.segments)``."""
     sk = kin.skeleton_for(trial.segments)
     if trial.pos is None:
         raise InputError(f"trial {trial.id!r} stores no segment positions (pos); only synthetic trials have them")

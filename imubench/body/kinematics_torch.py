@@ -1,4 +1,4 @@
-"""Torch twin of :mod:`imubench.kinematics` for training losses (same skeletons, same results).
+"""Torch twin of :mod:`imubench.body.kinematics` for training losses (same skeletons, same results).
 
 Quaternions ``(..., S, 4)`` are ``w, x, y, z`` segment → NWU world; positions are metres; errors are cm.
 Autograd friendly (no in-place writes; quaternions are normalised safely), works in float32 and float64
@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from torch import Tensor
 
 from imubench import rotations_torch as rt
-from imubench.kinematics import CM, KinematicsError, Skeleton, skeleton_for
+from imubench.body.kinematics import CM, KinematicsError, Skeleton, skeleton_for
 
 
 def forward_kinematics(
@@ -26,7 +26,7 @@ def forward_kinematics(
     root_position: Tensor | None = None,
 ) -> Tensor:
     """Keypoint positions ``(..., K, 3)`` (m) from segment orientations ``(..., S, 4)``; see
-    :func:`imubench.kinematics.forward_kinematics` (root at the origin or at ``root_position`` ``(..., 3)``)."""
+    :func:`imubench.body.kinematics.forward_kinematics` (root at the origin or at ``root_position`` ``(..., 3)``)."""
     sk = skeleton_for(skeleton)
     q = quat if isinstance(quat, Tensor) else torch.as_tensor(quat)
     if not q.is_floating_point():
@@ -57,7 +57,7 @@ def keypoint_errors(
     scale: float = 1.0,
     eps: float = 1e-12,
 ) -> Tensor:
-    """Root-relative keypoint position error ``(..., K)`` in cm, as :func:`imubench.kinematics.keypoint_errors`.
+    """Root-relative keypoint position error ``(..., K)`` in cm, as :func:`imubench.body.kinematics.keypoint_errors`.
 
     ``eps`` inside the norm keeps the gradient finite at zero error (a zero error reads ``≈ 100·eps`` cm).
     """

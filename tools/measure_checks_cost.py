@@ -2,7 +2,7 @@
 
 Not part of pytest (it evaluates a filter twice over a full-scale test split)::
 
-    PYTHONPATH=. python tests/measure_checks_cost.py synth-mtwawinda madgwick-marg --both
+    python tools/measure_checks_cost.py synth-mtwawinda madgwick-marg --both
 
 Prints JSON: the time to read the test split with and without hash verification, and the evaluation wall
 time and compute with the checks on and off (``--both``: on, off, on, off, so warm-up does not favour either).

@@ -34,7 +34,7 @@ def learned_step_latency(names: Sequence[str] = BENCH_LEARNED, steps: int = 600,
 
     Estimators that are not registered or have no weights for a dataset are listed with ``status``.
     """
-    from imubench.bench import bench_signal
+    from imubench.bench.classical import bench_signal
     from imubench.data.segments import SEGMENT_SETS
     from imubench.errors import ImubenchError
     from imubench.estimators import TrialSpec, estimator_info, make_estimator

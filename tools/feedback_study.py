@@ -1,4 +1,4 @@
-"""Why the feedback CFF networks diverge, measured: ``python -m baselines.cff.feedback_study [--dataset D]``.
+"""Why the feedback CFF networks diverge, measured: ``python tools/feedback_study.py [--dataset D]``.
 
 For each stabiliser setting it trains ``lstm-mg-feedback``'s network for a few optimiser steps on training windows
 (the pipeline's loss, clipping and optimiser) and records, per step: the loss, the gradient norm before

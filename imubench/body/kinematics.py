@@ -11,7 +11,7 @@ sensor; they ride on a parent segment with the fixed rotation §6 gives: the sca
 
 Quaternions are ``(w, x, y, z)``, rotating segment → NWU world; positions are metres in the world frame,
 with the root keypoint at the origin (or at a given root trajectory). The torch twin is
-:mod:`imubench.kinematics_torch` (same skeletons, same results to 1e-12 in float64).
+:mod:`imubench.body.kinematics_torch` (same skeletons, same results to 1e-12 in float64).
 """
 
 from __future__ import annotations

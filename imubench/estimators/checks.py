@@ -17,9 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imubench import causality
 from imubench.errors import ImubenchError, InputError, UnknownNameError
-from imubench.estimators import TrialSpec, make_estimator
+from imubench.estimators import TrialSpec, causality, make_estimator
 
 #: The only fields an estimator may be told before a trial.
 ALLOWED_SPEC_FIELDS = frozenset({"segments", "fs", "dataset", "use_magnetometer"})
@@ -86,7 +85,9 @@ class EstimatorCheckError(ImubenchError, AssertionError):
 
 
 @dataclass
-class _Recording:
+class Recording:
+    """One recording the checks run on: a trial's readings (``(T, S, 3)`` float32), ``dt`` and its spec."""
+
     name: str
     spec: TrialSpec
     acc: NDArray[np.float32]
@@ -134,12 +135,12 @@ def check_estimator(
         raise InputError(f"trials must be >= 1, got {trials}")
     est = make_estimator(estimator) if isinstance(estimator, str) else estimator
     label = estimator if isinstance(estimator, str) else getattr(est, "registry_name", type(est).__name__)
-    recs = list(_recordings(dataset, split, trials, max_samples))
-    report = CheckReport(estimator=str(label), recordings=[r.name for r in recs])
+    ctx = check_context(est, dataset, split=split, trials=trials, max_samples=max_samples, atol=atol)
+    report = CheckReport(estimator=str(label), recordings=[r.name for r in ctx.recs])
     unknown = [n for n in skip if n not in CHECK_NAMES]
     if unknown:
         raise UnknownNameError.of("check", unknown[0], CHECK_NAMES)
-    _run_checks(CheckContext(est, recs, atol), report, tuple(skip))
+    _run_checks(ctx, report, tuple(skip))
     if raise_on_failure and not report.passed:
         raise EstimatorCheckError(report)
     return report
@@ -150,11 +151,13 @@ def check_estimator(
 # ----------------------------------------------------------------------------------------------------
 
 
-def _recordings(dataset: Any, split: str | None, trials: int, max_samples: int | None) -> Iterator[_Recording]:
+def recordings(dataset: Any = None, split: str | None = None, trials: int = 1,
+               max_samples: int | None = None) -> Iterator[Recording]:
+    """The recordings :func:`check_estimator` runs on (its ``dataset``, ``split``, ``trials``, ``max_samples``)."""
     from imubench.data import Dataset, Trial
 
     if dataset is None:
-        from imubench.envs.toy import toy_trial
+        from imubench.data.toy import toy_trial
 
         n = BUILTIN_SAMPLES if max_samples is None else max_samples
         yield _from_trial(toy_trial(n_samples=n, seed=0), BUILTIN_NAME, n)
@@ -172,12 +175,12 @@ def _recordings(dataset: Any, split: str | None, trials: int, max_samples: int |
         yield _from_trial(dataset.trial(tid), dataset.name, max_samples)
 
 
-def _from_trial(trial: Any, dataset_name: str, max_samples: int | None) -> _Recording:
+def _from_trial(trial: Any, dataset_name: str, max_samples: int | None) -> Recording:
     n = trial.n_samples if max_samples is None else min(trial.n_samples, max_samples)
     if n < 4:
         raise InputError(f"trial {trial.id!r} has {trial.n_samples} samples; check_estimator needs at least 4")
     spec = TrialSpec(segments=tuple(trial.segments), fs=float(trial.fs), dataset=dataset_name)
-    return _Recording(
+    return Recording(
         name=f"{dataset_name}:{trial.id}[:{n}]", spec=spec,
         acc=np.array(trial.acc[:n], dtype=np.float32), gyr=np.array(trial.gyr[:n], dtype=np.float32),
         mag=np.array(trial.mag[:n], dtype=np.float32), dt=np.array(trial.dt()[:n], dtype=np.float64),
@@ -185,13 +188,13 @@ def _from_trial(trial: Any, dataset_name: str, max_samples: int | None) -> _Reco
     )  # fmt: skip
 
 
-def _prefix(rec: _Recording, k: int) -> _Recording:
+def _prefix(rec: Recording, k: int) -> Recording:
     """The first ``k`` samples of ``rec``."""
     return dataclasses.replace(rec, acc=rec.acc[:k].copy(), gyr=rec.gyr[:k].copy(), mag=rec.mag[:k].copy(),
                                dt=rec.dt[:k].copy())
 
 
-def _perturb_after(rec: _Recording, t: int, seed: int) -> _Recording:
+def _perturb_after(rec: Recording, t: int, seed: int) -> Recording:
     """A copy whose inputs after sample ``t`` are replaced by different, still plausible readings."""
     rng = np.random.default_rng(seed)
     out = dataclasses.replace(rec, acc=rec.acc.copy(), gyr=rec.gyr.copy(), mag=rec.mag.copy(), dt=rec.dt.copy())
@@ -208,7 +211,7 @@ def _perturb_after(rec: _Recording, t: int, seed: int) -> _Recording:
 # ----------------------------------------------------------------------------------------------------
 
 
-def _stream(est: Any, rec: _Recording) -> NDArray[np.float64]:
+def _stream(est: Any, rec: Recording) -> NDArray[np.float64]:
     """Reset, then step through ``rec`` with fresh copies of each sample; ``(T, S, 4)``."""
     s = rec.spec.n_segments
     est.reset(rec.spec)
@@ -221,7 +224,7 @@ def _stream(est: Any, rec: _Recording) -> NDArray[np.float64]:
     return out
 
 
-def _batch(est: Any, rec: _Recording, dt: Any = None) -> NDArray[np.float64]:
+def _batch(est: Any, rec: Recording, dt: Any = None) -> NDArray[np.float64]:
     """Reset, then ``estimate`` the whole recording; ``(T, S, 4)``."""
     expected = (rec.n_samples, rec.spec.n_segments, 4)
     est.reset(rec.spec)
@@ -264,7 +267,7 @@ class CheckContext:
     :func:`check_estimate_output`; a check that needs them computes them when they are missing)."""
 
     est: Any
-    recs: list[_Recording]
+    recs: list[Recording]
     atol: float = 1e-6
     streamed: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     batched: dict[str, NDArray[np.float64]] = field(default_factory=dict)
@@ -273,15 +276,24 @@ class CheckContext:
     def has_estimate(self) -> bool:
         return callable(getattr(self.est, "estimate", None))
 
-    def stream(self, rec: _Recording) -> NDArray[np.float64]:
+    def stream(self, rec: Recording) -> NDArray[np.float64]:
         if rec.name not in self.streamed:
             self.streamed[rec.name] = _stream(self.est, rec)
         return self.streamed[rec.name]
 
-    def batch(self, rec: _Recording) -> NDArray[np.float64]:
+    def batch(self, rec: Recording) -> NDArray[np.float64]:
         if rec.name not in self.batched:
             self.batched[rec.name] = _batch(self.est, rec)
         return self.batched[rec.name]
+
+
+def check_context(estimator: Any, dataset: Any = None, *, split: str | None = None, trials: int = 1,
+                  max_samples: int | None = None, atol: float = 1e-6) -> CheckContext:
+    """The :class:`CheckContext` of ``estimator`` (an instance or a registered name) on the recordings
+    :func:`check_estimator` would use, so that :func:`run_check` runs one check alone:
+    ``run_check("causality_prefix", check_context(est, max_samples=200))``."""
+    est = make_estimator(estimator) if isinstance(estimator, str) else estimator
+    return CheckContext(est, list(recordings(dataset, split, trials, max_samples)), atol)
 
 
 def check_interface(ctx: CheckContext) -> str:
@@ -322,8 +334,8 @@ def check_estimate_matches_step(ctx: CheckContext) -> str:
     return f"max difference {worst:.2g}"
 
 
-def _causal(ctx: CheckContext, run: Callable[[Any, _Recording], NDArray[np.float64]],
-            ref: Callable[[_Recording], NDArray[np.float64]], what: str) -> str:  # fmt: skip
+def _causal(ctx: CheckContext, run: Callable[[Any, Recording], NDArray[np.float64]],
+            ref: Callable[[Recording], NDArray[np.float64]], what: str) -> str:  # fmt: skip
     for i, rec in enumerate(ctx.recs):
         for t in (rec.n_samples // 4, rec.n_samples // 2):
             q = run(ctx.est, _perturb_after(rec, t, seed=i))
@@ -351,13 +363,13 @@ PREFIX_CUTS = 4
 
 def check_causality_prefix(ctx: CheckContext) -> str:
     """Whole-recording prefix consistency: ``estimate(x[:k]) == estimate(x)[:k]`` at seeded cut points spread
-    over the whole recording (:mod:`imubench.causality`), so a look-ahead starting anywhere is caught."""
+    over the whole recording (:mod:`imubench.estimators.causality`), so a look-ahead starting anywhere is caught."""
     worst = 0.0
     for rec in ctx.recs:
         full = ctx.batch(rec)
         cuts = causality.cut_points(rec.n_samples, f"check_estimator:{rec.name}", PREFIX_CUTS)
 
-        def run(k: int, rec: _Recording = rec) -> NDArray[np.float64]:
+        def run(k: int, rec: Recording = rec) -> NDArray[np.float64]:
             return _batch(ctx.est, _prefix(rec, k))
 
         try:

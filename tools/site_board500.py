@@ -1,6 +1,6 @@
 """Make a 500-entry leaderboard from the committed one, to measure the site's size and render time.
 
-    python tests/site_board500.py /tmp/lb500
+    python tools/site_board500.py /tmp/lb500
     IMUBENCH_LEADERBOARD=/tmp/lb500 imubench leaderboard --format html --out /tmp/site500 --no-stats
 
 Each of the committed entries (real per-trial and per-segment tables, 51 or 41 trials, 9 or 17 segments)

@@ -1,6 +1,6 @@
 """Measure the torch Madgwick twin against the numba kernel: agreement on full trials and batched speed.
 
-``python -m baselines.filters.madgwick_torch_check [--datasets synth-mtwawinda synth-ergowear] [--device cpu]``
+``python tools/madgwick_torch_check.py [--datasets synth-mtwawinda synth-ergowear] [--device cpu]``
 
 Agreement: the longest test trial of each dataset (the default scale, generated on first use), float64, the
 same TRIAD start and inputs, for the MARG, IMU and rejection variants: the largest QAD between the two

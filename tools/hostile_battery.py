@@ -2,7 +2,7 @@
 
 Run it (not part of pytest; it generates a small dataset in a temporary home, about a minute)::
 
-    PYTHONPATH=. python tests/hostile_battery.py [--json]
+    python tools/hostile_battery.py [--json]
 
 Every case runs in-process through :func:`imubench.cli.main` with a snapshot of every file of the data home
 and the leaderboard before and after. Each case is classified: ``one-line`` (exit 2, one ``error:`` line, no

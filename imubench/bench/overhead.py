@@ -1,4 +1,4 @@
-"""Measure the env's own cost per step (no estimator work): ``python -m imubench.envs.overhead``.
+"""Measure the env's own cost per step (no estimator work): ``python -m imubench.bench.overhead``.
 
 Drives whole episodes with a fixed precomputed action and reports microseconds per step, the median of
 ``repeats`` episodes, for the raw :class:`TrialEnv` and for the same env behind ``gymnasium.make``'s
@@ -18,7 +18,7 @@ import gymnasium
 import numpy as np
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker
 
-from imubench.envs.toy import write_toy_dataset
+from imubench.data.toy import write_toy_dataset
 from imubench.envs.trial_env import TrialEnv
 
 

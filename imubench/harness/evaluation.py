@@ -1,0 +1,201 @@
+"""Evaluate: probe, run (cached) and score every (estimator, dataset) pair (:func:`run_pairs`), build each
+:class:`~imubench.results.Result` and write the result and predictions files; :func:`evaluate` for one.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from imubench.estimators.recipe import EstimatorSpec, resolve_estimator
+from imubench.harness.backends import RunOptions, allow_worker_caches, default_jobs
+from imubench.harness.jobs import EvaluationError, JobFailure, JobOutput, JobStats, run_jobs
+from imubench.harness.probe import probe_or_failure
+from imubench.paths import results_dir, safe_name
+from imubench.results import Result, dataset_record, predictions_sha256, split_record, write_predictions
+from imubench.scoring import PredictionsError, score_predictions
+from imubench.sysinfo import environment
+
+
+def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
+    """File stem ``<estimator>__<version>__p<params8>__<dataset>-<sha12>__<split>`` of result and predictions files.
+
+    Every part is a safe file-name component (:func:`imubench.paths.safe_name`), so no name can write outside
+    the results folder; ``params8`` is the start of the estimator's key (name, version and parameters), so
+    evaluating other parameters never overwrites an earlier result.
+    """
+    return (f"{safe_name(spec.name)}__{safe_name(spec.version)}__p{spec.key[:8]}__{safe_name(dataset.name)}-"
+            f"{dataset.sha256[:12]}__{safe_name(split)}")
+
+
+def _prefix_summary(outputs: dict[str, JobOutput]) -> dict[str, Any]:
+    """How the whole-trial causality check went over a split's jobs: trials checked, worst difference, cost."""
+    checked = [o.prefix for o in outputs.values() if o.prefix.get("checked")]
+    return {"n_trials_checked": len(checked), "n_trials": len(outputs),
+            "max_abs_diff": max((p["max_abs_diff"] for p in checked), default=None),
+            "extra_compute_s": sum(p.get("extra_s", 0.0) for p in checked)}  # fmt: skip
+
+
+def _training_provenance(spec: EstimatorSpec, dataset: Any) -> dict[str, Any] | None:
+    """How a learned estimator's weights for ``dataset`` were trained (``training_provenance``), else None."""
+    record = getattr(spec.build(), "training_provenance", None)
+    return record(dataset.name) if callable(record) else None
+
+
+def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput],
+                  probe: dict[str, Any], out_dir: Path | None, wall_s: float) -> Result:  # fmt: skip
+    arrays = {tid: outputs[tid].q for tid in dataset.split(split)}
+    scores = score_predictions(arrays, dataset, split)  # the same function submit uses
+    compute = sum(o.compute_s for o in outputs.values())
+    n_seg_samples = sum(a.shape[0] * a.shape[1] for a in arrays.values())
+    n_frames = sum(a.shape[0] for a in arrays.values())
+    lat = probe["latency"]
+    summary = {**scores["summary"], "latency_ms_median": lat["latency_ms_median"],
+               "latency_ms_std": lat["latency_ms_std"],
+               "throughput_samples_per_s": n_seg_samples / compute if compute > 0 else None,
+               "throughput_frames_per_s": n_frames / compute if compute > 0 else None}  # fmt: skip
+    pred_sha = predictions_sha256(arrays)
+    result = Result(
+        dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=spec.record(),
+        summary=summary, per_trial=scores["per_trial"], per_segment=scores["per_segment"],
+        per_keypoint=scores["per_keypoint"],
+        environment=environment(), date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s,
+        seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
+        provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
+                    "weights_sha256": spec.weights_sha256, "stream_check": {**probe["stream"],
+                                                                            "prefix": _prefix_summary(outputs)},
+                    "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions",
+                    "training": _training_provenance(spec, dataset)},
+        timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
+                "n_cached": sum(o.cached for o in outputs.values())},
+    )  # fmt: skip
+    if out_dir is not None:
+        stem = output_stem(spec, dataset, split)
+        pred_path = out_dir / f"{stem}.predictions.h5"
+        res_path = out_dir / f"{stem}.json"
+        write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record())
+        result.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}
+        result.save(res_path)
+    return result
+
+
+def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput], probe: dict[str, Any],
+                out_dir: Path | None, wall_s: float) -> Result | str:
+    """:func:`_build_result` in whatever process this runs; a predictions problem comes back as its message."""
+    allow_worker_caches()
+    try:
+        return _build_result(spec, dataset, split, outputs, probe, out_dir, wall_s)
+    except PredictionsError as err:
+        return str(err)
+
+
+def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *, options: RunOptions,
+              stream_check: bool = True, progress: bool = True, cache: bool = False, out_dir: Path | None = None,
+              strict: bool = False, phases: dict[str, float] | None = None,
+              ) -> tuple[list[Result], list[JobFailure], JobStats]:  # fmt: skip
+    """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
+    both run through here. Returns results, failures and job counts; raises on a failure when ``strict``.
+    ``phases`` (if given) receives the wall time of each phase in seconds."""
+    from tqdm.auto import tqdm
+
+    t0 = time.perf_counter()
+    phases = {} if phases is None else phases
+    failures: list[JobFailure] = []
+    probes: dict[tuple[str, str], dict[str, Any]] = {}
+    calls = []
+    # Stream check and latency per estimator and dataset (numba kernels compile here on first use). Each probe
+    # steps a whole trial, so with several workers they run in parallel, one per worker (each on its own core).
+    jobs, backend = options.jobs, options.backend
+    n_probe = default_jobs(jobs) if backend == "local" and not strict else 1
+    bar = tqdm(total=len(specs_and_datasets), desc="stream check + latency", unit="estimator", leave=False,
+               disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr)  # fmt: skip
+    if n_probe > 1 and len(specs_and_datasets) > 1:
+        from joblib import Parallel, delayed
+
+        outcomes = Parallel(n_jobs=n_probe, return_as="generator")(
+            delayed(probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in specs_and_datasets)
+    else:
+        outcomes = (probe_or_failure(spec, ds, split, stream_check, cache, strict) for spec, ds in specs_and_datasets)
+    for (spec, ds), outcome in zip(specs_and_datasets, outcomes, strict=True):
+        bar.update(1)
+        if isinstance(outcome, JobFailure):
+            failures.append(outcome)
+            continue
+        probes[(spec.key, ds.sha256)] = outcome
+        calls += [(spec, ds, tid) for tid in ds.split(split)]
+    bar.close()
+    phases["stream check + latency"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    stats = JobStats()
+    local = RunOptions(backend, default_jobs(jobs), options.scheduler) if backend == "local" else options
+    done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
+    phases["jobs"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    tasks = []
+    for spec, ds in specs_and_datasets:
+        if (spec.key, ds.sha256) not in probes:
+            continue
+        outs = {tid: done[(spec.key, ds.sha256, tid)] for tid in ds.split(split)}
+        bad = [JobFailure(spec.name, ds.name, tid, o.error or "", o.traceback) for tid, o in outs.items() if o.error]
+        if bad:
+            failures += bad
+            continue
+        folder = Path(out_dir) if out_dir is not None else results_dir() / safe_name(ds.name)
+        tasks.append((spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder, time.perf_counter() - t0))
+    # Scoring (QAD, heading/inclination, position error through the kinematic model) and writing the files
+    # take seconds per result: spread them over the workers too (each result is independent).
+    n = default_jobs(jobs) if backend == "local" else 1
+    if n > 1 and len(tasks) > 1:
+        from joblib import Parallel, delayed
+
+        built = Parallel(n_jobs=n)(delayed(_score_task)(*t) for t in tasks)
+    else:
+        built = [_score_task(*t) for t in tasks]
+    results = []
+    for (spec, ds, *_), out in zip(tasks, built, strict=True):
+        if isinstance(out, str):
+            failures.append(JobFailure(spec.name, ds.name, "(scoring)", out))
+        else:
+            results.append(out)
+    phases["scoring + files"] = time.perf_counter() - t2
+    if strict and failures:
+        raise EvaluationError(failures)
+    return results, failures, stats
+
+
+def evaluate(
+    estimator_or_name: Any,
+    dataset: Any,
+    split: str = "test",
+    params: dict[str, Any] | None = None,
+    jobs: int | None = 1,
+    backend: str = "local",
+    scheduler: Any = None,
+    stream_check: bool = True,
+    progress: bool = True,
+    out_dir: str | os.PathLike[str] | None = None,
+    cache: bool = False,
+    scale: Any = None,
+) -> Result:
+    """Run one estimator over ``split`` of ``dataset`` and score it; writes result + predictions files.
+
+    ``estimator_or_name``: a registered name (with ``params``) or an estimator instance. ``dataset``: a
+    Dataset, a catalog name (generated on first use, at ``scale``) or a path. Files go to ``out_dir``
+    (default ``results_dir()/<dataset>``); ``Result.files`` names them. Quaternions are w, x, y, z,
+    segment -> NWU world; errors in degrees; latency in ms per full-body sample. Raises
+    :class:`StreamMismatchError` when ``estimate`` differs from stepping, :class:`EvaluationError` when a
+    job fails.
+    """
+    from imubench.data.catalog import open_dataset
+
+    ds = open_dataset(dataset, scale=scale)
+    ds.split(split)  # unknown split: clear KeyError before any work
+    spec = resolve_estimator(estimator_or_name, params)
+    results, _, _ = run_pairs([(spec, ds)], split, options=RunOptions(backend, jobs, scheduler),
+                              stream_check=stream_check, progress=progress, cache=cache,
+                              out_dir=Path(out_dir) if out_dir is not None else None, strict=True)
+    return results[0]

@@ -1,0 +1,212 @@
+"""Deterministic rendering of rows: markdown (with the study sections stored beside the entries), csv and
+json; the board's LEADERBOARD.md (:func:`write_markdown`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from imubench.errors import InputError
+from imubench.io import atomic_write_text
+from imubench.leaderboard.rows import Row, board_dirs, load_rows, number_cell, rank_value, seeds_cell
+from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
+from imubench.results import (
+    jsonable,
+)
+
+FORMATS = ("md", "csv", "json")
+
+
+HEADER = """# imubench leaderboard
+
+Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in degrees: pooled mean ± std
+over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
+trial over the motion mask, averaged over trials. Position: mean keypoint error in cm, root-relative, both
+poses through the suite's kinematic model (— where an entry predates it). Latency: median ± std of one
+full-body streaming `step`, in ms, on the machine named in the entry (— for submissions: the suite does not
+time what it did not run). Rows are ranked only within one dataset release (name, generator version, scale,
+seed, hardware variant: the same on every machine; content hashes differ between CPUs in last bits only and
+are kept as provenance). Reference rows are the committed board; rows marked *local* are your own runs and
+submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins.
+† trained or tuned on the evaluated split. Every score was computed by the suite from predictions
+(`imubench submit`), never taken from a submitter.
+"""
+
+
+def md_cell(text: Any) -> str:
+    """``text`` safe inside one Markdown table cell: no line breaks or control characters, ``|`` and the
+    characters Markdown or HTML would interpret escaped. Every cell the renderers emit goes through it."""
+    t = re.sub(r"[\x00-\x1f\x7f]+", " ", str(text))
+    t = t.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
+    return t.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _group_title(r: Row) -> str:
+    head = f"## {md_cell(r.dataset)} · release `{md_cell(r.release)}` · split {md_cell(r.split)} ({r.n_trials} trials)"
+    if not r.release_ok:
+        head += (f"\n\n**Not ranked with its release:** the dataset file (sha256 `{r.dataset_sha256[:12]}`) does "
+                 "not match the release fingerprint (`imubench datasets --verify`).")
+    return head
+
+
+def _label(r: Row) -> str:
+    return md_cell(r.name) + (" †" if r.flagged else "") + (" *(local)*" if r.board == LOCAL else "")
+
+
+def _md_rows(rows: list[Row]) -> list[list[str]]:
+    return [["—" if r.rank is None else str(r.rank), _label(r), md_cell(r.version), md_cell(r.family),
+             f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}", number_cell(r.heading_rmse_deg),
+             number_cell(r.inclination_rmse_deg), number_cell(r.pos_mean_cm),
+             "—" if r.latency_ms_median is None
+             else f"{number_cell(r.latency_ms_median, 4)} ± {number_cell(r.latency_ms_std, 4)}",
+             seeds_cell(r), md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
+
+
+MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
+              "inclination RMSE (°)", "position (cm)", "latency (ms)", "training seeds: test QAD (°) mean ± sd",
+              "source", "board"]  # fmt: skip
+
+
+def format_table(rows: list[Row]) -> str:
+    """Markdown tables, one per dataset group (the printed form), without the page header."""
+    from tabulate import tabulate
+
+    if not rows:
+        return "(no leaderboard entries)"
+    parts = []
+    groups: dict[tuple[str, ...], list[Row]] = {}
+    for r in rows:
+        groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
+    for g in groups.values():  # rows are already in deterministic group order
+        parts.append(_group_title(g[0]) + "\n\n" + tabulate(_md_rows(g), headers=MD_HEADERS, tablefmt="github",
+                                                          disable_numparse=True))  # fmt: skip
+    return "\n\n".join(parts)
+
+
+def overview_key(r: Row) -> tuple[str, ...]:
+    """The overview line a row belongs to: ``(name, version, board)`` (reference and local rows apart)."""
+    return (r.name, r.version, r.board)
+
+
+def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
+    """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
+    ranks: dict[tuple[str, ...], list[float]] = {}
+    for r in rows:
+        ranks.setdefault(overview_key(r), []).append(rank_value(r))
+    return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
+
+
+def format_overview(rows: list[Row]) -> str:
+    """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
+
+    Estimators are ordered by their mean rank across the groups they appear in; a missing cell is "—".
+    """
+    from tabulate import tabulate
+
+    if not rows:
+        return ""
+    groups: dict[tuple[str, ...], dict[tuple[str, str, str], Row]] = {}
+    for r in rows:
+        key = (r.dataset, r.release, r.split, r.split_sha256)
+        groups.setdefault(key, {})[overview_key(r)] = r
+    names = overview_order(rows)
+    headers = ["estimator"]
+    for (ds, rel, split, _) in groups:
+        headers += [f"{md_cell(ds)} `{md_cell(rel.split('@', 1)[-1])}` {md_cell(split)}: QAD (°)", "time (ms)"]
+    table = []
+    for n in names:
+        line = [md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}")
+                + (" *(local)*" if n[2] == LOCAL else "")]
+        for g in groups.values():
+            r = g.get(n)
+            if r is None:
+                line += ["—", "—"]
+                continue
+            line += [f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}" + (" †" if r.flagged else ""),
+                     "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4)]
+        table.append(line)
+    return tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)
+
+
+def render(rows: list[Row], fmt: str = "md") -> str:
+    """Rows as ``md`` (page with header), ``csv`` or ``json``; identical input gives identical text."""
+    if fmt == "md":
+        overview = format_overview(rows)
+        body = format_table(rows)
+        if overview:
+            body = "## Overview\n\n" + overview + "\n\n" + body
+        return HEADER + "\n" + body + "\n"
+    if fmt == "json":
+        return json.dumps([jsonable(asdict(r)) for r in rows], indent=2, sort_keys=True) + "\n"
+    if fmt == "csv":
+        buf = io.StringIO()
+        names = list(Row.__dataclass_fields__)
+        w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
+        return buf.getvalue()
+    raise InputError(f"format must be one of {FORMATS}, got {fmt!r}")
+
+
+def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
+                directory: str | os.PathLike[str] | None = None, reference: bool = True,
+                local: bool = True) -> str:  # fmt: skip
+    """The rendered leaderboard, reference and local rows together (optionally for some dataset names)."""
+    names = [dataset] if isinstance(dataset, str) else dataset
+    text = render(load_rows(directory, names, reference=reference, local=local), fmt)
+    if fmt != "md":
+        return text
+    return _with_sections(text, [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local], names)
+
+
+def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None) -> str:
+    """The markdown page plus the study sections stored beside the entries (robustness)."""
+    from imubench.leaderboard.sections import robustness_markdown
+
+    extra = robustness_markdown(boards, datasets)
+    return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
+
+
+def absent_baselines_markdown(rows: list[Row]) -> str:
+    """A section naming every registered baseline with no row among ``rows``, with its registry reference (which
+    says why, e.g. no shipped weights); empty when every baseline has a row."""
+    from imubench.estimators import list_estimators
+
+    present = {r.name for r in rows}
+    missing = [i for i in list_estimators() if i.baseline and i.name not in present]
+    if not missing:
+        return ""
+    lines = ["## Registered baselines without a row", "",
+             "Registered and run by `imubench run-baselines`, but with no entry on this board:", "",
+             "| estimator | family | registered as |", "|---|---|---|"]  # fmt: skip
+    lines += [f"| {i.name} | {i.family} | {i.reference or i.description} |" for i in missing]
+    return "\n".join(lines)
+
+
+def write_markdown_locked(lb: Path) -> Path:
+    # The reference board's page shows only its own entries; a local board's page shows both boards. The reference
+    # page also names the registered baselines it has no row for (and why), so a missing row is never silent.
+    ref = reference_dir()
+    only_ref = ref is not None and ref.resolve() == lb.resolve()
+    boards = [(lb, REFERENCE)] if only_ref else board_dirs(lb, True)
+    rows = load_rows(lb, reference=not only_ref)
+    text = _with_sections(render(rows, "md"), boards)
+    absent = absent_baselines_markdown(rows) if only_ref else ""
+    if absent:
+        text = text.rstrip("\n") + "\n\n" + absent + "\n"
+    return atomic_write_text(lb / "LEADERBOARD.md", text)
+
+
+def write_markdown(directory: str | os.PathLike[str] | None = None) -> Path:
+    """Render ``<leaderboard>/LEADERBOARD.md`` atomically (the local board by default); returns its path."""
+    lb = leaderboard_dir(directory)
+    with board_lock(lb):
+        return write_markdown_locked(lb)

@@ -1,0 +1,194 @@
+"""The rows of a board: entry files read into :class:`Row` records (reference and local boards together),
+flagged and ranked within their dataset release and split.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from imubench.leaderboard.store import (
+    LOCAL,
+    REFERENCE,
+    leaderboard_dir,
+    read_entry,
+    reference_dir,
+    release_key,
+)
+from imubench.results import (
+    ResultSchemaError,
+    seeds_problems,
+    validate_result,
+)
+
+
+def number_cell(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+@dataclass
+class Row:
+    """One leaderboard row (degrees, ms); ``rank`` is within its release group; ``board`` is
+    ``"reference"`` (the committed board) or ``"local"`` (the user's own runs and submissions)."""
+
+    dataset: str
+    dataset_version: str
+    dataset_sha256: str
+    scale: float | None
+    split: str
+    split_sha256: str
+    n_trials: int
+    rank: int | None  # None: the entry has no score, so it is listed last and not ranked
+    name: str
+    version: str
+    family: str
+    kind: str
+    qad_mean_deg: float | None
+    qad_std_deg: float | None
+    heading_rmse_deg: float | None
+    inclination_rmse_deg: float | None
+    latency_ms_median: float | None
+    latency_ms_std: float | None
+    flagged: bool
+    date: str
+    cpu: str | None
+    content_sha256: str
+    #: Mean keypoint position error (cm; None for entries scored before positions, or bodies without a model).
+    pos_mean_cm: float | None = None
+    release: str = ""
+    release_ok: bool = True
+    board: str = LOCAL
+    #: Learned rows: how many training seeds were trained (1 where the entry records none), and the mean and
+    #: sample standard deviation of their test QAD (degrees; None with one seed). None for untrained rows.
+    training_seeds: int | None = None
+    seeds_qad_mean_deg: float | None = None
+    seeds_qad_sd_deg: float | None = None
+
+
+def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
+    """``(n seeds, mean, sd)`` of a learned entry's test QAD over its training seeds (see :class:`Row`)."""
+    training = d.get("provenance", {}).get("training")
+    if not isinstance(training, dict):
+        return None, None, None
+    seeds = training.get("seeds")
+    if not isinstance(seeds, dict) or seeds_problems(seeds):
+        return 1, None, None
+    values = [float(v) for v in seeds["test_qad_mean_deg"]]
+    if len(values) < 2:
+        return len(values), None, None
+    return len(values), statistics.fmean(values), statistics.stdev(values)
+
+
+def seeds_cell(r: Row) -> str:
+    if r.training_seeds is None:
+        return "—"
+    if r.seeds_qad_mean_deg is None:
+        return f"{r.training_seeds} seed" + ("s" if r.training_seeds != 1 else "")
+    return f"{number_cell(r.seeds_qad_mean_deg)} ± {number_cell(r.seeds_qad_sd_deg)} ({r.training_seeds} seeds)"
+
+
+def _flagged(d: dict[str, Any]) -> bool:
+    ds, split = d["dataset"]["name"], d["split"]["name"]
+    marks = {f"{ds}:{split}", ds, f"{ds}:*"}
+    used = list(d["estimator"].get("trained_on", [])) + list(d["estimator"].get("tuned_on", []))
+    used += list(d.get("provenance", {}).get("trained_on", [])) + list(d.get("provenance", {}).get("tuned_on", []))
+    return any(isinstance(u, str) and u in marks for u in used)
+
+
+def load_entries(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+                 board: str = LOCAL, skipped: list[str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """Every valid entry dict of one board (sorted by path).
+
+    ``directory`` None is the local board (:func:`leaderboard_dir`); each entry's ``entry.board`` says which.
+    A malformed entry file (not JSON, not the schema) is reported and skipped, never fatal: one bad file on
+    disk must not take the board down for everyone. Each skip is a warning and, when ``skipped`` is a
+    list, one line appended to it.
+    """
+    lb = leaderboard_dir(directory) if board == LOCAL or directory is None else Path(directory)
+    out = []
+    for path in sorted((lb / "entries").glob("*/*/*.json")):
+        d = read_entry(path)
+        try:
+            if d is None:
+                raise ResultSchemaError("leaderboard entry is not valid JSON", str(path))
+            validate_result(d, source=str(path))
+        except ResultSchemaError as err:
+            line = f"skipped malformed leaderboard entry {path.relative_to(lb)}: {err.problems[0]}" + (
+                f" (+{len(err.problems) - 1} more)" if len(err.problems) > 1 else "")
+            warnings.warn(line, stacklevel=2)
+            if skipped is not None:
+                skipped.append(line)
+            continue
+        if datasets and d["dataset"]["name"] not in datasets:
+            continue
+        d.setdefault("entry", {})["path"] = str(path.relative_to(lb))
+        d["entry"]["board"] = board
+        out.append(d)
+    return out
+
+
+def board_dirs(directory: str | os.PathLike[str] | None, reference: bool) -> list[tuple[Path, str]]:
+    """(path, board) pairs to read: the reference board (when asked and present) and the local one."""
+    local = leaderboard_dir(directory)
+    ref = reference_dir()
+    if ref is not None and ref.resolve() == local.resolve():
+        return [(ref, REFERENCE)]  # the directory asked for is the reference board itself
+    out = [(ref, REFERENCE)] if reference and ref is not None and (ref / "entries").is_dir() else []
+    return [*out, (local, LOCAL)]
+
+
+def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
+              reference: bool = True, local: bool = True, skipped: list[str] | None = None) -> list[Row]:  # fmt: skip
+    """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for
+    the rules), in deterministic order. ``reference``/``local`` False leave that board out; malformed entry
+    files are skipped (see :func:`load_entries`)."""
+    best: dict[tuple[str, ...], dict[str, Any]] = {}
+    for path, board in board_dirs(directory, reference):
+        if board == LOCAL and not local:
+            continue
+        for d in load_entries(path, datasets, board=board, skipped=skipped):
+            rel, _ = release_key(d["dataset"])
+            key = (rel, d["split"]["trials_sha256"], d["estimator"]["name"], d["estimator"]["version"], board)
+            old = best.get(key)
+            rank = (d.get("date", ""), d["entry"].get("content_sha256", ""))
+            if old is None or rank > (old.get("date", ""), old["entry"].get("content_sha256", "")):
+                best[key] = d
+    groups: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+    for d in best.values():
+        g = (d["dataset"]["name"], release_key(d["dataset"])[0], d["split"]["name"], d["split"]["trials_sha256"])
+        groups.setdefault(g, []).append(d)
+    rows = []
+    for g in sorted(groups):
+        ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
+                                              d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
+        scored = [d for d in ds if d["summary"].get("qad_mean_deg") is not None]
+        for i, d in enumerate(ds, 1):
+            s = d["summary"]
+            rows.append(Row(
+                dataset=g[0], dataset_version=str(d["dataset"]["version"]), dataset_sha256=d["dataset"]["sha256"],
+                scale=d["dataset"].get("scale"), split=g[2], split_sha256=g[3], n_trials=d["split"]["n_trials"],
+                rank=i if i <= len(scored) else None, name=d["estimator"]["name"], version=d["estimator"]["version"],
+                family=d["estimator"]["family"], kind=d["entry"].get("kind", "baseline"),
+                qad_mean_deg=s.get("qad_mean_deg"), qad_std_deg=s.get("qad_std_deg"),
+                heading_rmse_deg=s.get("heading_rmse_deg"), inclination_rmse_deg=s.get("inclination_rmse_deg"),
+                pos_mean_cm=s.get("pos_mean_cm"),
+                latency_ms_median=s.get("latency_ms_median"), latency_ms_std=s.get("latency_ms_std"),
+                flagged=_flagged(d), date=d.get("date", ""), cpu=d.get("environment", {}).get("cpu"),
+                content_sha256=d["entry"].get("content_sha256", ""), release=g[1],
+                release_ok=release_key(d["dataset"])[1], board=d["entry"]["board"],
+                **dict(zip(("training_seeds", "seeds_qad_mean_deg", "seeds_qad_sd_deg"), _seed_spread(d),
+                           strict=True)),
+            ))  # fmt: skip
+    return rows
+
+
+def rank_value(r: Row) -> float:
+    return float("inf") if r.rank is None else float(r.rank)
+
+
+def _num(x: Any) -> float:
+    return float("inf") if x is None else float(x)
