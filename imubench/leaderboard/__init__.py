@@ -35,6 +35,7 @@ ties broken by the larger content hash. Rows whose estimator was trained or tune
 
 from __future__ import annotations
 
+from imubench.leaderboard.markdown import md_cell, number_cell
 from imubench.leaderboard.render import (
     FORMATS,
     HEADER,
@@ -43,7 +44,6 @@ from imubench.leaderboard.render import (
     format_overview,
     format_table,
     leaderboard,
-    md_cell,
     overview_key,
     overview_order,
     render,
@@ -55,7 +55,6 @@ from imubench.leaderboard.rows import (
     board_dirs,
     load_entries,
     load_rows,
-    number_cell,
     rank_value,
     seeds_cell,
 )

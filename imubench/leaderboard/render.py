@@ -8,14 +8,13 @@ import csv
 import io
 import json
 import os
-import re
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
 
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
-from imubench.leaderboard.rows import Row, board_dirs, load_rows, number_cell, rank_value, seeds_cell
+from imubench.leaderboard.markdown import md_cell, number_cell
+from imubench.leaderboard.rows import Row, board_dirs, load_rows, rank_value, seeds_cell
 from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
 from imubench.results import (
     jsonable,
@@ -38,14 +37,6 @@ submissions (data home). Duplicates: one row per estimator, version and board; t
 † trained or tuned on the evaluated split. Every score was computed by the suite from predictions
 (`imubench submit`), never taken from a submitter.
 """
-
-
-def md_cell(text: Any) -> str:
-    """``text`` safe inside one Markdown table cell: no line breaks or control characters, ``|`` and the
-    characters Markdown or HTML would interpret escaped. Every cell the renderers emit goes through it."""
-    t = re.sub(r"[\x00-\x1f\x7f]+", " ", str(text))
-    t = t.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
-    return t.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def _group_title(r: Row) -> str:

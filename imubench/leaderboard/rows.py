@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from imubench.leaderboard.markdown import number_cell
 from imubench.leaderboard.store import (
     LOCAL,
     REFERENCE,
@@ -24,10 +25,6 @@ from imubench.results import (
     seeds_problems,
     validate_result,
 )
-
-
-def number_cell(x: float | None, digits: int = 2) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
 
 
 @dataclass

@@ -10,21 +10,11 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+
+from imubench.leaderboard.markdown import md_cell, number_cell
 
 #: The folder of a board that holds the robustness records.
 FOLDER = "robustness"
-
-
-def _cell(x: Any, signed: bool = False) -> str:
-    if not isinstance(x, int | float):
-        return "—"
-    return f"{x:+.2f}" if signed else f"{x:.2f}"
-
-
-def _text(x: Any) -> str:
-    # Cells come from files on disk: never let one break the table (pipes, newlines).
-    return str(x).replace("|", "\\|").replace("\n", " ").replace("\r", " ")
 
 
 def robustness_markdown(boards: list[tuple[Path, str]] | str | os.PathLike[str],
@@ -48,23 +38,24 @@ def robustness_markdown(boards: list[tuple[Path, str]] | str | os.PathLike[str],
                 if datasets is not None and name not in datasets:
                     continue
                 rows = [r for r in rec["rows"] if isinstance(r, dict)]
-                graded = ", ".join(_text(k) for k in rec.get("graded_kinds", []))
-                levels = "; ".join(_text(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
+                graded = ", ".join(md_cell(k) for k in rec.get("graded_kinds", []))
+                levels = "; ".join(md_cell(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
                 ranked = sorted(rows, key=lambda r: (not isinstance(r.get("graded_qad_deg"), int | float),
                                                      r.get("graded_qad_deg") or 0.0, str(r.get("estimator"))))
-                body = [[i + 1, _text(r.get("estimator")), _text(r.get("family")), _cell(r.get("clean_qad_deg")),
-                         _cell(r.get("graded_qad_deg")), _cell(r.get("mean_increase_deg"), True),
-                         _cell(r.get("magnetic_increase_deg"), True), _cell(r.get("dropout_increase_deg"), True),
-                         _cell(r.get("gyro-bias_increase_deg"), True), _cell(r.get("mag-off_increase_deg"), True)]
-                        for i, r in enumerate(ranked)]  # fmt: skip
+                deltas = ["mean", "magnetic", "dropout", "gyro-bias", "mag-off"]
+                body = [[i + 1, md_cell(r.get("estimator")), md_cell(r.get("family")),
+                         number_cell(r.get("clean_qad_deg")), number_cell(r.get("graded_qad_deg")),
+                         *(number_cell(r.get(f"{k}_increase_deg"), signed=True) for k in deltas)]
+                        for i, r in enumerate(ranked)]
             except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
-                notes.append(f"- skipped `{_text(path.name)}` ({_text(board)} board): {_text(type(err).__name__)}")
+                notes.append(f"- skipped `{md_cell(path.name)}` ({md_cell(board)} board): "
+                             f"{md_cell(type(err).__name__)}")
                 continue
             heads = ["rank", "estimator", "family", "clean QAD (°)", "perturbed QAD (°)", "mean Δ", "Δ magnetic",
                      "Δ dropout", "Δ gyro bias", "Δ mag off"]  # fmt: skip
             where = " · local board" if board == "local" else ""
-            parts.append(f"### {_text(release)}{where} · split {_text(rec.get('split'))} "
-                         f"({_text(rec.get('n_trials'))} trials) · perturbation seed {_text(rec.get('seed'))}\n\n"
+            parts.append(f"### {md_cell(release)}{where} · split {md_cell(rec.get('split'))} "
+                         f"({md_cell(rec.get('n_trials'))} trials) · perturbation seed {md_cell(rec.get('seed'))}\n\n"
                          f"Levels: {levels}. Ranked by the perturbed QAD: the mean QAD over every level of the "
                          f"graded kinds ({graded}); mean Δ is its increase over the clean score.\n\n"
                          + tabulate(body, headers=heads, tablefmt="github", disable_numparse=True))  # fmt: skip

@@ -30,6 +30,7 @@ import numpy as np
 from imubench._version import __version__
 from imubench.errors import InputError, UnknownNameError
 from imubench.io import atomic_write_json
+from imubench.leaderboard.markdown import number_cell
 from imubench.paths import cache_dir, plain_name
 from imubench.results.identity import jsonable
 from imubench.studies.perturb import GRADED_KINDS, KINDS, Level, PerturbedDataset, default_levels
@@ -259,7 +260,8 @@ class RobustnessStudy:
             for lv in self.levels:
                 c = self.cell(dataset, name, lv.id)
                 line.append("—" if c is None else "fail" if c.qad_mean_deg is None else f"{c.qad_mean_deg:.2f}")
-            line += [_f(summ[name]["graded_qad_deg"]), _f(summ[name]["mean_increase_deg"], signed=True)]
+            line += [number_cell(summ[name]["graded_qad_deg"]),
+                     number_cell(summ[name]["mean_increase_deg"], signed=True)]
             body.append(line)
         return tabulate(body, headers=heads, tablefmt="github", disable_numparse=True)
 
@@ -269,9 +271,10 @@ class RobustnessStudy:
 
         heads = ["estimator", "family", "clean QAD (°)", *(f"Δ {v} (°)" for v in KINDS.values()),
                  "mean Δ graded (°)", "graded mean QAD (°)"]  # fmt: skip
-        body = [[r["estimator"], r["family"], _f(r["clean_qad_deg"]),
-                 *(_f(r[f"{k}_increase_deg"], signed=True) for k in KINDS), _f(r["mean_increase_deg"], signed=True),
-                 _f(r["graded_qad_deg"])] for r in self.summary(dataset)]  # fmt: skip
+        body = [[r["estimator"], r["family"], number_cell(r["clean_qad_deg"]),
+                 *(number_cell(r[f"{k}_increase_deg"], signed=True) for k in KINDS),
+                 number_cell(r["mean_increase_deg"], signed=True), number_cell(r["graded_qad_deg"])]
+                for r in self.summary(dataset)]
         return tabulate(body, headers=heads, tablefmt="github", disable_numparse=True)
 
     def format(self) -> str:
@@ -333,12 +336,6 @@ def rank_key(row: dict[str, Any]) -> tuple[bool, float, str]:
 def _mean(values: list[float | None]) -> float | None:
     """Mean of ``values``; None when empty or when any is None (a failed cell)."""
     return None if not values or any(v is None for v in values) else float(np.mean(values))  # type: ignore[arg-type]
-
-
-def _f(x: float | None, signed: bool = False) -> str:
-    if x is None:
-        return "—"
-    return f"{x:+.2f}" if signed else f"{x:.2f}"
 
 
 def run_robustness(
