@@ -295,6 +295,14 @@ def from_euler_xyz(angles: ArrayLike) -> Array:
                     from_axis_angle(ez, a[..., 2]))
 
 
+def difference_up_to_sign(a: Array, b: Array) -> Array:
+    """Largest absolute component difference of quaternions ``(..., 4)``, up to sign (``q`` and ``-q`` are one
+    rotation): ``min(max|a - b|, max|a + b|)`` over the last axis, shape ``(...)``. Computed in the inputs' dtype
+    (no cast), so a float32 comparison stays float32; the conformance checks, the causality check and the
+    harness's stream check all compare with it."""
+    return np.minimum(np.abs(a - b).max(axis=-1), np.abs(a + b).max(axis=-1))
+
+
 def heading(q: ArrayLike) -> Array:
     """Heading (yaw about world z, rad in ``(-π, π]``) of the segment's x axis in the world frame."""
     x_world = rotate(q, np.array([1.0, 0.0, 0.0]))

@@ -48,9 +48,11 @@ class PredictionsError(ProblemsError):
         return f"{self.source}: {len(self.problems)} problem(s):\n{lines}"
 
 
-def _first(mask: NDArray[np.bool_]) -> str:
+def first_bad_sample(mask: NDArray[np.bool_]) -> str:
+    """``"sample K, segment S"``: where the first ``True`` of a ``(T, S, ...)`` mask is (time first), for messages
+    that name the first bad estimate (the scorer, the conformance checks)."""
     k, s = np.argwhere(mask)[0][:2]
-    return f"first at sample {k}, segment {s}"
+    return f"sample {k}, segment {s}"
 
 
 @njit(cache=True)
@@ -80,10 +82,11 @@ def quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]
     _quaternion_flags(np.ascontiguousarray(a, dtype=PREDICTIONS_DTYPE).reshape(-1, 4), flags.reshape(-1))
     bad = flags == 1
     if bad.any():
-        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf ({_first(bad)})")
+        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf "
+                        f"(first at {first_bad_sample(bad)})")
     zero = flags == 2
     if zero.any():
-        problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) ({_first(zero)})")
+        problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) (first at {first_bad_sample(zero)})")
     return problems
 
 

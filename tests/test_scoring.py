@@ -44,10 +44,12 @@ def array_quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> lis
     bad = ~np.isfinite(a).all(axis=-1)
     problems = []
     if bad.any():
-        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf ({scoring._first(bad)})")
+        first = scoring.first_bad_sample(bad)
+        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf (first at {first})")
     zero = ~bad & (np.linalg.norm(np.where(bad[..., None], 1.0, a), axis=-1) < scoring.ZERO_NORM)
     if zero.any():
-        problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) ({scoring._first(zero)})")
+        first = scoring.first_bad_sample(zero)
+        problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) (first at {first})")
     return problems
 
 

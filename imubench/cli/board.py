@@ -87,7 +87,7 @@ def compare(
 
     result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed)
     if fmt is Format.json:
-        emit_json(result.as_dict())
+        emit_json(result.to_dict())
     else:
         typer.echo(format_comparison(result))
 

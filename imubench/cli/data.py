@@ -193,7 +193,7 @@ def _report(result: Any, fmt: Format) -> None:
         ds = Dataset(result)
         payload: dict[str, Any] = {**ds.describe(), "path": str(result), "splits": ds.split_summary()}
     else:
-        payload = result.as_dict() if hasattr(result, "as_dict") else dict(result)
+        payload = result.to_dict() if hasattr(result, "to_dict") else dict(result)
     if fmt is Format.json:
         emit_json(payload)
         return

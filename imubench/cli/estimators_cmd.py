@@ -21,7 +21,7 @@ def estimators(
             defaults = est.default_params()
         except Exception as err:  # noqa: BLE001 - a broken plugin is listed, not fatal
             defaults = {"error": str(err)}
-        rows.append({**est.as_dict(), "params": defaults})
+        rows.append({**est.to_dict(), "params": defaults})
     if fmt is Format.json:
         emit_json(rows)
         return
@@ -55,7 +55,7 @@ def check(
 
     report = check_estimator(make_estimator(estimator, **parse_params(param)), dataset, raise_on_failure=False)
     if fmt is Format.json:
-        emit_json(report.as_dict())
+        emit_json(report.to_dict())
     else:
         typer.echo(str(report))
     if not report.passed:

@@ -137,7 +137,7 @@ def tune(
     result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs),
                          scale=parse_scale(scale))
     if fmt is Format.json:
-        emit_json(result.as_dict())
+        emit_json(result.to_dict())
     else:
         typer.echo(tuning.format_result(result, top=top))
 

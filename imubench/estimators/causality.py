@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imubench.errors import ImubenchError
+from imubench.rotations import difference_up_to_sign
 
 #: Largest allowed component difference between the prefix run and the whole-trial run. Float32 networks
 #: (torch, ONNX) recurring over a whole trial differ by about 1e-6 between input lengths (RIANN: 1.1e-6 on an
@@ -34,9 +35,7 @@ class LookAheadError(ImubenchError):
 
 def quat_diff(a: NDArray[Any], b: NDArray[Any]) -> NDArray[np.float64]:
     """Per-quaternion max-abs component difference up to sign (q and -q are one rotation); ``(T, S)``."""
-    a = np.asarray(a, np.float64)
-    b = np.asarray(b, np.float64)
-    return np.minimum(np.abs(a - b).max(axis=-1), np.abs(a + b).max(axis=-1))
+    return difference_up_to_sign(np.asarray(a, np.float64), np.asarray(b, np.float64))
 
 
 def cut_points(n_samples: int, key: str, n_cuts: int = 1) -> list[int]:

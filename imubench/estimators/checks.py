@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 
 from imubench.errors import ImubenchError, InputError, UnknownNameError
 from imubench.estimators import TrialSpec, causality, make_estimator
+from imubench.rotations import difference_up_to_sign
+from imubench.scoring import first_bad_sample
 
 #: The only fields an estimator may be told before a trial.
 ALLOWED_SPEC_FIELDS = frozenset({"segments", "fs", "dataset", "use_magnetometer"})
@@ -63,9 +65,11 @@ class CheckReport:
                 return r
         raise UnknownNameError(f"no check named {name!r}; checks: {[r.name for r in self.results]}")
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         return {"estimator": self.estimator, "recordings": self.recordings, "passed": self.passed,
                 "checks": [dataclasses.asdict(r) for r in self.results]}  # fmt: skip
+
+    as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
     def __str__(self) -> str:
         lines = [f"check_estimator({self.estimator}) on {', '.join(self.recordings)}:"]
@@ -234,20 +238,10 @@ def _batch(est: Any, rec: Recording, dt: Any = None) -> NDArray[np.float64]:
     return q.astype(np.float64)
 
 
-def _quat_diff(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Per-quaternion max-abs difference, up to sign (q and -q are one rotation); ``(T, S)``."""
-    return np.minimum(np.abs(a - b).max(axis=-1), np.abs(a + b).max(axis=-1))
-
-
-def _first_bad(mask: NDArray[np.bool_]) -> str:
-    k, s = np.argwhere(mask)[0][:2]
-    return f"sample {k}, segment {s}"
-
-
 def _validate_output(q: NDArray[np.float64], what: str) -> None:
     finite = np.all(np.isfinite(q), axis=-1)
     if not finite.all():
-        raise CheckFailed(f"{what} output is not finite at {_first_bad(~finite)}")
+        raise CheckFailed(f"{what} output is not finite at {first_bad_sample(~finite)}")
     off = np.abs(np.linalg.norm(q, axis=-1) - 1.0) > NORM_TOL
     if off.any():
         k, s = np.argwhere(off)[0][:2]
@@ -322,13 +316,13 @@ def check_estimate_matches_step(ctx: CheckContext) -> str:
     """``estimate`` equals stepping over every whole recording (also with a float ``dt``)."""
     worst = 0.0
     for rec in ctx.recs:
-        d = _quat_diff(ctx.batch(rec), ctx.stream(rec))
+        d = difference_up_to_sign(ctx.batch(rec), ctx.stream(rec))
         if d.max() > ctx.atol:
             raise CheckFailed(f"estimate() differs from stepping by {d.max():.3g} (> atol {ctx.atol}) on {rec.name}, "
-                              f"first at {_first_bad(d > ctx.atol)}")  # fmt: skip
+                              f"first at {first_bad_sample(d > ctx.atol)}")  # fmt: skip
         worst = max(worst, float(d.max()))
         if np.allclose(rec.dt, rec.dt[0], rtol=0, atol=0):
-            d = _quat_diff(_batch(ctx.est, rec, float(rec.dt[0])), ctx.stream(rec))
+            d = difference_up_to_sign(_batch(ctx.est, rec, float(rec.dt[0])), ctx.stream(rec))
             if d.max() > ctx.atol:
                 raise CheckFailed(f"estimate() with a float dt differs from stepping by {d.max():.3g} on {rec.name}")
     return f"max difference {worst:.2g}"
@@ -339,7 +333,7 @@ def _causal(ctx: CheckContext, run: Callable[[Any, Recording], NDArray[np.float6
     for i, rec in enumerate(ctx.recs):
         for t in (rec.n_samples // 4, rec.n_samples // 2):
             q = run(ctx.est, _perturb_after(rec, t, seed=i))
-            d = _quat_diff(q[: t + 1], ref(rec)[: t + 1])
+            d = difference_up_to_sign(q[: t + 1], ref(rec)[: t + 1])
             if d.max() > ctx.atol:
                 k = int(np.argwhere(d > ctx.atol)[0][0])
                 raise CheckFailed(f"{what} is not causal: changing inputs after sample {t} changed the output "
@@ -386,13 +380,13 @@ def check_reset_determinism(ctx: CheckContext) -> str:
         other = _perturb_after(rec, -1, seed=99)  # a different trial in between: state must not leak
         _stream(ctx.est, other)
         again = _stream(ctx.est, rec)
-        d = _quat_diff(again, ctx.stream(rec))
+        d = difference_up_to_sign(again, ctx.stream(rec))
         if d.max() > ctx.atol:
             raise CheckFailed(f"a second run after reset() differs by {d.max():.3g} on {rec.name}, first at "
-                              f"{_first_bad(d > ctx.atol)}; reset(spec) must restore the initial state and any "
+                              f"{first_bad_sample(d > ctx.atol)}; reset(spec) must restore the initial state and any "
                               "randomness must be seeded")  # fmt: skip
         if ctx.has_estimate:
-            d = _quat_diff(_batch(ctx.est, rec), ctx.batch(rec))
+            d = difference_up_to_sign(_batch(ctx.est, rec), ctx.batch(rec))
             if d.max() > ctx.atol:
                 raise CheckFailed(f"a second estimate() after reset() differs by {d.max():.3g} on {rec.name}")
     return "identical after reset()"

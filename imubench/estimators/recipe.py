@@ -73,7 +73,7 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
         with contextlib.suppress(Exception):  # an estimator without readable params still runs
             full = {**full, **get_params(est)}
         factory = info.load()
-        rec = info.as_dict()
+        rec = info.to_dict()
         return EstimatorSpec(
             name=info.name, version=info.version, family=info.family, params=full, trained_on=info.trained_on,
             tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=info.reference, target=rec["target"],

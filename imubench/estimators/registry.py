@@ -69,7 +69,7 @@ class EstimatorInfo:
         out.update(self.params)
         return out
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         target = self.target if isinstance(self.target, str) else f"{self.target.__module__}:{self.target.__qualname__}"
         return {
             "name": self.name,
@@ -80,6 +80,8 @@ class EstimatorInfo:
             "trained_on": list(self.trained_on),
             "target": target,
         }
+
+    as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
 
 _REGISTRY: dict[str, EstimatorInfo] = {}
@@ -138,7 +140,7 @@ def register_estimator(
             if _same_target(old.target, obj) and old.params == info.params and old.version == info.version:
                 return obj
             raise InputError(
-                f"estimator {name!r} is already registered (target {old.as_dict()['target']}, version "
+                f"estimator {name!r} is already registered (target {old.to_dict()['target']}, version "
                 f"{old.version}); choose another name or pass overwrite=True"
             )
         _REGISTRY[name] = info

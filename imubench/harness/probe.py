@@ -20,6 +20,7 @@ from imubench.harness.backends import allow_worker_caches
 from imubench.harness.jobs import EvaluationError, JobFailure, job_cache_path, trial_inputs, trial_spec
 from imubench.io import atomic_write_json
 from imubench.paths import safe_name
+from imubench.rotations import difference_up_to_sign
 
 #: Samples of the probe trial stepped and compared with ``estimate`` (None: the whole trial).
 STREAM_CHECK_SAMPLES: int | None = None
@@ -53,7 +54,7 @@ def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int | None = 
     ts = trial_spec(dataset, trial)
     fast = run_trial(est, acc, gyr, mag, dt, ts, stream=False)
     slow = run_trial(spec.build(), acc, gyr, mag, dt, ts, stream=True)
-    diff = float(np.max(np.minimum(np.abs(fast - slow).max(-1), np.abs(fast + slow).max(-1))))
+    diff = float(np.max(difference_up_to_sign(fast, slow)))
     if not diff <= atol:
         raise StreamMismatchError(
             f"estimator {spec.name!r}: estimate() differs from stepping by {diff:.3g} (> {atol:g}) on the first "

@@ -76,6 +76,7 @@ from imubench.leaderboard.store import (
     read_entry,
     reference_dir,
     release_key,
+    require_reference_dir,
     write_entry,
     write_locked,
 )
@@ -120,6 +121,7 @@ __all__ = [
     "read_entry",
     "reference_dir",
     "release_key",
+    "require_reference_dir",
     "render",
     "seeds_cell",
     "submit",

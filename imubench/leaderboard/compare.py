@@ -43,7 +43,7 @@ class Comparison:
     def to_dict(self) -> dict[str, Any]:
         return jsonable(asdict(self))
 
-    as_dict = to_dict  # the name the CLI uses
+    as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
 
 def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str, Any]]:

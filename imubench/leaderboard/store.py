@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from imubench.errors import ProblemsError
+from imubench.errors import ImubenchError, ProblemsError
 from imubench.io import atomic_write_json, clean_stale_tmp, file_lock
 from imubench.paths import data_home, safe_name
 from imubench.results import (
@@ -72,6 +72,16 @@ def reference_dir() -> Path | None:
     if (root / "pyproject.toml").exists() and (root / "leaderboard").is_dir():
         return root / "leaderboard"
     return None
+
+
+def require_reference_dir(action: str = "writes") -> Path:
+    """:func:`reference_dir`, or an :class:`~imubench.errors.ImubenchError` saying that ``--reference`` (which
+    ``action`` the board) needs a checkout's committed board."""
+    ref = reference_dir()
+    if ref is None:
+        raise ImubenchError(f"no reference board: --reference {action} a checkout's committed leaderboard/ "
+                            f"(or ${REFERENCE_ENV_VAR})")
+    return ref
 
 
 def release_key(dataset: dict[str, Any]) -> tuple[str, bool]:

@@ -51,7 +51,7 @@ class SiteReport:
     n_bytes: int
     seconds: float
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         return {"out": str(self.out), "rows": self.n_rows, "files": self.n_files, "bytes": self.n_bytes,
                 "seconds": round(self.seconds, 3)}  # fmt: skip
 

@@ -45,14 +45,9 @@ def write_board(study: Any, directory: str | os.PathLike[str] | None = None, ref
     ``reference``, into the committed reference board; re-renders that board's LEADERBOARD.md. Returns the paths."""
     from imubench import leaderboard
     from imubench.data.release import release_folder, release_of_record
-    from imubench.errors import ImubenchError
 
     if reference:
-        ref = leaderboard.reference_dir()
-        if ref is None:
-            raise ImubenchError("no reference board: --reference writes a checkout's committed leaderboard/ "
-                                "(or $IMUBENCH_REFERENCE_LEADERBOARD)")  # fmt: skip
-        directory = ref
+        directory = leaderboard.require_reference_dir("writes")
     lb = leaderboard.leaderboard_dir(directory)
     paths = []
     for name in study.dataset_names():

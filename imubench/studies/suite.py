@@ -94,11 +94,7 @@ def run_baselines(
     phases: dict[str, float] = {}
     n_workers = default_jobs(jobs)
     if reference:
-        ref = leaderboard.reference_dir()
-        if ref is None:
-            raise ImubenchError("no reference board: --reference regenerates a checkout's committed leaderboard/ "
-                                "(or $IMUBENCH_REFERENCE_LEADERBOARD)")
-        leaderboard_dir = ref
+        leaderboard_dir = leaderboard.require_reference_dir("regenerates")
     names = list(estimators) if estimators is not None else baseline_names()
     if not names:
         raise ImubenchError("no baseline estimators are registered (is the 'baselines' package installed?)")

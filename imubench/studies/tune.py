@@ -41,13 +41,15 @@ class TuneResult:
     def tuned_on_test(self) -> bool:
         return self.split == "test"
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the CLI's ``--format json``)."""
         return {
             "estimator": self.estimator, "dataset": self.dataset, "split": self.split, "grid": self.grid,
             "best_params": self.best_params, "best_score_deg": self.best_score, "label": self.label,
             "table": self.table.to_dict(orient="records"),
         }  # fmt: skip
+
+    as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
 
 def parse_grid(specs: str | Sequence[str]) -> dict[str, list[float]]:

@@ -98,11 +98,11 @@ class ImportReport:
         """Imported trials that are in no split (other sequences of train subjects, unknown subjects)."""
         return [t["trial"] for t in self.imported if t["split"] is None]
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """The report as plain JSON-ready data (what is saved beside the dataset)."""
         return asdict(self)
 
-    to_dict = as_dict
+    as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
     def summary(self) -> str:
         """One human-readable paragraph: counts per split, skips and their reasons."""
