@@ -56,7 +56,6 @@ MOVED_MODULES = {
     "imubench.causality": "imubench.estimators.causality",
     "imubench.plots_skeleton": "imubench.plots.skeleton",
     "imubench.bench_learned": "imubench.bench.learned",
-    "imubench.envs.overhead": "imubench.bench.overhead",
     "imubench.envs.toy": "imubench.data.toy",
     "imubench.compare": "imubench.leaderboard.compare",
     "imubench.suite": "imubench.studies.suite",

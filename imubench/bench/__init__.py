@@ -1,6 +1,7 @@
-"""Speed benchmarks, one job each: the classical baselines against their peers (:mod:`~imubench.bench.classical`,
-whose names are importable from here), the learned baselines (:mod:`~imubench.bench.learned`) and the
-environment's own overhead per step (:mod:`~imubench.bench.overhead`)."""
+"""Speed benchmarks (``imubench bench``): the classical baselines against their peers
+(:mod:`~imubench.bench.classical`, whose names are importable from here) and the learned baselines' step
+(:mod:`~imubench.bench.learned`). The environment's own cost per step is a maintainer measurement,
+``python tools/env_overhead.py``."""
 
 from __future__ import annotations
 

@@ -8,13 +8,13 @@ by content hash under ``<cache>/site/`` and computed once per dataset file.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from imubench.errors import ImubenchError
 from imubench.io import atomic_write_json
 from imubench.paths import cache_dir
+from imubench.results.identity import jsonable
 from imubench.site.model import flatten
 
 
@@ -44,8 +44,7 @@ def _descriptive(ds: Any) -> list[dict[str, Any]]:
     except (OSError, json.JSONDecodeError):
         pass
     df = stats.descriptive_table(ds).reset_index()
-    rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
-            for r in df.to_dict(orient="records")]  # fmt: skip
+    rows = jsonable(df.to_dict(orient="records"))  # NaN -> None
     atomic_write_json(path, rows)
     return rows
 

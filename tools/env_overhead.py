@@ -1,4 +1,4 @@
-"""Measure the env's own cost per step (no estimator work): ``python -m imubench.bench.overhead``.
+"""Measure the env's own cost per step (no estimator work): ``python tools/env_overhead.py``.
 
 Drives whole episodes with a fixed precomputed action and reports microseconds per step, the median of
 ``repeats`` episodes, for the raw :class:`TrialEnv` and for the same env behind ``gymnasium.make``'s
