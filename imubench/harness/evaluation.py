@@ -100,43 +100,65 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
     """Probe, run (cached) and score every (estimator, dataset) pair on ``split``; the suite and ``evaluate``
     both run through here. Returns results, failures and job counts; raises on a failure when ``strict``.
     ``phases`` (if given) receives the wall time of each phase in seconds."""
-    from tqdm.auto import tqdm
-
     t0 = time.perf_counter()
     phases = {} if phases is None else phases
-    failures: list[JobFailure] = []
-    probes: dict[tuple[str, str], dict[str, Any]] = {}
-    calls = []
-    # Stream check and latency per estimator and dataset (numba kernels compile here on first use). Each probe
-    # steps a whole trial, so with several workers they run in parallel, one per worker (each on its own core).
     jobs, backend = options.jobs, options.backend
     n_probe = default_jobs(jobs) if backend == "local" and not strict else 1
-    bar = tqdm(total=len(specs_and_datasets), desc="stream check + latency", unit="estimator", leave=False,
-               disable=not progress or len(specs_and_datasets) < 2, file=sys.stderr)  # fmt: skip
-    if n_probe > 1 and len(specs_and_datasets) > 1:
-        from joblib import Parallel, delayed
-
-        outcomes = Parallel(n_jobs=n_probe, return_as="generator")(
-            delayed(probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in specs_and_datasets)
-    else:
-        outcomes = (probe_or_failure(spec, ds, split, stream_check, cache, strict) for spec, ds in specs_and_datasets)
-    for (spec, ds), outcome in zip(specs_and_datasets, outcomes, strict=True):
-        bar.update(1)
-        if isinstance(outcome, JobFailure):
-            failures.append(outcome)
-            continue
-        probes[(spec.key, ds.sha256)] = outcome
-        calls += [(spec, ds, tid) for tid in ds.split(split)]
-    bar.close()
+    probes, failures = _probe_pairs(specs_and_datasets, split, n_probe, stream_check, cache, strict, progress)
     phases["stream check + latency"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     stats = JobStats()
+    calls = [(spec, ds, tid) for spec, ds in specs_and_datasets if (spec.key, ds.sha256) in probes
+             for tid in ds.split(split)]
     local = RunOptions(backend, default_jobs(jobs), options.scheduler) if backend == "local" else options
     done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
     phases["jobs"] = time.perf_counter() - t1
     t2 = time.perf_counter()
+    n_score = default_jobs(jobs) if backend == "local" else 1
+    results = _score_pairs(specs_and_datasets, split, probes, done, out_dir, n_score, t0, failures)
+    phases["scoring + files"] = time.perf_counter() - t2
+    if strict and failures:
+        raise EvaluationError(failures)
+    return results, failures, stats
+
+
+def _probe_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, n_probe: int, stream_check: bool,
+                 cache: bool, strict: bool, progress: bool,
+                 ) -> tuple[dict[tuple[str, str], dict[str, Any]], list[JobFailure]]:  # fmt: skip
+    """Phase 1: stream check and latency per estimator and dataset (numba kernels compile here on first use),
+    keyed by (estimator key, dataset sha256); a pair whose probe failed is a failure instead. Each probe steps a
+    whole trial, so with several workers they run in parallel, one per worker (each on its own core)."""
+    from tqdm.auto import tqdm
+
+    probes: dict[tuple[str, str], dict[str, Any]] = {}
+    failures: list[JobFailure] = []
+    bar = tqdm(total=len(pairs), desc="stream check + latency", unit="estimator", leave=False,
+               disable=not progress or len(pairs) < 2, file=sys.stderr)  # fmt: skip
+    if n_probe > 1 and len(pairs) > 1:
+        from joblib import Parallel, delayed
+
+        outcomes = Parallel(n_jobs=n_probe, return_as="generator")(
+            delayed(probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in pairs)
+    else:
+        outcomes = (probe_or_failure(spec, ds, split, stream_check, cache, strict) for spec, ds in pairs)
+    for (spec, ds), outcome in zip(pairs, outcomes, strict=True):
+        bar.update(1)
+        if isinstance(outcome, JobFailure):
+            failures.append(outcome)
+        else:
+            probes[(spec.key, ds.sha256)] = outcome
+    bar.close()
+    return probes, failures
+
+
+def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dict[tuple[str, str], dict[str, Any]],
+                 done: dict[tuple[str, str, str], JobOutput], out_dir: Path | None, n_workers: int, t0: float,
+                 failures: list[JobFailure]) -> list[Result]:  # fmt: skip
+    """Phase 3: one result per probed pair whose jobs all succeeded (failed jobs and scoring problems are
+    appended to ``failures``). Scoring (QAD, heading/inclination, position error through the kinematic model)
+    and writing the files take seconds per result, so they are spread over the workers too."""
     tasks = []
-    for spec, ds in specs_and_datasets:
+    for spec, ds in pairs:
         if (spec.key, ds.sha256) not in probes:
             continue
         outs = {tid: done[(spec.key, ds.sha256, tid)] for tid in ds.split(split)}
@@ -146,13 +168,10 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
             continue
         folder = Path(out_dir) if out_dir is not None else results_dir() / safe_name(ds.name)
         tasks.append((spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder, time.perf_counter() - t0))
-    # Scoring (QAD, heading/inclination, position error through the kinematic model) and writing the files
-    # take seconds per result: spread them over the workers too (each result is independent).
-    n = default_jobs(jobs) if backend == "local" else 1
-    if n > 1 and len(tasks) > 1:
+    if n_workers > 1 and len(tasks) > 1:
         from joblib import Parallel, delayed
 
-        built = Parallel(n_jobs=n)(delayed(_score_task)(*t) for t in tasks)
+        built = Parallel(n_jobs=n_workers)(delayed(_score_task)(*t) for t in tasks)
     else:
         built = [_score_task(*t) for t in tasks]
     results = []
@@ -161,10 +180,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
             failures.append(JobFailure(spec.name, ds.name, "(scoring)", out))
         else:
             results.append(out)
-    phases["scoring + files"] = time.perf_counter() - t2
-    if strict and failures:
-        raise EvaluationError(failures)
-    return results, failures, stats
+    return results
 
 
 def evaluate(
