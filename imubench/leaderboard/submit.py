@@ -185,6 +185,16 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
     Raises :class:`SubmissionError` listing every problem; then nothing is written. Submitting identical
     content again is a no-op.
     """
+    m, ds, preds, scores, lb = _check_submission(predictions_path, name, meta, directory, dataset)
+    result = _submission_result(predictions_path, name, m, ds, preds, scores)
+    return _write_submission(result, name, m, lb, render)
+
+
+def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta: Any,
+                      directory: str | os.PathLike[str] | None, dataset: Any,
+                      ) -> tuple[dict[str, Any], Any, Any, dict[str, Any], Path]:  # fmt: skip
+    """Phase 1 of :func:`submit`: the metadata, the dataset, the predictions, their scores and the board, or a
+    :class:`SubmissionError` listing every problem found (name, metadata, file, scores, a conflicting entry)."""
     problems: list[str] = []
     if not isinstance(name, str) or not NAME_RE.match(name):
         problems.append(f"name {name!r} is not valid: use 1-80 characters from letters, digits and . _ + - "
@@ -220,9 +230,15 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
             problems.append(conflict_message(path, probe))
     if problems or scores is None:
         raise SubmissionError(problems or ["predictions could not be scored"])
+    return m, ds, preds, scores, lb
 
+
+def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: dict[str, Any], ds: Any, preds: Any,
+                       scores: dict[str, Any]) -> Result:  # fmt: skip
+    """Phase 2 of :func:`submit`: the :class:`~imubench.results.Result` of the scored predictions."""
     from imubench.results import dataset_record, split_record
 
+    version = str(m.get("version", "0"))
     split = preds.split.get("name", "test")
     trained, tuned = list(m.get("trained_on", [])), list(m.get("tuned_on", []))
     result = Result(
@@ -240,8 +256,13 @@ def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, 
                     "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator,
                     "training": {"seeds": m["seeds"]} if "seeds" in m else None},
     )  # fmt: skip
+    return result
+
+
+def _write_submission(result: Result, name: str, m: dict[str, Any], lb: Path, render: bool) -> SubmitOutcome:
+    """Phase 3 of :func:`submit`: the entry, written under the board's lock (identical content: a no-op)."""
     d = entry_dict(result, "submission", m)
-    path = entry_path(lb, d["dataset"], name, version)
+    path = entry_path(lb, d["dataset"], name, str(m.get("version", "0")))
     with board_lock(lb):
         existed = path.exists()
         old = read_entry(path) if existed else None
