@@ -22,7 +22,14 @@ or asked for a name it does not know (or explicitly with :func:`load_plugins`), 
 
 from __future__ import annotations
 
-from imubench.estimators.contract import BaseEstimator, Estimator, TrialSpec, get_params, run_trial
+from imubench.estimators.contract import (
+    BaseEstimator,
+    Estimator,
+    TrialSpec,
+    constructor_parameters,
+    get_params,
+    run_trial,
+)
 from imubench.estimators.registry import (
     BASELINE_FAMILIES,
     ENTRY_POINT_GROUP,
@@ -46,6 +53,7 @@ __all__ = [
     "FAMILIES",
     "LEARNED_FAMILIES",
     "TrialSpec",
+    "constructor_parameters",
     "estimator_info",
     "get_params",
     "list_estimators",

@@ -60,12 +60,7 @@ class BaseEstimator:
 
     @classmethod
     def _param_names(cls) -> list[str]:
-        sig = inspect.signature(cls.__init__)
-        return [
-            p.name
-            for p in sig.parameters.values()
-            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-        ]
+        return [p.name for p in constructor_parameters(cls) if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
     def get_params(self) -> dict[str, Any]:
         """Constructor parameters and their current values."""
@@ -90,16 +85,19 @@ class BaseEstimator:
         return f"{type(self).__name__}({args})"
 
 
+def constructor_parameters(factory: Any) -> list[inspect.Parameter]:
+    """The parameters ``factory`` takes (a class's ``__init__``, or a function), ``self`` left out: the one
+    signature introspection behind ``get_params``, the registry's defaults and checks, and the recipe."""
+    target = factory.__init__ if inspect.isclass(factory) else factory
+    return [p for p in inspect.signature(target).parameters.values() if p.name != "self"]
+
+
 def get_params(estimator: object) -> dict[str, Any]:
     """Parameters of any estimator: ``get_params()`` when it has one, else its constructor arguments."""
     if hasattr(estimator, "get_params"):
         return dict(estimator.get_params())
-    sig = inspect.signature(type(estimator).__init__)
-    return {
-        p.name: getattr(estimator, p.name)
-        for p in sig.parameters.values()
-        if p.name != "self" and hasattr(estimator, p.name)
-    }
+    return {p.name: getattr(estimator, p.name) for p in constructor_parameters(type(estimator))
+            if hasattr(estimator, p.name)}
 
 
 def run_trial(estimator: Any, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],

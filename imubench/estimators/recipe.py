@@ -8,13 +8,12 @@ from __future__ import annotations
 import contextlib
 import copy
 import hashlib
-import inspect
 import json
 from dataclasses import dataclass
 from typing import Any
 
 from imubench.errors import InputError, ParameterError
-from imubench.estimators.contract import get_params
+from imubench.estimators.contract import constructor_parameters, get_params
 from imubench.estimators.registry import estimator_info, make_estimator
 
 
@@ -106,8 +105,8 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
 
 def _accepts(factory: Any, params: dict[str, Any]) -> bool:
     try:
-        sig = inspect.signature(factory.__init__ if inspect.isclass(factory) else factory)
+        accepted = constructor_parameters(factory)
     except (TypeError, ValueError):
         return False
-    names = {p for p in sig.parameters if p != "self"}
-    return all(k in names for k in params) or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+    names = {p.name for p in accepted}
+    return all(k in names for k in params) or any(p.kind == p.VAR_KEYWORD for p in accepted)

@@ -15,6 +15,7 @@ from importlib.metadata import entry_points
 from typing import Any, TypeVar
 
 from imubench.errors import ImubenchError, InputError, ParameterError, UnknownNameError
+from imubench.estimators.contract import constructor_parameters
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 
@@ -59,13 +60,7 @@ class EstimatorInfo:
 
     def default_params(self) -> dict[str, Any]:
         """Constructor defaults merged with registered parameter overrides."""
-        factory = self.load()
-        sig = inspect.signature(factory.__init__ if inspect.isclass(factory) else factory)
-        out = {
-            p.name: p.default
-            for p in sig.parameters.values()
-            if p.name != "self" and p.default is not inspect.Parameter.empty
-        }
+        out = {p.name: p.default for p in constructor_parameters(self.load()) if p.default is not p.empty}
         out.update(self.params)
         return out
 
@@ -196,9 +191,9 @@ def make_estimator(name: str, **params: Any) -> Any:
     info = estimator_info(name)
     factory = info.load()
     merged = {**info.params, **params}
-    sig = inspect.signature(factory.__init__ if inspect.isclass(factory) else factory)
-    accepts_kwargs = any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
-    known = [p for p in sig.parameters if p != "self"]
+    accepted = constructor_parameters(factory)
+    accepts_kwargs = any(p.kind == p.VAR_KEYWORD for p in accepted)
+    known = [p.name for p in accepted]
     unknown = [k for k in merged if k not in known]
     if unknown and not accepts_kwargs:
         raise ParameterError(f"estimator {name!r} has no parameter(s) {unknown}; parameters: {known}")
