@@ -76,3 +76,33 @@ def test_names_resolve_from_the_leaderboard(toy: Dataset, tmp_path: Path) -> Non
     r = evaluate(ToyTilt(), other, progress=False, out_dir=tmp_path / "o")
     with pytest.raises(ValueError, match="not evaluated on the same dataset"):
         compare(r, "near", dataset="toy", directory=d)
+
+
+def test_resampling_is_subject_level_by_default_and_labelled(toy: Dataset) -> None:
+    rng = np.random.default_rng(8)
+    pa = offset_predictions(toy, "test", 0.0)
+    pb = {t: q + rng.normal(scale=0.05, size=q.shape) for t, q in offset_predictions(toy, "test", 3.0).items()}
+    a, b = _from_preds(toy, pa, "a"), _from_preds(toy, pb, "b")
+    c = compare(a, b, n_boot=1000)
+    record = c.to_dict()
+    assert record["resampling"] == "subject" and record["n_subjects"] == 5 and record["note"] == ""
+    assert record["difference_deg"] == c.rows[0]["diff_deg"]
+    assert record["ci95"] == [c.rows[0]["ci_low_deg"], c.rows[0]["ci_high_deg"]]
+    assert "over subjects (5 subjects" in format_comparison(c)
+    t = compare(a, b, n_boot=1000, resampling="trial")
+    assert t.resampling == "trial" and "over trials" in format_comparison(t)
+    with pytest.raises(ValueError, match="resampling must be one of"):
+        compare(a, b, resampling="people")  # type: ignore[arg-type]
+
+
+def test_one_subject_gives_a_note_instead_of_an_interval(toy: Dataset) -> None:
+    a = _from_preds(toy, offset_predictions(toy, "test", 5.0), "five").to_dict()
+    b = _from_preds(toy, offset_predictions(toy, "test", 10.0), "ten").to_dict()
+    for r in (a, b):
+        for trial in r["per_trial"]:
+            trial["subject"] = "subject00"
+    c = compare(a, b, n_boot=200)
+    assert c.n_subjects == 1 and c.note == "interval needs >= 2 subjects"
+    assert c.rows[0]["ci_low_deg"] is None and c.to_dict()["ci95"] is None
+    assert c.rows[0]["diff_deg"] == pytest.approx(-5.0, abs=0.05)
+    assert "interval needs >= 2 subjects" in format_comparison(c)

@@ -79,13 +79,16 @@ def compare(
     dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset the results are on"),
     n_boot: int = typer.Option(10000, help="bootstrap resamples"),
     seed: int = typer.Option(0, help="bootstrap seed"),
+    resampling: str = typer.Option("subject", "--resampling", help="what the bootstrap resamples: 'subject' "
+                                   "(subjects, then each drawn subject's trials) or 'trial' (trials as if "
+                                   "independent)"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
-    """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI over trials."""
+    """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI (subject-level by default)."""
     from imubench.leaderboard.compare import compare as do_compare
     from imubench.leaderboard.compare import format_comparison
 
-    result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed)
+    result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed, resampling=resampling)  # type: ignore[arg-type]
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:

@@ -1,10 +1,13 @@
 """Compare two estimators on one dataset split: per-segment and overall QAD difference with a paired
-bootstrap 95 % confidence interval over trials (seeded, so the interval is reproducible).
+bootstrap 95 % confidence interval (seeded, so the interval is reproducible).
 
-The difference is ``A − B`` in degrees (negative: A has the lower error). Trials are resampled with
-replacement; each trial's mean QAD is weighted by its number of valid samples, so the point estimate
-equals the difference of the pooled means (the paper's figure). A gain is "real" at the 95 % level when
-the interval excludes zero.
+The difference is ``A − B`` in degrees (negative: A has the lower error). By default the bootstrap resamples
+**subjects** with replacement and, within each drawn subject, its trials (:mod:`imubench.results.uncertainty`):
+errors are tied to the person, so trials of one subject are not independent draws. ``resampling="trial"``
+resamples trials as if they were, and is labelled so. Each trial's mean QAD is weighted by its number of valid
+samples, so the point estimate equals the difference of the pooled means (the paper's figure). A gain is "real"
+at the 95 % level when the interval excludes zero; with fewer than 5 subjects the interval is marked "few
+subjects", and with one subject there is none.
 """
 
 from __future__ import annotations
@@ -20,15 +23,24 @@ from numpy.typing import NDArray
 
 from imubench.errors import InputError, UnknownNameError
 from imubench.results import Result, jsonable, validate_result
-
-N_BOOT = 10_000
+from imubench.results.uncertainty import (
+    FEW_SUBJECTS,
+    FEW_SUBJECTS_NOTE,
+    N_BOOT,
+    NEEDS_TWO_NOTE,
+    RESAMPLINGS,
+    Resampling,
+    replicate_means,
+    resample,
+)
 
 
 @dataclass
 class Comparison:
     """Rows ``{segment, a_mean_deg, b_mean_deg, diff_deg, ci_low_deg, ci_high_deg, p_value, verdict}``.
 
-    The first row is ``overall``; the rest are per segment, in dataset order.
+    The first row is ``overall``; the rest are per segment, in dataset order. ``ci_*`` and ``p_value`` are None
+    where no interval exists (subject resampling over one subject: ``note``).
     """
 
     a: str
@@ -39,9 +51,18 @@ class Comparison:
     n_boot: int
     seed: int
     rows: list[dict[str, Any]] = field(default_factory=list)
+    resampling: str = "subject"
+    n_subjects: int = 0
+    note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return jsonable(asdict(self))
+        """The record, with the overall figures on top: ``difference_deg``, ``ci95``, ``resampling``,
+        ``n_subjects``, ``note``."""
+        overall = self.rows[0] if self.rows else {}
+        low = overall.get("ci_low_deg")
+        head = {"difference_deg": overall.get("diff_deg"),
+                "ci95": None if low is None else [low, overall["ci_high_deg"]]}  # fmt: skip
+        return jsonable(head | asdict(self))
 
     as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
@@ -116,19 +137,27 @@ def _matrix(d: dict[str, Any], trials: list[str]) -> tuple[NDArray[np.float64], 
     return mean, n
 
 
-def _boot(diff: NDArray[np.float64], w: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.float64]:
-    dw = np.where(w > 0, diff, 0.0) * w
-    return dw[idx].sum(axis=1) / np.maximum(w[idx].sum(axis=1), 1e-300)
+def _subjects(d: dict[str, Any], trials: list[str]) -> list[str]:
+    by = {r["trial"]: r for r in d["per_trial"]}
+    missing = [t for t in trials if not by[t].get("subject")]
+    if missing:
+        raise InputError(f"result of {d['estimator']['name']!r} names no subject for trial {missing[0]!r} "
+                         "(an old result?); compare with resampling='trial' (--resampling trial)")  # fmt: skip
+    return [str(by[t]["subject"]) for t in trials]
 
 
 def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, seed: int = 0,
-            directory: str | os.PathLike[str] | None = None) -> Comparison:  # fmt: skip
+            directory: str | os.PathLike[str] | None = None, resampling: Resampling = "subject"
+            ) -> Comparison:  # fmt: skip
     """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be).
 
-    Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` resamples of trials (seeded).
+    Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` replicates (seeded) that resample
+    subjects and their trials (``resampling="subject"``, the default) or trials alone (``"trial"``).
     """
     if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
         raise InputError(f"n_boot must be a positive number of bootstrap resamples, got {n_boot!r}")
+    if resampling not in RESAMPLINGS:
+        raise InputError(f"resampling must be one of {', '.join(RESAMPLINGS)}, got {resampling!r}")
     ra, rb = resolve_pair(a, b, dataset, directory)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
@@ -138,8 +167,11 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     mb, nb = _matrix(rb, ta)
     if not np.array_equal(na, nb):
         raise InputError("valid-sample counts differ between the two results; they were not scored on the same data")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(ta), size=(n_boot, len(ta)))
+    # Trial resampling treats every trial as its own cluster; the count of real subjects is still reported.
+    subjects = _subjects(ra, ta) if resampling == "subject" else list(ta)
+    n_subjects = len({str(r.get("subject")) for r in ra["per_trial"]})
+    no_interval = resampling == "subject" and n_subjects < 2
+    idx, used = resample(subjects, n_boot, seed, resampling) if not no_interval else (None, None)
     segments = [r["segment"] for r in ra["per_segment"]]
     rows = []
     # overall: per-trial pooled means over segments, weighted by valid samples
@@ -152,26 +184,39 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
         tot = w.sum()
         mean_a = float(np.nansum(xa * w) / tot) if tot else float("nan")
         mean_b = float(np.nansum(xb * w) / tot) if tot else float("nan")
-        boots = _boot(xa - xb, w, idx)
-        lo, hi = np.percentile(boots, [2.5, 97.5])
-        p = float(min(1.0, 2 * min((boots <= 0).mean(), (boots >= 0).mean())))
-        verdict = "A better" if hi < 0 else "B better" if lo > 0 else "no significant difference"
-        rows.append({"segment": name, "a_mean_deg": mean_a, "b_mean_deg": mean_b, "diff_deg": mean_a - mean_b,
-                     "ci_low_deg": float(lo), "ci_high_deg": float(hi), "p_value": p, "verdict": verdict})  # fmt: skip
+        row = {"segment": name, "a_mean_deg": mean_a, "b_mean_deg": mean_b, "diff_deg": mean_a - mean_b,
+               "ci_low_deg": None, "ci_high_deg": None, "p_value": None, "verdict": NEEDS_TWO_NOTE}  # fmt: skip
+        if idx is not None and used is not None:
+            boots = replicate_means(xa, w, idx, used) - replicate_means(xb, w, idx, used)
+            lo, hi = np.percentile(boots, [2.5, 97.5])
+            verdict = "A better" if hi < 0 else "B better" if lo > 0 else "no significant difference"
+            row.update(ci_low_deg=float(lo), ci_high_deg=float(hi), verdict=verdict,
+                       p_value=float(min(1.0, 2 * min((boots <= 0).mean(), (boots >= 0).mean()))))  # fmt: skip
+        rows.append(row)
     name_a = f"{ra['estimator']['name']}@{ra['estimator']['version']}"
     name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
-    return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows)
+    note = NEEDS_TWO_NOTE if no_interval else \
+        FEW_SUBJECTS_NOTE if resampling == "subject" and n_subjects < FEW_SUBJECTS else ""  # fmt: skip
+    return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows, resampling,
+                      n_subjects, note)  # fmt: skip
 
 
 def format_comparison(c: Comparison) -> str:
     """The printed comparison table."""
     from tabulate import tabulate
 
+    what = (f"paired bootstrap over subjects ({c.n_subjects} subjects, each drawn with its own trials resampled)"
+            if c.resampling == "subject" else
+            "paired bootstrap over trials (trials treated as independent, subjects ignored)")  # fmt: skip
     head = (f"A = {c.a}, B = {c.b} on {c.dataset['name']} (sha256 {c.dataset['sha256'][:12]}) split "
-            f"{c.split['name']}: {c.n_trials} trials, paired bootstrap over trials ({c.n_boot} resamples, seed "
-            f"{c.seed}); diff = A - B in degrees, negative means A is better")  # fmt: skip
-    rows = [[r["segment"], f"{r['a_mean_deg']:.2f}", f"{r['b_mean_deg']:.2f}", f"{r['diff_deg']:+.2f}",
-             f"[{r['ci_low_deg']:+.2f}, {r['ci_high_deg']:+.2f}]", f"{r['p_value']:.4f}", r["verdict"]]
-            for r in c.rows]  # fmt: skip
+            f"{c.split['name']}: {c.n_trials} trials; {what}, {c.n_boot} resamples, seed {c.seed}"
+            f"{' [' + c.note + ']' if c.note else ''}; diff = A - B in degrees, negative means A is better"
+            )  # fmt: skip
+
+    def ci(r: dict[str, Any]) -> str:
+        return "-" if r["ci_low_deg"] is None else f"[{r['ci_low_deg']:+.2f}, {r['ci_high_deg']:+.2f}]"
+
+    rows = [[r["segment"], f"{r['a_mean_deg']:.2f}", f"{r['b_mean_deg']:.2f}", f"{r['diff_deg']:+.2f}", ci(r),
+             "-" if r["p_value"] is None else f"{r['p_value']:.4f}", r["verdict"]] for r in c.rows]  # fmt: skip
     return head + "\n\n" + tabulate(rows, headers=["segment", "A", "B", "diff", "95% CI", "p", "verdict"],
                                     tablefmt="github", disable_numparse=True)  # fmt: skip
