@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import sys
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -16,9 +15,8 @@ from imubench.harness.backends import RunOptions, allow_worker_caches, default_j
 from imubench.harness.jobs import EvaluationError, JobFailure, JobOutput, JobStats, run_jobs
 from imubench.harness.probe import probe_or_failure
 from imubench.paths import results_dir, safe_name
-from imubench.results import Result, dataset_record, predictions_sha256, split_record, write_predictions
+from imubench.results import Result, predictions_sha256, write_predictions
 from imubench.scoring import PredictionsError, score_predictions
-from imubench.sysinfo import environment
 
 
 def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
@@ -54,16 +52,12 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     n_seg_samples = sum(a.shape[0] * a.shape[1] for a in arrays.values())
     n_frames = sum(a.shape[0] for a in arrays.values())
     lat = probe["latency"]
-    summary = {**scores["summary"], "latency_ms_median": lat["latency_ms_median"],
-               "latency_ms_std": lat["latency_ms_std"],
+    summary = {"latency_ms_median": lat["latency_ms_median"], "latency_ms_std": lat["latency_ms_std"],
                "throughput_samples_per_s": n_seg_samples / compute if compute > 0 else None,
                "throughput_frames_per_s": n_frames / compute if compute > 0 else None}  # fmt: skip
     pred_sha = predictions_sha256(arrays)
-    result = Result(
-        dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=spec.record(),
-        summary=summary, per_trial=scores["per_trial"], per_segment=scores["per_segment"],
-        per_keypoint=scores["per_keypoint"],
-        environment=environment(), date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s,
+    result = Result.from_scores(
+        scores, dataset, split, estimator=spec.record(), summary=summary, wall_s=wall_s,
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
                     "weights_sha256": spec.weights_sha256, "stream_check": {**probe["stream"],

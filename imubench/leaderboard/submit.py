@@ -9,7 +9,6 @@ import math
 import os
 import re
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +33,6 @@ from imubench.results import (
     seeds_problems,
     split_sha256,
 )
-from imubench.sysinfo import environment
 
 #: Submission metadata: key -> (accepted types, the longest text allowed). Every value is checked before
 #: anything is written, so a malformed file can neither break the board nor smuggle markup into it.
@@ -236,20 +234,15 @@ def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta:
 def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: dict[str, Any], ds: Any, preds: Any,
                        scores: dict[str, Any]) -> Result:  # fmt: skip
     """Phase 2 of :func:`submit`: the :class:`~imubench.results.Result` of the scored predictions."""
-    from imubench.results import dataset_record, split_record
-
     version = str(m.get("version", "0"))
     split = preds.split.get("name", "test")
     trained, tuned = list(m.get("trained_on", [])), list(m.get("tuned_on", []))
-    result = Result(
-        dataset=dataset_record(ds), split=split_record(ds, split),
+    result = Result.from_scores(
+        scores, ds, split,
         estimator={"name": name, "version": version, "family": m.get("family", "user"),
                    "params": m.get("params", {}), "trained_on": trained, "tuned_on": tuned,
                    "reference": m.get("reference", ""), "target": "submission"},
-        summary={**scores["summary"], "latency_ms_median": None, "latency_ms_std": None},
-        per_trial=scores["per_trial"], per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"],
-        environment=environment(),
-        date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=None,
+        summary={"latency_ms_median": None, "latency_ms_std": None}, wall_s=None,
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,

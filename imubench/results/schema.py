@@ -11,13 +11,15 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from imubench._version import __version__
 from imubench.errors import MissingFileError, ProblemsError
 from imubench.io import atomic_write_json
-from imubench.results.identity import CONVENTION, jsonable
+from imubench.results.identity import CONVENTION, dataset_record, jsonable, split_record
+from imubench.sysinfo import environment
 
 SCHEMA_VERSION = 1
 
@@ -186,6 +188,21 @@ class Result:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_scores(cls, scores: Mapping[str, Any], dataset: Any, split: str, *, estimator: dict[str, Any],
+                    summary: dict[str, Any], wall_s: float | None, seeds: dict[str, Any],
+                    provenance: dict[str, Any], timing: dict[str, Any] | None = None) -> Result:
+        """The result of ``scores`` (:func:`imubench.scoring.score_predictions` on ``split`` of ``dataset``) with
+        ``summary`` added to the scored summary, this machine's environment and the current time: the one place
+        ``evaluate`` and ``submit`` build a Result."""
+        return cls(
+            dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=estimator,
+            summary={**scores["summary"], **summary}, per_trial=scores["per_trial"],
+            per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"], environment=environment(),
+            date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s, seeds=seeds,
+            provenance=provenance, timing={} if timing is None else timing,
+        )
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "result") -> Result:
