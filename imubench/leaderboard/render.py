@@ -14,7 +14,7 @@ from pathlib import Path
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import Row, board_dirs, load_rows, rank_value, seeds_cell
+from imubench.leaderboard.rows import Row, board_dirs, ci_cell, load_rows, rank_value, seeds_cell
 from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
 from imubench.results import (
     jsonable,
@@ -34,6 +34,11 @@ time what it did not run). Rows are ranked only within one dataset release (name
 seed, hardware variant: the same on every machine; content hashes differ between CPUs in last bits only and
 are kept as provenance). Reference rows are the committed board; rows marked *local* are your own runs and
 submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins.
+95 % CI: subject-level bootstrap of the mean QAD (subjects resampled with replacement, then each drawn subject's
+trials), * marks an interval from fewer than 5 subjects: it cannot say how a new person will do. Rank groups
+(the "group" column): rows sorted by mean QAD; the best opens group 1, and each next row joins the current group
+while the subject-level 95 % interval of its paired difference to the group's best includes 0, else it opens the
+next group. Rows in one group are not told apart by these subjects; "rank" is the strict order by mean.
 † trained or tuned on the evaluated split. Every score was computed by the suite from predictions
 (`imubench submit`), never taken from a submitter.
 """
@@ -52,15 +57,17 @@ def _label(r: Row) -> str:
 
 
 def _md_rows(rows: list[Row]) -> list[list[str]]:
-    return [["—" if r.rank is None else str(r.rank), _label(r), md_cell(r.version), md_cell(r.family),
-             f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}", number_cell(r.heading_rmse_deg),
+    return [["—" if r.rank_group is None else str(r.rank_group), "—" if r.rank is None else str(r.rank), _label(r),
+             md_cell(r.version), md_cell(r.family), f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}",
+             ci_cell(r), number_cell(r.heading_rmse_deg),
              number_cell(r.inclination_rmse_deg), number_cell(r.pos_mean_cm),
              "—" if r.latency_ms_median is None
              else f"{number_cell(r.latency_ms_median, 4)} ± {number_cell(r.latency_ms_std, 4)}",
              seeds_cell(r), md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
 
 
-MD_HEADERS = ["rank", "estimator", "version", "family", "QAD (°) mean ± std", "heading RMSE (°)",
+MD_HEADERS = ["group", "rank", "estimator", "version", "family", "QAD (°) mean ± std", "95 % CI (subjects)",
+              "heading RMSE (°)",
               "inclination RMSE (°)", "position (cm)", "latency (ms)", "training seeds: test QAD (°) mean ± sd",
               "source", "board"]  # fmt: skip
 
@@ -95,7 +102,8 @@ def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
 
 
 def format_overview(rows: list[Row]) -> str:
-    """The paper's table shape: one row per estimator, per dataset group a QAD (°) and an inference-time column.
+    """The paper's table shape: one row per estimator, per dataset group a QAD (°) (with its rank group, ``g1``
+    the best) and an inference-time column.
 
     Estimators are ordered by their mean rank across the groups they appear in; a missing cell is "—".
     """
@@ -120,7 +128,9 @@ def format_overview(rows: list[Row]) -> str:
             if r is None:
                 line += ["—", "—"]
                 continue
-            line += [f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}" + (" †" if r.flagged else ""),
+            group = "" if r.rank_group is None else f" (g{r.rank_group})"
+            flag = " †" if r.flagged else ""
+            line += [f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}{group}{flag}",
                      "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4)]
         table.append(line)
     return tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)

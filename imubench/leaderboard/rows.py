@@ -25,6 +25,7 @@ from imubench.results import (
     seeds_problems,
     validate_result,
 )
+from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, mean_interval, rank_groups
 
 
 @dataclass
@@ -64,6 +65,15 @@ class Row:
     training_seeds: int | None = None
     seeds_qad_mean_deg: float | None = None
     seeds_qad_sd_deg: float | None = None
+    #: Subject-level 95 % interval of the mean QAD (degrees; :mod:`imubench.results.uncertainty`), the number
+    #: of test subjects, and its note ("few subjects", "interval needs >= 2 subjects", "no subjects recorded").
+    qad_ci95_low_deg: float | None = None
+    qad_ci95_high_deg: float | None = None
+    n_subjects: int | None = None
+    ci_note: str = ""
+    #: Rows of one group whose subject-level interval of the difference to the group's best includes 0 share a
+    #: rank group (1 = best); None where no interval exists. ``rank`` stays the strict order by mean.
+    rank_group: int | None = None
 
 
 def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
@@ -86,6 +96,50 @@ def seeds_cell(r: Row) -> str:
     if r.seeds_qad_mean_deg is None:
         return f"{r.training_seeds} seed" + ("s" if r.training_seeds != 1 else "")
     return f"{number_cell(r.seeds_qad_mean_deg)} ± {number_cell(r.seeds_qad_sd_deg)} ({r.training_seeds} seeds)"
+
+
+def ci_cell(r: Row) -> str:
+    """``[lo, hi]`` of the subject-level interval, marked ``*`` when computed from few subjects."""
+    if r.qad_ci95_low_deg is None:
+        return "—"
+    mark = " *" if r.ci_note == FEW_SUBJECTS_NOTE else ""
+    return f"[{number_cell(r.qad_ci95_low_deg)}, {number_cell(r.qad_ci95_high_deg)}]{mark}"
+
+
+def _trial_arrays(d: dict[str, Any], trials: list[str]) -> tuple[list[float], list[float], list[str]] | None:
+    """Per-trial pooled QAD means, valid-value counts and subjects in ``trials`` order; None without subjects."""
+    by = {t["trial"]: t for t in d["per_trial"]}
+    if any(t not in by or not by[t].get("subject") for t in trials):
+        return None
+    values = [float("nan") if by[t].get("qad_mean_deg") is None else float(by[t]["qad_mean_deg"]) for t in trials]
+    weights = [float(sum(by[t].get("per_segment_n") or [by[t].get("n_samples", 0)])) for t in trials]
+    return values, weights, [str(by[t]["subject"]) for t in trials]
+
+
+def _uncertainty(group: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """Row fields (interval, subjects, note, rank group) by position in ``group`` (one release and split)."""
+    out: dict[int, dict[str, Any]] = {}
+    scored = [i for i, d in enumerate(group) if d["summary"].get("qad_mean_deg") is not None]
+    if not scored:
+        return out
+    trials = sorted(t["trial"] for t in group[scored[0]]["per_trial"])
+    arrays = {i: _trial_arrays(group[i], trials) for i in scored}
+    usable = [i for i in scored if arrays[i] is not None]
+    for i in scored:
+        a = arrays[i]
+        if a is None:
+            out[i] = {"ci_note": "no subjects recorded"}
+            continue
+        iv = mean_interval(*a)
+        out[i] = {"qad_ci95_low_deg": iv.low, "qad_ci95_high_deg": iv.high, "n_subjects": iv.n_subjects,
+                  "ci_note": iv.note}  # fmt: skip
+    if usable:
+        subjects = arrays[usable[0]][2]  # type: ignore[index]
+        groups = rank_groups([arrays[i][0] for i in usable], [arrays[i][1] for i in usable],  # type: ignore[index]
+                             subjects).groups  # fmt: skip
+        for i, g in zip(usable, groups, strict=True):
+            out[i]["rank_group"] = g
+    return out
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -163,6 +217,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
         ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
                                               d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
         scored = [d for d in ds if d["summary"].get("qad_mean_deg") is not None]
+        uncertainty = _uncertainty(ds)
         for i, d in enumerate(ds, 1):
             s = d["summary"]
             rows.append(Row(
@@ -179,6 +234,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 release_ok=release_key(d["dataset"])[1], board=d["entry"]["board"],
                 **dict(zip(("training_seeds", "seeds_qad_mean_deg", "seeds_qad_sd_deg"), _seed_spread(d),
                            strict=True)),
+                **uncertainty.get(i - 1, {}),
             ))  # fmt: skip
     return rows
 
