@@ -26,6 +26,7 @@ from imubench.training.augment import (
     strength,
     timestep_dropout,
 )  # fmt: skip
+from imubench.training.config import recipe
 from imubench.training.data import TrialTensors, collate, cut_windows, load_split
 from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent
 from imubench.training.loop import make_optimizer, train_step
@@ -586,8 +587,10 @@ def test_shipped_weights_exist_load_and_say_how_they_were_trained(name, dataset)
     assert prov["model"]["name"] == name and prov["dataset"]["name"] == dataset
     assert tuple(prov["segments"]) == SEGMENT_SETS[dataset.split("-")[1]].segments
     assert prov["dataset"]["scale"] == 1.0 and prov["dataset"]["seed"] == 0
-    assert prov["recipe"] == TrainConfig().to_dict()  # the paper's recipe
     t = prov["training"]
-    assert t["epochs_run"] == len(t["history"]) and t["complete"] == (t["epochs_run"] == 25)
+    # The named recipe exactly (the first shipped files predate recipe names: the paper's), at the shipped seed.
+    named = recipe(t.get("recipe_name", "paper"), seed=prov["recipe"]["seed"])
+    assert prov["recipe"] == named.to_dict()
+    assert t["epochs_run"] == len(t["history"]) and t["complete"] == (t["epochs_run"] == named.epochs)
     assert prov["trained_on"] == [f"{dataset}:train"] and prov["command"].startswith(f"imubench train {name}")
     est.reset(TrialSpec(tuple(prov["segments"]), 60.0, dataset))  # builds the network from the provenance
