@@ -199,10 +199,11 @@ def test_a_learned_row_without_a_seeds_record_says_one_seed(small, tmp_path):
     assert re.search(r"\| 1 seed +\|", lb.render([row]))
 
 
-def test_a_gate_given_as_text_is_refused_not_read_as_true(small):
-    est = imubench.make_estimator("comp-lstm", hidden=4, gate="False")  # what `-p gate=False` used to give
-    with pytest.raises(ImubenchError, match="'gate' must be true or false, got 'False'"):
-        est.build_module(tuple(small.segments), TrainConfig())
-    result = runner.invoke(app, ["train", "comp-lstm", "-d", "synth-mtwawinda", "--scale", "small", "-p", "gate=false",
-                                 "--dry-run", "--format", "json"])  # JSON's false is a boolean  # fmt: skip
+def test_a_gate_given_as_text_is_read_by_its_type_never_as_truthy_text(small):
+    est = imubench.make_estimator("comp-lstm", hidden=4, gate="False")  # what `-p gate=False` gives
+    assert est.hyperparameters()["gate"] is False
+    with pytest.raises(ImubenchError, match="parameter 'gate' of estimator 'comp-lstm' expects true or false"):
+        imubench.make_estimator("comp-lstm", hidden=4, gate="maybe")
+    result = runner.invoke(app, ["train", "comp-lstm", "-d", "synth-mtwawinda", "--scale", "small", "-p", "gate=False",
+                                 "--dry-run", "--format", "json"])  # fmt: skip
     assert result.exit_code == 0 and json.loads(result.stdout)["hyperparameters"]["gate"] is False

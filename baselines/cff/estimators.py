@@ -21,7 +21,7 @@ from baselines.cff.networks import DetachedLSTM, DetachedTGCN, FeedbackCFF
 from baselines.filters.base import initial_orientation
 from baselines.filters.madgwick import MadgwickMARG, madgwick
 from imubench.estimators import TrialSpec
-from imubench.training import TorchEstimator, TrainConfig, segment_set
+from imubench.training import TorchEstimator, TrainConfig, positive_sizes, segment_set
 
 WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 
@@ -57,6 +57,7 @@ class LSTM_MG_DETACH(_Detached):  # noqa: N801 - named as the estimator it regis
 
     def __init__(self, hidden: int = 64, layers: int = 1, filter_beta: float = 0.041, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, hidden=hidden, layers=layers)
         self.hidden, self.layers, self.filter_beta = hidden, layers, filter_beta
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
@@ -71,6 +72,7 @@ class TGCN_MG_DETACH(_Detached):  # noqa: N801
 
     def __init__(self, graph_hidden: int = 16, hidden: int = 16, filter_beta: float = 0.041,
                  weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, graph_hidden=graph_hidden, hidden=hidden)
         self.graph_hidden, self.hidden, self.filter_beta = graph_hidden, hidden, filter_beta
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
@@ -92,6 +94,7 @@ class _Feedback(TorchEstimator):
     def __init__(self, hidden: int = 32, graph_hidden: int = 16, filter_beta: float = 0.041,
                  learn_gain: bool = True, max_angle_deg: float | None = 5.0, tbptt: int | None = 20,
                  weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, hidden=hidden, graph_hidden=graph_hidden)
         self.hidden, self.graph_hidden, self.filter_beta = hidden, graph_hidden, filter_beta
         self.learn_gain, self.max_angle_deg, self.tbptt = learn_gain, max_angle_deg, tbptt
         self.weights, self.allow_other_dataset = weights, allow_other_dataset

@@ -13,7 +13,7 @@ from torch import nn
 
 from baselines.nn.networks import ComplementaryNet, ModelFreeNet, TGCNNet
 from imubench.errors import ParameterError
-from imubench.training import TorchEstimator, TrainConfig, segment_set
+from imubench.training import TorchEstimator, TrainConfig, positive_sizes, segment_set
 
 WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 
@@ -26,6 +26,7 @@ class _Recurrent(TorchEstimator):
 
     def __init__(self, hidden: int = 64, layers: int = 2, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, hidden=hidden, layers=layers)
         self.hidden, self.layers = hidden, layers
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
@@ -54,6 +55,7 @@ class TGCN(TorchEstimator):
 
     def __init__(self, graph_hidden: int = 16, hidden: int = 24, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, graph_hidden=graph_hidden, hidden=hidden)
         self.graph_hidden, self.hidden = graph_hidden, hidden
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
@@ -77,6 +79,7 @@ class _Complementary(TorchEstimator):
 
     def __init__(self, hidden: int = 64, layers: int = 2, alpha: float = 0.02, gate: bool = True,
                  weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, hidden=hidden, layers=layers)
         self.hidden, self.layers, self.alpha, self.gate = hidden, layers, alpha, gate
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
@@ -111,6 +114,7 @@ class COMP_TGCN(_Complementary):  # noqa: N801
 
     def __init__(self, graph_hidden: int = 16, hidden: int = 24, alpha: float = 0.02, gate: bool = True,
                  weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, graph_hidden=graph_hidden, hidden=hidden)
         self.graph_hidden, self.hidden, self.alpha, self.gate = graph_hidden, hidden, alpha, gate
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 

@@ -81,6 +81,7 @@ def seeds_record(pair_dir: Path) -> dict[str, Any] | None:
 def train_one(task: tuple[str, str, int, str, str, int | None]) -> tuple[str, str, int, str, float, float, float]:
     """Train (or finish) one run and score its weights on test; runs in a worker process."""
     from imubench.training import train
+    from imubench.training.loop import CHECKPOINT
 
     model, dataset, seed, recipe_name, runs, micro_batch = task
     out = run_dir(Path(runs), recipe_name, model, dataset, seed)
@@ -88,7 +89,7 @@ def train_one(task: tuple[str, str, int, str, str, int | None]) -> tuple[str, st
     log_path = out.parent / f"seed-{seed}.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with log_path.open("a") as log:
-        outcome = train(model, dataset, recipe(recipe_name, seed=seed), out_dir=out, resume=True,
+        outcome = train(model, dataset, recipe(recipe_name, seed=seed), out_dir=out, resume=(out / CHECKPOINT).exists(),
                         log=lambda msg: print(msg, file=log, flush=True), micro_batch=micro_batch,
                         recipe_name=recipe_name)  # fmt: skip
     val = float(outcome.provenance["training"]["best_val_qad_deg"])

@@ -67,19 +67,15 @@ def fail(msg: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def parse_params(items: list[str] | None) -> dict[str, Any]:
-    """Parse ``k=v`` pairs; values are read as JSON when possible (numbers, lists, booleans), else strings."""
-    out: dict[str, Any] = {}
+def parse_params(items: list[str] | None) -> dict[str, str]:
+    """``k=v`` pairs as text; the estimator reads each by its declared type (``imubench.estimators.parameters``:
+    ``broad_compat=False`` is false, ``hidden=64`` an int, a value that does not parse a one-line error)."""
+    out: dict[str, str] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
             fail(f"--param expects name=value, got {item!r}")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-        if isinstance(out[key], list):
-            out[key] = tuple(out[key])
+        out[key] = value
     return out
 
 

@@ -28,6 +28,8 @@ def train(
     set_fields: list[str] = typer.Option(None, "--set", help="any other recipe field name=value, e.g. lr=1e-3 "
                                          "(repeatable; fields: imubench.training.TrainConfig)"),
     resume: bool = typer.Option(False, "--resume", help="continue from the last epoch checkpoint in --out"),
+    force: bool = typer.Option(False, "--force", help="start over in a run folder that already holds a run "
+                               "(its checkpoint and weights are replaced)"),
     out: Path | None = typer.Option(None, "--out", help="run folder (default: under the data home)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     data_seed: int = typer.Option(0, "--data-seed", help="seed of the synthetic dataset release"),
@@ -78,7 +80,7 @@ def train(
         else:
             typer.echo(f"recipe {recipe}: {config.to_dict()}\nhyperparameters: {hyper}\ncommand: {command}")
         return
-    outcome = run_training(model, dataset, config, out_dir=out, resume=resume, scale=parse_scale(scale),
+    outcome = run_training(model, dataset, config, out_dir=out, resume=resume, force=force, scale=parse_scale(scale),
                            seed_data=data_seed, model_params=params, log=info, micro_batch=micro_batch,
                            recipe_name=recipe)  # fmt: skip
     if fmt is Format.json:
@@ -87,5 +89,6 @@ def train(
         t = outcome.provenance["training"]
         typer.echo(f"weights: {outcome.weights_path}\nprovenance: {outcome.provenance_path}\n"
                    f"best epoch {t['best_epoch']} of {t['epochs_run']}: val QAD {t['best_val_qad_deg']:.2f} deg, "
-                   f"{t['wall_s'] / 60:.1f} min; evaluate with: imubench evaluate {model} -d {dataset} "
+                   f"{t['wall_s'] / 60:.1f} min; evaluate with: imubench evaluate {model} -d {dataset}"
+                   f"{f' --scale {scale}' if scale else ''} "
                    f"--param weights={outcome.weights_path}")  # fmt: skip

@@ -23,6 +23,7 @@ from imubench.data.dataset import Dataset
 from imubench.envs._score import NON_FINITE, OK, ZERO_NORM, normalize_rows, score_step
 from imubench.errors import InputError, UnknownNameError, did_you_mean
 from imubench.estimators import TrialSpec
+from imubench.estimators.parameters import parse_bool
 
 Obs = dict[str, NDArray[Any]]
 
@@ -75,7 +76,8 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
         self.dataset = _open_dataset(dataset, scale, data_seed)
         self.split = split
         self.trial_ids = _select_trials(self.dataset, split, trials)
-        self.use_magnetometer = bool(use_magnetometer)
+        # Read by type, like an estimator's parameters: "no" is false, never truthy text.
+        self.use_magnetometer = parse_bool(use_magnetometer, "option 'use_magnetometer' of the environment")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InputError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode

@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 
 from imubench.errors import ImubenchError, InputError, ParameterError, UnknownNameError
 from imubench.estimators.contract import constructor_parameters
+from imubench.estimators.parameters import coerce_parameters
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 
@@ -186,12 +187,14 @@ def estimator_info(name: str) -> EstimatorInfo:
 def make_estimator(name: str, **params: Any) -> Any:
     """Build the registered estimator ``name`` with constructor keyword ``params``.
 
-    Unknown parameter names raise ``TypeError`` listing the accepted ones.
+    Values are read by the types the constructor declares (``"False"`` is false, ``"3"`` is 3; see
+    :mod:`imubench.estimators.parameters`); a value that does not parse, or an unknown parameter name, raises
+    :class:`~imubench.errors.ParameterError` naming the accepted ones.
     """
     info = estimator_info(name)
     factory = info.load()
-    merged = {**info.params, **params}
     accepted = constructor_parameters(factory)
+    merged = coerce_parameters(f"estimator {name!r}", factory, accepted, {**info.params, **params})
     accepts_kwargs = any(p.kind == p.VAR_KEYWORD for p in accepted)
     known = [p.name for p in accepted]
     unknown = [k for k in merged if k not in known]

@@ -159,8 +159,11 @@ def run_cell(model: str, variant: str, dataset: Any, budget: Budget, root: str |
         train = trainer
         if train is None:
             from imubench.training import train
+        from imubench.training.loop import CHECKPOINT
+
         run_dir = path.with_suffix("")  # the training run (checkpoint, weights) and the evaluation beside it
-        outcome = train(model, ds, config, out_dir=run_dir / "train", resume=True,
+        # A killed cell's training continues from its checkpoint; a new cell starts one.
+        outcome = train(model, ds, config, out_dir=run_dir / "train", resume=(run_dir / "train" / CHECKPOINT).exists(),
                         model_params=dict(budget.model_params) or None, log=None)  # fmt: skip
         t_eval = time.perf_counter()
         result = _evaluate(model, outcome.weights_path, ds, run_dir / "eval")

@@ -7,11 +7,11 @@
 """
 
 from imubench.training.config import LOSSES, OUTPUTS, TrainConfig
-from imubench.training.estimator import TorchEstimator, segment_set
+from imubench.training.estimator import TorchEstimator, positive_sizes, segment_set
 from imubench.training.loop import TrainOutcome, evaluate_split, train
 from imubench.training.weights import load_weights, read_provenance, save_weights
 
 __all__ = [
     "LOSSES", "OUTPUTS", "TorchEstimator", "TrainConfig", "TrainOutcome", "evaluate_split", "load_weights",
-    "read_provenance", "save_weights", "segment_set", "train",
+    "positive_sizes", "read_provenance", "save_weights", "segment_set", "train",
 ]  # fmt: skip

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from torch import nn
 
 from imubench.data.segments import SEGMENT_SETS, SegmentSet
-from imubench.errors import InputError
+from imubench.errors import InputError, ParameterError
 from imubench.estimators import BaseEstimator, TrialSpec
 from imubench.training.config import TrainConfig
 from imubench.training.weights import load_weights, read_provenance
@@ -51,6 +51,14 @@ _LOADING_PARAMS = ("weights", "allow_other_dataset")
 #: ``inference_mode``), so estimators share them.
 _LOADED: dict[tuple[Any, ...], tuple[nn.Module, dict[str, Any]]] = {}
 _LOADED_MAX = 64
+
+
+def positive_sizes(owner: str, **sizes: Any) -> None:
+    """Refuse a network size (``hidden=0``, ``layers=-1``, ``graph_hidden=2.5``) that is not an integer >= 1: a
+    network with no recurrent layer or no unit would train and ship without a word."""
+    for name, value in sizes.items():
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ParameterError(f"{owner}: parameter {name!r} must be an integer >= 1, got {value!r}")
 
 
 def segment_set(segments: tuple[str, ...]) -> SegmentSet:

@@ -11,7 +11,9 @@ included; the test split is never read.
 from __future__ import annotations
 
 import copy
+import hashlib
 import io
+import json
 import math
 import os
 import platform
@@ -51,9 +53,28 @@ class TrainOutcome:
     provenance: dict[str, Any]
 
 
-def default_out_dir(model: str, dataset_name: str, config: TrainConfig, release: str) -> Path:
-    """``<data home>/training/<model>/<dataset>-<release hash>-<recipe hash>``: one folder per run recipe."""
-    return data_home() / "training" / model / f"{dataset_name}-{release[:12]}-{config.key()}"
+def default_out_dir(model: str, dataset_name: str, config: TrainConfig, release: str,
+                    hyperparameters: dict[str, Any] | None = None) -> Path:  # fmt: skip
+    """``<data home>/training/<model>/<dataset>-<release hash>-<run hash>``: one folder per run, keyed by the
+    recipe and the network's hyperparameters (everything that changes the result)."""
+    blob = json.dumps([config.key(), hyperparameters or {}], sort_keys=True, default=repr)
+    run_key = hashlib.sha256(blob.encode()).hexdigest()[:12]
+    return data_home() / "training" / model / f"{dataset_name}-{release[:12]}-{run_key}"
+
+
+def _read_checkpoint(path: Path) -> dict[str, Any]:
+    """The checkpoint at ``path`` (weights only: no code runs), or a one-line error saying what is wrong with it."""
+    if path.is_dir():
+        raise InputError(f"checkpoint {path} is a directory, not a checkpoint file; use a new --out or remove it")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - truncated, corrupted or not a checkpoint: one line, not a dump
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise InputError(f"checkpoint {path} cannot be read ({first[:200]}); it is damaged or not an imubench "
+                         "checkpoint: use a new --out, or --force to start this run over") from err  # fmt: skip
+    if not isinstance(ckpt, dict) or "model" not in ckpt or "epoch" not in ckpt:
+        raise InputError(f"checkpoint {path} is not an imubench training checkpoint; use a new --out or --force")
+    return ckpt
 
 
 # Splits already read in this process: a scheduler that trains several models in turn reads each dataset once.
@@ -152,6 +173,7 @@ def train(
     threads: int | None = 1,
     micro_batch: int | None = None,
     recipe_name: str | None = None,
+    force: bool = False,
 ) -> TrainOutcome:
     """Train the registered learned estimator ``model`` on ``dataset``'s train split, selecting on val.
 
@@ -165,7 +187,9 @@ def train(
     ``threads`` sets torch's intra-op threads (None leaves it): one thread is the fastest for recurrent networks
     on small CPUs, since each time step is too small to split and extra threads spin-wait on a busy machine
     (measured 15x slower with 2 threads on a loaded 2-core machine). ``micro_batch`` bounds memory (see
-    :func:`train_step`); it is recorded in the provenance. Returns a :class:`TrainOutcome`.
+    :func:`train_step`); it is recorded in the provenance. A run folder that already holds a run is never
+    overwritten: ``resume`` continues it (and refuses when there is nothing to resume), ``force`` starts it over.
+    Returns a :class:`TrainOutcome`.
     """
     from imubench.data.catalog import open_dataset
 
@@ -175,6 +199,11 @@ def train(
         recipe_name = nearest_recipe(config)
     elif recipe_name not in RECIPES:
         recipe(recipe_name)  # the error naming the known recipes
+    if micro_batch is not None and (isinstance(micro_batch, bool) or not isinstance(micro_batch, int)
+                                    or micro_batch < 1):  # fmt: skip
+        raise InputError(f"micro_batch must be a positive number of trials per chunk, got {micro_batch!r}")
+    if resume and force:
+        raise InputError("--resume continues a run and --force starts it over: give one of them")
     say = log or (lambda _msg: None)
     if threads is not None:
         torch.set_num_threads(threads)
@@ -188,9 +217,17 @@ def train(
         if split not in ds.splits or not ds.splits[split]:
             raise InputError(f"dataset {ds.name!r} has no {split!r} split to train with; splits: {sorted(ds.splits)}")
     identity = _dataset_identity(ds)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(model, ds.name, config, str(ds.sha256))
-    out.mkdir(parents=True, exist_ok=True)
+    hyper = est.hyperparameters()
+    out = Path(out_dir) if out_dir is not None else default_out_dir(model, ds.name, config, str(ds.sha256), hyper)
     ckpt_path = out / CHECKPOINT
+    weights_path = out / f"{model}__{ds.name}.pt"
+    if resume and not ckpt_path.exists():
+        raise InputError(f"--resume: there is no checkpoint in {out} to resume (runs are kept apart by recipe and "
+                         "hyperparameters, so a changed option is a new run); drop --resume to start it")  # fmt: skip
+    if not resume and not force and (ckpt_path.exists() or weights_path.exists()):
+        raise InputError(f"{out} already holds a run of {model} (checkpoint or weights); add --resume to continue "
+                         "it, --force to start it over (its files are replaced), or choose another --out")  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
 
     torch.manual_seed(config.seed)
     module = est.build_module(tuple(ds.segments), config)
@@ -211,11 +248,18 @@ def train(
     best: dict[str, Any] = {"loss": math.inf, "qad_deg": math.nan, "epoch": -1, "state": None}
     initial: dict[str, float] | None = None
     wall_before = 0.0
-    if resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    if resume:
+        ckpt = _read_checkpoint(ckpt_path)
         if ckpt.get("recipe") != config.to_dict() or ckpt.get("dataset_sha256") != ds.sha256:
-            raise InputError(f"checkpoint {ckpt_path} was written for another recipe or dataset; use a new --out "
-                             "or drop --resume")  # fmt: skip
+            changed = sorted(k for k, v in config.to_dict().items() if (ckpt.get("recipe") or {}).get(k) != v)
+            what = f"recipe fields {changed}" if changed else "dataset"
+            raise InputError(f"checkpoint {ckpt_path} was written for another {what}; resuming needs the run's own "
+                             "options: use a new --out, or drop --resume (and add --force) to start over")  # fmt: skip
+        # Checked before loading, so another network's checkpoint is one line, not a size-mismatch dump.
+        if ckpt.get("model_name", model) != model or ckpt.get("hyperparameters", hyper) != hyper:
+            raise InputError(f"checkpoint {ckpt_path} is of {ckpt.get('model_name')!r} with hyperparameters "
+                             f"{ckpt.get('hyperparameters')}, not of {model!r} with {hyper}; resume with the "
+                             "run's own -p options or use a new --out")  # fmt: skip
         module.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
         start_epoch, step, history = int(ckpt["epoch"]) + 1, int(ckpt["step"]), list(ckpt["history"])
@@ -271,6 +315,7 @@ def train(
             "history": history, "best_loss": best["loss"], "best_qad_deg": best["qad_deg"],
             "best_epoch": best["epoch"], "best_state": best["state"], "recipe": config.to_dict(),
             "dataset_sha256": ds.sha256, "wall_s": wall_before + time.perf_counter() - t0, "initial": initial,
+            "model_name": model, "hyperparameters": hyper,
         })  # fmt: skip
 
     from imubench import sysinfo
