@@ -95,6 +95,15 @@ def test_check_command_passes_for_a_baseline() -> None:
         (["home", "--clear", "cache", "--clear", "cach"], "unknown data-home area 'cach'. Did you mean 'cache'"),
         (["study", "robustness", "-e", "user", "--trials", "1"], "no registered estimator has family 'user'"),
         (["study", "robustness", "-e", "integral", "--trials", "0"], "--trials must be a positive count"),
+        (["study", "ablations", "--budget", "bogus"], "unknown budget 'bogus'"),
+        (["bench", "--seconds", "nan"], "--seconds"),
+        (["bench", "--seconds", "1e12"], "at most 1,000,000 samples"),
+        (["animate", "r.json", "--dpi", "0"], "--dpi must be between 1 and 600"),
+        (["animate", "r.json", "--fps", "nan"], "--fps must be a positive number"),
+        (["train", "lstm", "-d", "synth-mtwawinda", "--scale", "small", "-p", "hidden=abc", "--dry-run"],
+         "parameter 'hidden' of estimator 'lstm' expects an integer, got 'abc'"),
+        (["train", "lstm", "-d", "synth-mtwawinda", "--scale", "small", "-p", "layers=0", "--dry-run"],
+         "parameter 'layers' must be an integer >= 1"),
     ],
 )  # fmt: skip
 def test_bad_input_is_one_clear_line(args: list[str], message: str, tmp_path: Path) -> None:
@@ -150,3 +159,16 @@ def test_home_sizes_each_area_and_clears_only_what_is_named(isolated_home: Path)
     assert not (isolated_home / "cache").exists() and areas["cache"]["bytes"] == 0
     assert areas["datasets"]["bytes"] == 3000 and areas["shipped-runs"]["bytes"] == 10
     assert not [p for p in isolated_home.iterdir() if p.name.startswith(".")]  # nothing left half deleted
+
+
+
+@pytest.mark.parametrize("content", [b"", b"\x89HDF\r\n\x1a\n truncated"])
+def test_datasets_verify_fails_on_a_file_it_cannot_read(content: bytes, tmp_path: Path) -> None:
+    broken = tmp_path / "datasets" / "synth-mtwawinda" / "synth-mtwawinda_scale-1_seed-0.h5"
+    broken.parent.mkdir(parents=True)
+    broken.write_bytes(content)
+    env = {**os.environ, "IMUBENCH_HOME": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-c", "from imubench.cli import main; main()", "datasets", "--verify"],
+                          capture_output=True, text=True, env=env, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "synth-mtwawinda_scale-1_seed-0.h5: UNREADABLE" in proc.stdout

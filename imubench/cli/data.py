@@ -104,7 +104,13 @@ def _verify(write: bool, fmt: Format, scale: float) -> None:
 
     out, bad = [], False
     for r in dataset_rows():
-        if not r["present"] or "path" not in r:
+        if "path" not in r:
+            continue  # a dataset name with no file: nothing to verify
+        if not r["present"]:  # a file that cannot be read (truncated, empty, not HDF5) fails the check, named
+            bad = True
+            line = f"UNREADABLE: {r.get('error', 'cannot be opened')}"
+            out.append({"file": r["path"], "release": None, "sha256": None, "status": "unreadable",
+                        "problems": [line], "line": line})  # fmt: skip
             continue
         ds = Dataset(r["path"])
         if write:

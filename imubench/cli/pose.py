@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
 
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, table
 from imubench.cli.app import app
+from imubench.errors import InputError
 
 
 @app.command()
@@ -23,6 +25,10 @@ def animate(
     """Animate the estimated vs reference skeleton of one trial, with a QAD/position strip under it."""
     from imubench.plots.skeleton import animate as do_animate
 
+    if not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"--fps must be a positive number of frames per second, got {fps!r}")
+    if not 1 <= dpi <= 600:
+        raise InputError(f"--dpi must be between 1 and 600 dots per inch, got {dpi!r}")
     typer.echo(str(do_animate(result, trial=trial, out=out, fps=fps, start=start, end=end, dpi=dpi)))
 
 

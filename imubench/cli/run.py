@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import typer
 
 from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_params, parse_scale, resolve_jobs
 from imubench.cli.app import app
+
+#: The longest signal ``imubench bench`` synthesises (samples per segment): bounded memory, never a MemoryError.
+MAX_BENCH_SAMPLES = 1_000_000
 
 BACKEND_HELP = "local (processes on this machine) or dask (an existing cluster, extra 'dask')"
 JOBS_HELP = "parallel worker processes (default: the available CPU cores; the results do not depend on it)"
@@ -156,8 +161,11 @@ def bench(
     from imubench import bench as benchmark
     from imubench.bench import learned as bench_learned
 
-    if segments < 1 or seconds <= 0 or fs <= 0 or repeats < 1:
-        fail("--segments, --seconds, --fs and --repeats must be positive")
+    if segments < 1 or not seconds > 0 or not fs > 0 or repeats < 1:
+        fail("--segments, --seconds, --fs and --repeats must be positive numbers")
+    if not (math.isfinite(seconds) and math.isfinite(fs)) or seconds * fs > MAX_BENCH_SAMPLES:
+        fail(f"--seconds x --fs must be a finite signal of at most {MAX_BENCH_SAMPLES:,} samples (e.g. 600 s at "
+             f"1 kHz), got {seconds:g} s at {fs:g} Hz")
     if fmt is Format.table:
         info("timing filters (numba kernels compile on first use)...")
     df = benchmark.run_bench(segments=segments, seconds=seconds, fs=fs, repeats=repeats, peers=peers)

@@ -201,6 +201,13 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
                       n_subjects, note)  # fmt: skip
 
 
+def p_cell(p: float | None, n_boot: int) -> str:
+    """A bootstrap p-value as printed: never ``0.0000`` (no replicate crossed zero reads ``< 1/n_boot``)."""
+    if p is None:
+        return "-"
+    return f"< {1 / n_boot:.2g}" if p == 0 else f"{p:.4f}"
+
+
 def format_comparison(c: Comparison) -> str:
     """The printed comparison table."""
     from tabulate import tabulate
@@ -217,6 +224,6 @@ def format_comparison(c: Comparison) -> str:
         return "-" if r["ci_low_deg"] is None else f"[{r['ci_low_deg']:+.2f}, {r['ci_high_deg']:+.2f}]"
 
     rows = [[r["segment"], f"{r['a_mean_deg']:.2f}", f"{r['b_mean_deg']:.2f}", f"{r['diff_deg']:+.2f}", ci(r),
-             "-" if r["p_value"] is None else f"{r['p_value']:.4f}", r["verdict"]] for r in c.rows]  # fmt: skip
+             p_cell(r["p_value"], c.n_boot), r["verdict"]] for r in c.rows]  # fmt: skip
     return head + "\n\n" + tabulate(rows, headers=["segment", "A", "B", "diff", "95% CI", "p", "verdict"],
                                     tablefmt="github", disable_numparse=True)  # fmt: skip

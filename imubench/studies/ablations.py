@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import UnknownNameError
 from imubench.io import atomic_write_json
 from imubench.paths import plain_name
 from imubench.results.identity import jsonable
@@ -91,7 +92,7 @@ def get_budget(name: str | Budget) -> Budget:
     if isinstance(name, Budget):
         return name
     if name not in BUDGETS:
-        raise KeyError(f"unknown budget {name!r}; known budgets: {', '.join(BUDGETS)}")
+        raise UnknownNameError.of("budget", name, BUDGETS, hint=f"Known budgets: {', '.join(BUDGETS)}.")
     return BUDGETS[name]
 
 
