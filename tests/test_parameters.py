@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_results import make_toy_dataset
 
@@ -76,3 +77,15 @@ def test_environment_options_are_typed(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="option 'use_magnetometer' of the environment expects true or false"):
         TrialEnv(toy, use_magnetometer="nope")
     assert parse_bool("off", "x") is False
+
+
+def test_a_complex_action_is_refused_not_truncated(tmp_path: Path) -> None:
+    from imubench.envs.trial_env import InvalidActionError
+
+    toy = make_toy_dataset(tmp_path / "toy.h5", n_test=1)
+    env = TrialEnv(toy)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=complex)
+    action[:, 0] = 1 + 1j
+    with pytest.raises(InvalidActionError, match="must be real quaternions"):
+        env.step(action)

@@ -149,6 +149,9 @@ class TrialEnv(gym.Env[Obs, NDArray[np.floating[Any]]]):
             raise ResetNeeded("call reset() before step()")
         if k >= self._t:
             raise ResetNeeded(f"the episode of trial {self._loaded!r} is over (truncated); call reset()")
+        if np.iscomplexobj(action):  # numpy would drop the imaginary part with only a warning
+            raise InvalidActionError(f"action must be real quaternions (w, x, y, z), got complex values of shape "
+                                     f"{np.shape(action)}")  # fmt: skip
         a = np.ascontiguousarray(action, dtype=np.float64)
         if a.shape != self._qshape:
             raise InvalidActionError(
