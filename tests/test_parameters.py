@@ -89,3 +89,20 @@ def test_a_complex_action_is_refused_not_truncated(tmp_path: Path) -> None:
     action[:, 0] = 1 + 1j
     with pytest.raises(InvalidActionError, match="must be real quaternions"):
         env.step(action)
+
+
+def test_an_estimate_that_mutates_its_inputs_is_not_refused_by_the_stream_check(tmp_path: Path) -> None:
+    from test_results import ToyTilt
+
+    from imubench.harness import evaluate
+
+    class Scribbler(ToyTilt):
+        def estimate(self, acc, gyr, mag, dt):  # type: ignore[no-untyped-def]  # noqa: ANN001, ANN201
+            out = super().estimate(acc, gyr, mag, dt)
+            acc[...] = 0.0  # a correct fast path that scribbles on its inputs afterwards
+            return out
+
+    toy = make_toy_dataset(tmp_path / "toy.h5", n_test=1)
+    plain = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path / "a")
+    scribbled = evaluate(Scribbler(), toy, progress=False, out_dir=tmp_path / "b")
+    assert scribbled.summary["qad_mean_deg"] == plain.summary["qad_mean_deg"]

@@ -97,8 +97,11 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
         est = spec.build()
         acc, gyr, mag, dt = trial_inputs(trial)
         ts = trial_spec(dataset, trial)
+        # The estimator gets its own copies: the trial is shared with every other estimator and with the prefix
+        # check, so one that writes into its inputs must not change what the others read.
+        own = (acc.copy(), gyr.copy(), mag.copy(), np.array(dt, copy=True))
         t0 = time.perf_counter()
-        q = run_trial(est, acc, gyr, mag, dt, ts)
+        q = run_trial(est, *own, ts)
         compute = time.perf_counter() - t0
         problems = quaternion_problems(trial_id, q, (trial.n_samples, trial.n_segments, 4))
         if problems:
@@ -108,7 +111,8 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
             t1 = time.perf_counter()
             cuts = causality_mod.cut_points(trial.n_samples, f"{spec.key}:{trial_id}")
             prefix = causality_mod.prefix_check(
-                lambda k: run_trial(spec.build(), acc[:k], gyr[:k], mag[:k], dt[:k], ts), q, cuts,
+                lambda k: run_trial(spec.build(), acc[:k].copy(), gyr[:k].copy(), mag[:k].copy(), dt[:k].copy(), ts),
+                q, cuts,
                 f"estimator {spec.name!r} on trial {trial_id!r}")  # fmt: skip
             prefix.update(checked=True, extra_s=time.perf_counter() - t1)
         return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute, prefix=prefix)

@@ -52,8 +52,9 @@ def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int | None = 
     k = trial.n_samples if n is None else min(n, trial.n_samples)
     acc, gyr, mag, dt = (x[:k] for x in trial_inputs(trial))
     ts = trial_spec(dataset, trial)
-    fast = run_trial(est, acc, gyr, mag, dt, ts, stream=False)
-    slow = run_trial(spec.build(), acc, gyr, mag, dt, ts, stream=True)
+    # Each run gets its own copy: an estimate() that scribbles on its inputs must not change what stepping sees.
+    fast = run_trial(est, acc.copy(), gyr.copy(), mag.copy(), np.array(dt, copy=True), ts, stream=False)
+    slow = run_trial(spec.build(), acc.copy(), gyr.copy(), mag.copy(), np.array(dt, copy=True), ts, stream=True)
     diff = float(np.max(difference_up_to_sign(fast, slow)))
     if not diff <= atol:
         raise StreamMismatchError(
