@@ -298,5 +298,6 @@ def test_ahrs03_mahony_is_the_proportional_filter_with_summed_gains() -> None:
     assert not np.allclose(out["paper"], out["ecf"])
     with pytest.raises(ValueError, match="at most one"):
         make_estimator("mahony-imu", ahrs_compat=True, broad_compat=True)
+    assert make_estimator("mahony-marg", ahrs_compat="yes").ahrs_compat is True  # text read by the declared type
     with pytest.raises(ValueError, match="ahrs_compat"):
-        make_estimator("mahony-marg", ahrs_compat="yes")
+        make_estimator("mahony-marg", ahrs_compat="maybe")
