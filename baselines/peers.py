@@ -48,9 +48,7 @@ class _VQF(BaseEstimator):
             raise ValueError(f"VQF needs a positive sampling rate, got spec.fs={spec.fs!r}")
         ts = 1.0 / float(spec.fs)
         self._use_mag = self.nine_d and spec.use_magnetometer
-        self._filters = [
-            VQF(ts, tauAcc=float(self.tau_acc), tauMag=float(self.tau_mag)) for _ in spec.segments
-        ]
+        self._filters = [VQF(ts, tauAcc=float(self.tau_acc), tauMag=float(self.tau_mag)) for _ in spec.segments]
 
     def _out(self, q: np.ndarray) -> np.ndarray:
         return rot.multiply(ENU_TO_NWU, q) if self._use_mag else q
@@ -181,5 +179,11 @@ class RIANN(BaseEstimator):
 
 if HAVE_RIANN:
     # Not a default baseline: ~20x slower than the numba filters on CPU, and an optional extra.
-    register_estimator("riann", RIANN, version="0.2", family="peer", baseline=False,
-                       reference="Weber, Gühmann & Seel 2021, RIANN (PyPI riann), ONNX GRU; heading arbitrary")
+    register_estimator(
+        "riann",
+        RIANN,
+        version="0.2",
+        family="peer",
+        baseline=False,
+        reference="Weber, Gühmann & Seel 2021, RIANN (PyPI riann), ONNX GRU; heading arbitrary",
+    )

@@ -33,11 +33,16 @@ def main(argv: list[str] | None = None) -> pd.DataFrame:
     ap.add_argument("--seed", type=int, action="append", help="dataset seed (repeat for several; default 0)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
     ap.add_argument("--out", type=Path, default=Path("reproduction.md"), help="markdown file to write")
-    ap.add_argument("--hardware", default="profile", choices=HARDWARE_VARIANTS,
-                    help="'noise-free': every sensor, mounting and field error off")
+    ap.add_argument(
+        "--hardware",
+        default="profile",
+        choices=HARDWARE_VARIANTS,
+        help="'noise-free': every sensor, mounting and field error off",
+    )
     args = ap.parse_args(argv)
-    df = reproduce(scale=args.scale, seeds=tuple(args.seed or (0,)), jobs=args.jobs, progress=False,
-                   hardware=args.hardware)
+    df = reproduce(
+        scale=args.scale, seeds=tuple(args.seed or (0,)), jobs=args.jobs, progress=False, hardware=args.hardware
+    )
     text = format_reproduction(df)
     atomic_write_text(args.out, text + "\n")
     print(text)

@@ -38,8 +38,14 @@ def check_estimator(estimator: Any, dataset: Any = None, **kwargs: Any) -> Any:
     return _check(estimator, dataset=dataset, **kwargs)
 
 
-def evaluate(estimator: Any, dataset: Any, split: str = "test", params: dict[str, Any] | None = None,
-             jobs: int = 1, **kwargs: Any) -> Any:
+def evaluate(
+    estimator: Any,
+    dataset: Any,
+    split: str = "test",
+    params: dict[str, Any] | None = None,
+    jobs: int = 1,
+    **kwargs: Any,
+) -> Any:
     """Evaluate an estimator (instance or registered name) on a dataset split; see :func:`imubench.harness.evaluate`."""
     from imubench.harness import evaluate as _evaluate
 

@@ -109,9 +109,7 @@ def error_quaternion(q_est: ArrayLike, q_ref: ArrayLike) -> Array:
     return rot.multiply(_unit(q_est), rot.conjugate(_unit(q_ref)))
 
 
-def heading_inclination(
-    q_est: ArrayLike, q_ref: ArrayLike, degrees: bool = False
-) -> tuple[Array, Array, Array]:
+def heading_inclination(q_est: ArrayLike, q_ref: ArrayLike, degrees: bool = False) -> tuple[Array, Array, Array]:
     """BROAD's split of the error into ``(total, heading, inclination)`` for a z-up world.
 
     With ``e = q_est ⊗ q_ref⁻¹``: total ``2·arccos|e_w|``, heading ``2·atan|e_z / e_w|``,

@@ -67,9 +67,11 @@ INTEGRAL = "integral"
 MAHONY_AHRS03 = "mahony-imu-ahrs03"
 
 #: Printed under the table: which Mahony the paper's row is.
-MAHONY_NOTE = ("Mahony (w/o mag) is `mahony-imu-ahrs03`: the Mahony of ahrs 0.3.x, which the paper's pipeline "
-               "installed, adds k_I·e of the current sample instead of the accumulated integral (ahrs issue #36). "
-               "Mahony's filter with its integral term is `mahony-imu` (see docs/calibration.md).")
+MAHONY_NOTE = (
+    "Mahony (w/o mag) is `mahony-imu-ahrs03`: the Mahony of ahrs 0.3.x, which the paper's pipeline "
+    "installed, adds k_I·e of the current sample instead of the accumulated integral (ahrs issue #36). "
+    "Mahony's filter with its integral term is `mahony-imu` (see docs/calibration.md)."
+)
 
 #: The baselines the speed benchmark (``imubench bench``) times.
 BENCH_FILTERS: tuple[str, ...] = (

@@ -156,5 +156,5 @@ def safe_name(part: object) -> str:
     out = _UNSAFE.sub("_", text).lstrip(".") or "_"
     if out != text or len(out) > MAX_NAME_PART:
         digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
-        out = f"{out[:MAX_NAME_PART - 9]}-{digest}"
+        out = f"{out[: MAX_NAME_PART - 9]}-{digest}"
     return out

@@ -291,8 +291,9 @@ def from_euler_xyz(angles: ArrayLike) -> Array:
     """Quaternions from intrinsic X-Y-Z Euler angles ``(..., 3)`` in rad (``R = Rx·Ry·Rz``)."""
     a = _as_vec(angles)
     ex, ey, ez = np.eye(3)
-    return multiply(multiply(from_axis_angle(ex, a[..., 0]), from_axis_angle(ey, a[..., 1])),
-                    from_axis_angle(ez, a[..., 2]))
+    return multiply(
+        multiply(from_axis_angle(ex, a[..., 0]), from_axis_angle(ey, a[..., 1])), from_axis_angle(ez, a[..., 2])
+    )
 
 
 def difference_up_to_sign(a: Array, b: Array) -> Array:

@@ -79,8 +79,9 @@ def _safe_norm(x: Tensor, eps: float, keepdim: bool = False) -> Tensor:
     return torch.sqrt((x * x).sum(-1, keepdim=keepdim) + eps * eps)
 
 
-def identity(shape: tuple[int, ...] = (), dtype: torch.dtype | None = None,
-             device: torch.device | str | None = None) -> Tensor:
+def identity(
+    shape: tuple[int, ...] = (), dtype: torch.dtype | None = None, device: torch.device | str | None = None
+) -> Tensor:
     """Identity quaternions ``(*shape, 4)``."""
     q = torch.zeros((*shape, 4), dtype=dtype, device=device)
     return q + torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=q.dtype, device=q.device)

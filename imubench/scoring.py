@@ -82,8 +82,9 @@ def quaternion_problems(tid: str, arr: Any, shape: tuple[int, ...]) -> list[str]
     _quaternion_flags(np.ascontiguousarray(a, dtype=PREDICTIONS_DTYPE).reshape(-1, 4), flags.reshape(-1))
     bad = flags == 1
     if bad.any():
-        problems.append(f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf "
-                        f"(first at {first_bad_sample(bad)})")
+        problems.append(
+            f"trial {tid!r}: {int(bad.sum())} quaternion(s) with NaN/inf (first at {first_bad_sample(bad)})"
+        )
     zero = flags == 2
     if zero.any():
         problems.append(f"trial {tid!r}: {int(zero.sum())} zero-norm quaternion(s) (first at {first_bad_sample(zero)})")

@@ -45,7 +45,8 @@ def test_rows_show_subject_intervals_and_rank_groups(tmp_path: Path) -> None:
     assert "95 % CI (subjects)" in page and "rank group" in page.lower()
     records = {d["name"]: d for d in json.loads(render(list(rows.values()), "json"))}
     assert records["far"]["rank_group"] == 2 and records["near"]["qad_ci95_low_deg"] == pytest.approx(
-        rows["near"].qad_ci95_low_deg)
+        rows["near"].qad_ci95_low_deg
+    )
 
 
 def test_rows_of_one_subject_get_a_note_not_an_interval(tmp_path: Path) -> None:

@@ -161,7 +161,6 @@ def test_home_sizes_each_area_and_clears_only_what_is_named(isolated_home: Path)
     assert not [p for p in isolated_home.iterdir() if p.name.startswith(".")]  # nothing left half deleted
 
 
-
 @pytest.mark.parametrize("content", [b"", b"\x89HDF\r\n\x1a\n truncated"])
 def test_datasets_verify_fails_on_a_file_it_cannot_read(content: bytes, tmp_path: Path) -> None:
     broken = tmp_path / "datasets" / "synth-mtwawinda" / "synth-mtwawinda_scale-1_seed-0.h5"

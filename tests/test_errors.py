@@ -36,8 +36,9 @@ def test_problem_reports_share_one_base_and_list_every_problem() -> None:
     assert issubclass(ResultSchemaError, errors.ProblemsError)
 
 
-def test_cli_prints_user_errors_as_one_line_and_bugs_as_tracebacks(monkeypatch: pytest.MonkeyPatch,
-                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_prints_user_errors_as_one_line_and_bugs_as_tracebacks(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     import imubench.cli as cli
 
     def user_error() -> None:

@@ -288,8 +288,12 @@ def test_ahrs03_mahony_is_the_proportional_filter_with_summed_gains() -> None:
     d = _motion(800, 2, seed=3, rate=2.0)
     spec = _spec(2)
     out = {}
-    for key, name, params in (("paper", "mahony-imu-ahrs03", {}), ("flag", "mahony-imu", {"ahrs_compat": True}),
-                              ("gains", "mahony-imu", {"kp": 1.3, "ki": 0.0}), ("ecf", "mahony-imu", {})):
+    for key, name, params in (
+        ("paper", "mahony-imu-ahrs03", {}),
+        ("flag", "mahony-imu", {"ahrs_compat": True}),
+        ("gains", "mahony-imu", {"kp": 1.3, "ki": 0.0}),
+        ("ecf", "mahony-imu", {}),
+    ):
         est = make_estimator(name, **params)
         est.reset(spec)
         out[key] = est.estimate(d["acc"], d["gyr"], d["mag"], 1 / FS)

@@ -114,8 +114,16 @@ def test_probes_in_worker_processes_report_a_mismatch_and_score_the_rest(toy: Da
     """With several workers the stream checks run in parallel; a fast path that differs from stepping is a failure
     of that estimator only, named as such, and the other estimator is still scored (same result as one worker)."""
     pairs = [(harness.resolve_estimator(Drifting()), toy), (harness.resolve_estimator(ToyTilt(yaw_deg=5.0)), toy)]
-    results, failures, _ = harness.run_pairs(pairs, "test", options=harness.RunOptions("local", 2), stream_check=True,
-                                             progress=False, cache=False, out_dir=tmp_path / "two", strict=False)
+    results, failures, _ = harness.run_pairs(
+        pairs,
+        "test",
+        options=harness.RunOptions("local", 2),
+        stream_check=True,
+        progress=False,
+        cache=False,
+        out_dir=tmp_path / "two",
+        strict=False,
+    )
     assert [f.trial for f in failures] == ["(stream check / latency)"]
     assert "StreamMismatchError" in failures[0].error and "differs from stepping" in failures[0].error
     alone = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "one")
@@ -153,7 +161,8 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
     assert third.leaderboard_md is not None and third.table in md
     scored = ("qad_mean_deg", "qad_std_deg", "heading_rmse_deg", "latency_ms_median")  # latency probe is cached too
     assert [[r.summary[k] for k in scored] for r in third.results] == [
-        [r.summary[k] for k in scored] for r in second.results]
+        [r.summary[k] for k in scored] for r in second.results
+    ]
 
 
 def _leak_bound_in_worker() -> tuple[int, int]:

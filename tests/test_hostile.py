@@ -213,8 +213,9 @@ def _cache_files(home: Path) -> list[Path]:
 
 
 @pytest.mark.parametrize("damage", ["truncate", "empty", "alter"])
-def test_4_a_damaged_job_cache_entry_is_recomputed_with_a_warning(toy: Dataset, tmp_path: Path,
-                                                                  isolated_home: Path, damage: str) -> None:
+def test_4_a_damaged_job_cache_entry_is_recomputed_with_a_warning(
+    toy: Dataset, tmp_path: Path, isolated_home: Path, damage: str
+) -> None:
     clean = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path / "a", cache=True)
     victim = _cache_files(isolated_home)[0]
     if damage == "truncate":

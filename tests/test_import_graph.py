@@ -28,8 +28,11 @@ def test_imubench_never_imports_baselines() -> None:
     tool = _tool()
     graph = tool.discover(ROOT)
     tool.parse(graph)
-    leaks = [f"{i.source} -> {i.target}" for i in graph.imports
-             if i.source.startswith("imubench") and i.target.startswith("baselines")]
+    leaks = [
+        f"{i.source} -> {i.target}"
+        for i in graph.imports
+        if i.source.startswith("imubench") and i.target.startswith("baselines")
+    ]
     assert leaks == []
 
 

@@ -148,8 +148,9 @@ def test_overview_has_the_paper_shape() -> None:
     assert "## Overview" in lb.render(rows, "md")
 
 
-def test_the_reference_page_names_registered_baselines_that_have_no_row(tmp_path: Path,
-                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_reference_page_names_registered_baselines_that_have_no_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A baseline with no entry on the reference board (e.g. no shipped weights) is listed with its registry
     reference, which says why; one with an entry is not. A local board's page has no such section."""
     from imubench.estimators import register_estimator, unregister_estimator

@@ -219,8 +219,9 @@ def test_heading_inclination_identity_and_ranges(q_est: np.ndarray, q_ref: np.nd
 
 @SETTINGS
 @given(unit_quats(), unit_quats(), angles)
-def test_heading_inclination_invariant_to_world_rotation_about_z(q_est: np.ndarray, q_ref: np.ndarray,
-                                                                 gamma: float) -> None:
+def test_heading_inclination_invariant_to_world_rotation_about_z(
+    q_est: np.ndarray, q_ref: np.ndarray, gamma: float
+) -> None:
     # The same trial expressed in another z-up world (e.g. ENU instead of NWU: gamma = -π/2).
     r = rot.from_axis_angle(Z, gamma)
     before = M.heading_inclination(q_est, q_ref)
@@ -235,7 +236,10 @@ def test_heading_inclination_enu_to_nwu() -> None:
     q_est, q_ref = random_quats((50,)), random_quats((50,))
     np.testing.assert_allclose(
         M.heading_inclination(rot.multiply(enu_to_nwu, q_est), rot.multiply(enu_to_nwu, q_ref), degrees=True),
-        M.heading_inclination(q_est, q_ref, degrees=True), atol=1e-7, rtol=0)
+        M.heading_inclination(q_est, q_ref, degrees=True),
+        atol=1e-7,
+        rtol=0,
+    )
 
 
 def test_heading_inclination_degrees_and_shapes() -> None:
@@ -259,17 +263,18 @@ def test_error_quaternion_is_world_frame() -> None:
 
 @SETTINGS
 @given(unit_quats(), unit_quats(), st.integers(0, 3))
-def test_rel_qad_invariant_to_a_rotation_of_each_whole_pose(r_est: np.ndarray, r_ref: np.ndarray,
-                                                            root: int) -> None:
+def test_rel_qad_invariant_to_a_rotation_of_each_whole_pose(r_est: np.ndarray, r_ref: np.ndarray, root: int) -> None:
     q_est, q_ref = random_quats((3, 4)), random_quats((3, 4))
     base = M.rel_qad(q_est, q_ref, root=root)
     assert base.shape == (3, 4)
     np.testing.assert_allclose(base[:, root], 0.0, atol=1e-12)
     # A common rotation of both poses, and even a different one per pose (global drift cancels).
-    np.testing.assert_allclose(M.rel_qad(rot.multiply(r_est, q_est), rot.multiply(r_est, q_ref), root=root),
-                               base, atol=TOL, rtol=0)
-    np.testing.assert_allclose(M.rel_qad(rot.multiply(r_est, q_est), rot.multiply(r_ref, q_ref), root=root),
-                               base, atol=TOL, rtol=0)
+    np.testing.assert_allclose(
+        M.rel_qad(rot.multiply(r_est, q_est), rot.multiply(r_est, q_ref), root=root), base, atol=TOL, rtol=0
+    )
+    np.testing.assert_allclose(
+        M.rel_qad(rot.multiply(r_est, q_est), rot.multiply(r_ref, q_ref), root=root), base, atol=TOL, rtol=0
+    )
 
 
 def test_rel_qad_matches_oracle_and_degrees() -> None:
@@ -329,10 +334,15 @@ def test_rms_equals_nanmean_bit_for_bit() -> None:
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.integers(0, 40), min_size=1, max_size=5), st.integers(1, 4), st.floats(0.0, 0.3),
-       st.integers(0, 2**32 - 1))
-def test_pooled_stats_equals_numpy_over_concatenated_arrays(lengths: list[int], n_seg: int, p_nan: float,
-                                                           seed: int) -> None:
+@given(
+    st.lists(st.integers(0, 40), min_size=1, max_size=5),
+    st.integers(1, 4),
+    st.floats(0.0, 0.3),
+    st.integers(0, 2**32 - 1),
+)
+def test_pooled_stats_equals_numpy_over_concatenated_arrays(
+    lengths: list[int], n_seg: int, p_nan: float, seed: int
+) -> None:
     rng = np.random.default_rng(seed)
     chunks = [rng.gamma(2.0, 3.0, size=(t, n_seg)) for t in lengths]
     for c in chunks:
@@ -392,9 +402,13 @@ def constant_error_trial(t: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarra
     """
     q_ref = random_quats((t, 3))
     errs = np.array([10.0, 20.0, 0.0])
-    e = np.stack([rot.from_axis_angle(Z, np.radians(10.0)),
-                  rot.from_axis_angle([np.cos(1.0), np.sin(1.0), 0.0], np.radians(20.0)),
-                  rot.identity()])
+    e = np.stack(
+        [
+            rot.from_axis_angle(Z, np.radians(10.0)),
+            rot.from_axis_angle([np.cos(1.0), np.sin(1.0), 0.0], np.radians(20.0)),
+            rot.identity(),
+        ]
+    )
     return rot.multiply(e[None], q_ref), q_ref, errs
 
 

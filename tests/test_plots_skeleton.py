@@ -50,7 +50,7 @@ def test_skeleton_figure_draws_both_poses_where_the_kinematics_put_them(result, 
     for ax, view in zip(panels, VIEWS, strict=True):
         h, v = (np.asarray(a) for a in VIEWS[view])
         lines = ax.get_lines()
-        ref_lines, est_lines = lines[: len(sk.bones)], lines[len(sk.bones):]
+        ref_lines, est_lines = lines[: len(sk.bones)], lines[len(sk.bones) :]
         for i, b in enumerate(sk.bones):
             np.testing.assert_allclose(est_lines[i].get_xdata(), p_est[[b.start, b.end]] @ h, atol=1e-12)
             np.testing.assert_allclose(est_lines[i].get_ydata(), p_est[[b.start, b.end]] @ v, atol=1e-12)
@@ -69,7 +69,7 @@ def test_bone_colours_follow_the_segment_qad(ergo: Dataset) -> None:
     canvas = frames.canvas(strip=False)
     frames.draw(canvas, 10)
     sk = frames.skeleton
-    lines = canvas.fig.axes[0].get_lines()[len(sk.bones):]
+    lines = canvas.fig.axes[0].get_lines()[len(sk.bones) :]
     for i, b in enumerate(sk.bones):
         want = canvas.cmap(canvas.norm(frames.qad[10, b.segment]))
         np.testing.assert_allclose(lines[i].get_color(), want)

@@ -86,8 +86,9 @@ def test_static_calibration_recovers_bias_norms_and_s2s():
     yaw_error = rot.from_axis_angle([0, 0, 1], 0.2)
     est = pp.static_s2s(a[:300].mean(0), manual=rot.multiply(s2s_true, yaw_error), pose=pose)
     seg_up = pp.apply_s2s(a[:1], est)[0]
-    assert np.allclose(seg_up / np.linalg.norm(seg_up, axis=-1, keepdims=True),
-                       rot.rotate_inverse(pose, [0, 0, 1]), atol=2e-3)
+    assert np.allclose(
+        seg_up / np.linalg.norm(seg_up, axis=-1, keepdims=True), rot.rotate_inverse(pose, [0, 0, 1]), atol=2e-3
+    )
     exact = pp.static_s2s(a[:300].mean(0), manual=s2s_true, pose=pose)
     assert np.allclose(np.abs(np.sum(exact * s2s_true, -1)), 1.0, atol=1e-6)
 

@@ -18,8 +18,16 @@ def _measured(dataset: str, factor: float = 1.0, seed: int = 0, **override: floa
     rows = []
     for _, est in PAPER_ESTIMATORS:
         p = PAPER_CLASSICAL[fam][est]
-        rows.append({"dataset": dataset, "seed": seed, "scale": 0.1, "estimator": est,
-                     "qad_mean": override.get(est.replace("-", "_"), p.qad_mean * factor), "qad_std": p.qad_std})
+        rows.append(
+            {
+                "dataset": dataset,
+                "seed": seed,
+                "scale": 0.1,
+                "estimator": est,
+                "qad_mean": override.get(est.replace("-", "_"), p.qad_mean * factor),
+                "qad_std": p.qad_std,
+            }
+        )
     return rows
 
 
@@ -87,8 +95,11 @@ def test_beside_paper_from_results_keeps_only_paper_rows() -> None:
     from imubench.studies.reproduce import format_beside_paper, table_from_results
 
     def res(ds: str, est: str, mean: float) -> SimpleNamespace:
-        return SimpleNamespace(dataset={"name": ds, "seed": 0, "scale": 1.0}, estimator={"name": est},
-                               summary={"qad_mean_deg": mean, "qad_std_deg": 1.0, "latency_ms_median": 0.01})
+        return SimpleNamespace(
+            dataset={"name": ds, "seed": 0, "scale": 1.0},
+            estimator={"name": est},
+            summary={"qad_mean_deg": mean, "qad_std_deg": 1.0, "latency_ms_median": 0.01},
+        )
 
     results = [res("synth-mtwawinda", "madgwick-marg", 7.87 * 1.1), res("synth-mtwawinda", "vqf-9d", 3.0),
                res("broad", "madgwick-marg", 5.0), res("synth-mtwawinda", "integral", 17.03 * 0.5)]  # fmt: skip
@@ -101,8 +112,9 @@ def test_beside_paper_from_results_keeps_only_paper_rows() -> None:
 
 
 def test_hardware_variant_gets_its_own_block_and_ordering_key():
-    rows = _measured("synth-mtwawinda") + [dict(r, hardware="noise-free", qad_mean=r["qad_mean"] / 2)
-                                           for r in _measured("synth-mtwawinda")]
+    rows = _measured("synth-mtwawinda") + [
+        dict(r, hardware="noise-free", qad_mean=r["qad_mean"] / 2) for r in _measured("synth-mtwawinda")
+    ]
     df = build_table(rows)
     assert sorted(df["hardware"].unique()) == ["noise-free", "profile"] and len(df) == 12
     checks = orderings(df)

@@ -206,12 +206,32 @@ def _result(toy: Dataset) -> Result:
 def test_result_json_round_trip_and_required_keys(toy: Dataset) -> None:
     r = _result(toy)
     d = json.loads(Path(r.files["result"]).read_text())
-    for key in ("schema_version", "suite_version", "date", "wall_s", "dataset", "split", "estimator", "summary",
-                "per_trial", "per_segment", "environment", "seeds", "provenance"):
+    for key in (
+        "schema_version",
+        "suite_version",
+        "date",
+        "wall_s",
+        "dataset",
+        "split",
+        "estimator",
+        "summary",
+        "per_trial",
+        "per_segment",
+        "environment",
+        "seeds",
+        "provenance",
+    ):
         assert key in d
     assert set(d["dataset"]) >= {"name", "version", "sha256", "scale"}
-    assert set(d["summary"]) >= {"qad_mean_deg", "qad_std_deg", "qad_rmse_deg", "heading_rmse_deg",
-                                 "inclination_rmse_deg", "latency_ms_median", "latency_ms_std"}
+    assert set(d["summary"]) >= {
+        "qad_mean_deg",
+        "qad_std_deg",
+        "qad_rmse_deg",
+        "heading_rmse_deg",
+        "inclination_rmse_deg",
+        "latency_ms_median",
+        "latency_ms_std",
+    }
     assert set(d["environment"]) >= {"python", "numpy", "torch", "cpu", "gpu", "git_commit", "git_dirty"}
     assert d["split"]["trials_sha256"] == split_sha256(toy.split("test"))
     back = Result.load(r.files["result"])

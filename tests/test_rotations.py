@@ -294,8 +294,9 @@ def test_from_acc_undoes_a_pure_tilt() -> None:
     # A tilt with no heading (about a horizontal axis) is recovered exactly from gravity alone.
     tilt = rot.from_axis_angle([np.cos(0.4), np.sin(0.4), 0.0], 0.9)
     tilt_no_yaw = rot.from_acc(rot.rotate_inverse(tilt, rot.WORLD_UP))
-    np.testing.assert_allclose(rot.rotate_inverse(tilt_no_yaw, rot.WORLD_UP),
-                               rot.rotate_inverse(tilt, rot.WORLD_UP), atol=TOL, rtol=0)
+    np.testing.assert_allclose(
+        rot.rotate_inverse(tilt_no_yaw, rot.WORLD_UP), rot.rotate_inverse(tilt, rot.WORLD_UP), atol=TOL, rtol=0
+    )
     assert rot.from_acc(np.array([[0, 0, 2.0]])) == pytest.approx(np.array([[1.0, 0, 0, 0]]), abs=TOL)
     with pytest.raises(ValueError):
         rot.from_acc(np.zeros(3))
@@ -385,8 +386,11 @@ def test_heading_of_a_rotation_about_world_z(angle: float) -> None:
 
 
 @SETTINGS
-@given(unit_quats(), st.tuples(*[st.floats(-20.0, 20.0, allow_nan=False)] * 3).map(np.array),
-       st.sampled_from([50.0, 60.0, 100.0, 285.7]))
+@given(
+    unit_quats(),
+    st.tuples(*[st.floats(-20.0, 20.0, allow_nan=False)] * 3).map(np.array),
+    st.sampled_from([50.0, 60.0, 100.0, 285.7]),
+)
 def test_angular_velocity_recovers_a_constant_body_rate(q0: np.ndarray, omega: np.ndarray, fs: float) -> None:
     t = np.arange(12) / fs
     q = rot.multiply(q0, rot.from_rotvec(t[:, None] * omega))  # q(t) = q0 ⊗ exp(ω t), ω in the body frame
@@ -427,8 +431,9 @@ def test_leading_dims_broadcast() -> None:
     assert rot.slerp(random_quats((3,)), random_quats((3,)), 0.5).shape == (3, 4)
     # Batched results equal per-element ones (to scipy on the flattened batch).
     qs = random_quats((4, 6))
-    np.testing.assert_allclose(rot.to_matrix(qs).reshape(-1, 3, 3), to_scipy(qs.reshape(-1, 4)).as_matrix(),
-                               atol=TOL, rtol=0)
+    np.testing.assert_allclose(
+        rot.to_matrix(qs).reshape(-1, 3, 3), to_scipy(qs.reshape(-1, 4)).as_matrix(), atol=TOL, rtol=0
+    )
 
 
 def test_from_acc_mag_broadcasts_acc_against_mag() -> None:

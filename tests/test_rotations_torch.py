@@ -29,11 +29,22 @@ def random_quats(shape: tuple[int, ...]) -> np.ndarray:
 def special_quats() -> np.ndarray:
     """Identity, half-turns (w = 0), tiny rotations, negative w: the edge cases of every branch."""
     s = np.sqrt(0.5)
-    return np.array([
-        [1.0, 0, 0, 0], [-1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0], [0, -s, s, 0],
-        [s, s, 0, 0], [-s, 0, 0, s], [np.cos(5e-8), np.sin(5e-8), 0, 0], [np.cos(1e-4), 0, 0, -np.sin(1e-4)],
-        [0.5, -0.5, 0.5, -0.5], [-0.1, 0.7, -0.7, 0.1],
-    ])
+    return np.array(
+        [
+            [1.0, 0, 0, 0],
+            [-1.0, 0, 0, 0],
+            [0, 1.0, 0, 0],
+            [0, 0, 1.0, 0],
+            [0, 0, 0, 1.0],
+            [0, -s, s, 0],
+            [s, s, 0, 0],
+            [-s, 0, 0, s],
+            [np.cos(5e-8), np.sin(5e-8), 0, 0],
+            [np.cos(1e-4), 0, 0, -np.sin(1e-4)],
+            [0.5, -0.5, 0.5, -0.5],
+            [-0.1, 0.7, -0.7, 0.1],
+        ]
+    )
 
 
 def quats_batch() -> np.ndarray:
@@ -82,8 +93,13 @@ def test_rotate_and_matrices_match_numpy() -> None:
 
 
 def test_rotvec_maps_match_numpy() -> None:
-    r = np.concatenate([RNG.normal(size=(200, 3)) * 1.5, np.zeros((1, 3)), [[1e-9, 0, 0], [0, -3e-7, 2e-7],
-                        [0, 0, 1e-6], [0, 2e-6, 0], [np.pi, 0, 0], [0, 0, -3.0]]])
+    r = np.concatenate(
+        [
+            RNG.normal(size=(200, 3)) * 1.5,
+            np.zeros((1, 3)),
+            [[1e-9, 0, 0], [0, -3e-7, 2e-7], [0, 0, 1e-6], [0, 2e-6, 0], [np.pi, 0, 0], [0, 0, -3.0]],
+        ]
+    )
     assert_close(T.from_rotvec(t64(r)), R.from_rotvec(r))
     q = quats_batch()
     assert_close(T.to_rotvec(t64(q)), R.to_rotvec(q))
@@ -97,8 +113,9 @@ def test_metrics_match_numpy() -> None:
         assert_close(T.qad(t64(a), t64(b), degrees=True), M.qad(a, b, degrees=True), atol=1e-7)
         for mine, ref in zip(T.heading_inclination(t64(a), t64(b)), M.heading_inclination(a, b), strict=True):
             assert_close(mine, ref)
-        for mine, ref in zip(T.heading_inclination(t64(a), t64(b), degrees=True),
-                             M.heading_inclination(a, b, degrees=True), strict=True):
+        for mine, ref in zip(
+            T.heading_inclination(t64(a), t64(b), degrees=True), M.heading_inclination(a, b, degrees=True), strict=True
+        ):
             assert_close(mine, ref, atol=1e-7)
         assert_close(T.error_quaternion(t64(a), t64(b)), M.error_quaternion(a, b))
     for root in (0, 3, 49):
@@ -123,8 +140,7 @@ coord = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 
 
 @settings_
-@given(st.tuples(coord, coord, coord, coord), st.tuples(coord, coord, coord, coord),
-       st.tuples(coord, coord, coord))
+@given(st.tuples(coord, coord, coord, coord), st.tuples(coord, coord, coord, coord), st.tuples(coord, coord, coord))
 def test_property_twins_equal_numpy(p: tuple, q: tuple, v: tuple) -> None:
     p, q, v = np.array(p), np.array(q), np.array(v)
     assume(np.linalg.norm(p) > 1e-3 and np.linalg.norm(q) > 1e-3)
@@ -207,8 +223,7 @@ def test_qad_gradient_matches_finite_differences() -> None:
 
 def test_heading_inclination_gradients() -> None:
     a, b = _leaf(random_quats((5,))), _leaf(random_quats((5,)))
-    assert torch.autograd.gradcheck(lambda x, y: torch.stack(T.heading_inclination(x, y)), (a, b),
-                                    eps=1e-6, atol=1e-6)
+    assert torch.autograd.gradcheck(lambda x, y: torch.stack(T.heading_inclination(x, y)), (a, b), eps=1e-6, atol=1e-6)
     # Finite at zero error and at a pure heading error (e_x = e_y = 0: the inclination's sqrt is at zero).
     q = random_quats((4,))
     for e in (R.identity(), R.from_axis_angle([0, 0, 1.0], 0.3)):
@@ -289,9 +304,23 @@ def test_inputs_are_not_modified() -> None:
     q, p = _leaf(quats_batch()), _leaf(-quats_batch())  # leaves requiring grad reject in-place edits anyway
     v = _leaf(RNG.normal(size=(6, 50, 3)))
     before = [x.detach().clone() for x in (q, p, v)]
-    outs = [T.multiply(q, p), T.conjugate(q), T.normalize(q), T.canonical(p), T.rotate(q, v), T.rotate_inverse(q, v),
-            T.to_matrix(q), T.from_matrix(T.to_matrix(q)), T.to_rotvec(p), T.from_rotvec(v), T.to_6d(q),
-            T.qad(q, p), T.rel_qad(q, p), *T.heading_inclination(q, p), T.heading(q)]
+    outs = [
+        T.multiply(q, p),
+        T.conjugate(q),
+        T.normalize(q),
+        T.canonical(p),
+        T.rotate(q, v),
+        T.rotate_inverse(q, v),
+        T.to_matrix(q),
+        T.from_matrix(T.to_matrix(q)),
+        T.to_rotvec(p),
+        T.from_rotvec(v),
+        T.to_6d(q),
+        T.qad(q, p),
+        T.rel_qad(q, p),
+        *T.heading_inclination(q, p),
+        T.heading(q),
+    ]
     sum(o.sum() for o in outs).backward()
     for x, b in zip((q, p, v), before, strict=True):
         assert torch.equal(x.detach(), b)

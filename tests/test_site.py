@@ -79,7 +79,7 @@ def _refs(page: Path) -> list[tuple[str, str, str]]:
 
 def _section(index: str, dataset: str) -> str:
     start = index.index(f'<section class="release" id="{dataset}-')
-    return index[start:index.index("</section>", start)]
+    return index[start : index.index("</section>", start)]
 
 
 def _small_board() -> None:
@@ -101,7 +101,7 @@ def test_index_detail_and_dataset_pages(tmp_path: Path) -> None:
     assert report.n_bytes == sum(p.stat().st_size for p in site.rglob("*") if p.is_file())
     # One table per release, each with its release id and full content hash, and the ranking rule.
     for ds in ("synth-ergowear", "synth-mtwawinda"):
-        assert f"<code class=\"sha\">{_sha(ds)}</code>" in index
+        assert f'<code class="sha">{_sha(ds)}</code>' in index
         assert f'<code class="release-id">{ds}@1.5.0:scale-1:seed-0:profile</code>' in index
     assert "ranked only within one dataset release" in index
     tables = re.findall(r'<table class="board sortable" id="t-([^"]+)">(.*?)</table>', index, re.S)
@@ -262,7 +262,7 @@ def test_dataset_page_and_qad_over_time_from_a_local_run(tmp_path: Path) -> None
     page = (site / "d" / "synth-mtwawinda.html").read_text()
     splits = ds.split_summary()
     for split, row in splits.items():
-        assert f"<td>{split}</td><td class=\"num\">{row['subjects']}</td><td class=\"num\">{row['trials']}</td>" in page
+        assert f'<td>{split}</td><td class="num">{row["subjects"]}</td><td class="num">{row["trials"]}</td>' in page
     assert "Descriptive analysis" in page and "<td>Acc</td>" in page and "gyr_noise_dps_rthz" in page
     assert "(the same file as rows on this board)" in page
     detail = next(site.glob("e/*/madgwick-imu__*.html")).read_text()
@@ -284,8 +284,10 @@ def test_in_headless_chromium_sort_filter_open_detail(tmp_path: Path) -> None:
     site = build_site(tmp_path / "site", stats=False).out
     table = "table[id^='t-synth-ergowear']"
     col = f"Array.from(document.querySelectorAll(\"{table} thead th\")).findIndex(th => th.dataset.key === 'qad_mean')"
-    read = (f"(() => {{ const i = {col}; return Array.from(document.querySelectorAll(\"{table} tbody tr\"))"
-            ".filter(tr => !tr.hidden).map(tr => [tr.dataset.name, parseFloat(tr.children[i].textContent)]); })()")
+    read = (
+        f'(() => {{ const i = {col}; return Array.from(document.querySelectorAll("{table} tbody tr"))'
+        ".filter(tr => !tr.hidden).map(tr => [tr.dataset.name, parseFloat(tr.children[i].textContent)]); })()"
+    )
     with Chromium() as b:
         b.goto((site / "index.html").as_uri())
         start = b.eval(read)
@@ -303,8 +305,10 @@ def test_in_headless_chromium_sort_filter_open_detail(tmp_path: Path) -> None:
         assert sorted(n for n, _ in b.eval(read)) == ["lstm", "my-filter", "vqf-9d"]
         assert b.eval("document.querySelector(\"form[data-table^='t-synth-ergowear'] output\").textContent") \
             == "3 of 5 rows"  # fmt: skip
-        hidden = b.eval("Array.from(document.querySelectorAll('svg.scatter a.pt')).filter(a => a.style.display"
-                        " === 'none').map(a => a.dataset.row.split('--')[1].split('__')[0])")
+        hidden = b.eval(
+            "Array.from(document.querySelectorAll('svg.scatter a.pt')).filter(a => a.style.display"
+            " === 'none').map(a => a.dataset.row.split('--')[1].split('__')[0])"
+        )
         assert sorted(hidden) == ["integral", "madgwick-marg"]
         # Open a detail page by clicking the first visible row's link.
         b.click(f"{table} tbody tr:not([hidden]) td.name a", navigates=True)

@@ -23,9 +23,18 @@ class _FakeDataset:
 def _trial(i, subject, rng, n):
     q = np.zeros((n, 2, 4))
     q[..., 0] = 1
-    return Trial(id=f"t{i}", subject=subject, sequence="task", repetition="rep1", fs=60.0, segments=("a", "b"),
-                 acc=rng.normal(0.5, 2.0, (n, 2, 3)), gyr=rng.exponential(1.0, (n, 2, 3)),
-                 mag=rng.uniform(-1, 1, (n, 2, 3)), quat=q)
+    return Trial(
+        id=f"t{i}",
+        subject=subject,
+        sequence="task",
+        repetition="rep1",
+        fs=60.0,
+        segments=("a", "b"),
+        acc=rng.normal(0.5, 2.0, (n, 2, 3)),
+        gyr=rng.exponential(1.0, (n, 2, 3)),
+        mag=rng.uniform(-1, 1, (n, 2, 3)),
+        quat=q,
+    )
 
 
 def test_descriptive_table_matches_known_distributions():

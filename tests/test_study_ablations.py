@@ -189,8 +189,9 @@ def test_a_changed_budget_never_reuses_cells(tmp_path: Path) -> None:
     assert "batch 8 (paper: 64)" in Budget("x", epochs=4, batch_size=8).describe()
 
 
-def test_without_datasets_the_study_opens_both_default_datasets(monkeypatch: pytest.MonkeyPatch,
-                                                                tmp_path: Path) -> None:
+def test_without_datasets_the_study_opens_both_default_datasets(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     """No ``datasets``: the suite's two synthetic datasets, each at the budget's scale."""
     import imubench.data.catalog as catalog
 

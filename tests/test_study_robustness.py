@@ -86,8 +86,11 @@ def test_study_scores_equal_evaluate_and_resume_cell_by_cell(toy, isolated_home:
     # Integration drifts with the bias: the error grows with the bias level.
     assert qad[("integral", "clean")] < qad[("integral", "gyro-bias-2")] < qad[("integral", "gyro-bias-8")]
     rows = {r["estimator"]: r for r in study.summary("toy")}
-    assert rows["integral"]["mean_increase_deg"] == pytest.approx(np.mean(
-        [qad[("integral", lv)] - qad[("integral", "clean")] for lv in ("magnetic-1", "gyro-bias-2", "gyro-bias-8")]))
+    assert rows["integral"]["mean_increase_deg"] == pytest.approx(
+        np.mean(
+            [qad[("integral", lv)] - qad[("integral", "clean")] for lv in ("magnetic-1", "gyro-bias-2", "gyro-bias-8")]
+        )
+    )
 
     again = run_robustness(names, [toy], levels, progress=False)
     assert again.n_jobs_computed == 0 and again.n_cells_cached == 8
@@ -109,7 +112,7 @@ def test_board_section_renders_and_survives_a_bad_file(toy, tmp_path: Path) -> N
     assert "## Robustness" in paths[-1].read_text()
     page = leaderboard.leaderboard(directory=lb)
     assert "## Robustness" in page and "| integral" in page.replace("|   ", "| ")
-    section = page[page.index("## Robustness"):]
+    section = page[page.index("## Robustness") :]
     # Ranked by the perturbed QAD: the Madgwick filter corrects tilt, the integration drifts.
     assert section.index("madgwick-imu") < section.index("integral")
     (lb / "robustness" / "broken.json").write_text("[1, 2")
@@ -127,8 +130,12 @@ def test_a_study_of_one_more_estimator_adds_its_row_to_the_section(toy, tmp_path
     board.write_board(run_robustness(["mahony-imu"], [toy], levels, progress=False), lb)
     merged = json.loads(path.read_text())
     assert [r["estimator"] for r in merged["rows"]] == [
-        r["estimator"] for r in sorted([*before["rows"], *run_robustness(["mahony-imu"], [toy], levels,
-                                        progress=False).summary("toy")], key=lambda r: r["graded_qad_deg"])]
+        r["estimator"]
+        for r in sorted(
+            [*before["rows"], *run_robustness(["mahony-imu"], [toy], levels, progress=False).summary("toy")],
+            key=lambda r: r["graded_qad_deg"],
+        )
+    ]
     assert merged["qad_mean_deg"]["integral"] == before["qad_mean_deg"]["integral"]  # kept as it was
     assert set(merged["qad_mean_deg"]) == {"integral", "madgwick-imu", "mahony-imu"}
     # Another study (other levels) replaces the section: its rows could not sit in one table with the old ones.
@@ -148,8 +155,25 @@ def test_select_estimators_by_family_and_name() -> None:
 
 def test_cli_study_robustness_json(toy, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "out"
-    res = CliRunner().invoke(app, ["study", "robustness", "-e", "integral,madgwick-imu", "-d", str(toy.path),
-                                   "--kind", "gyro-bias", "--trials", "2", "--out", str(out), "--format", "json"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "study",
+            "robustness",
+            "-e",
+            "integral,madgwick-imu",
+            "-d",
+            str(toy.path),
+            "--kind",
+            "gyro-bias",
+            "--trials",
+            "2",
+            "--out",
+            str(out),
+            "--format",
+            "json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
     assert [lv["id"] for lv in d["levels"]] == ["clean", "gyro-bias-1", "gyro-bias-2", "gyro-bias-5"]

@@ -122,6 +122,8 @@ def test_noise_free_variant_is_its_own_file_with_every_hardware_error_off():
     assert [t.n_samples for t in ds.trials("test")] == [t.n_samples for t in noisy.trials("test")]
     # Without gyro bias, noise and mounting offsets, pure integration is clearly more accurate on the same
     # motions (what is left is the subjects' own N-pose deviating from the ideal one the s2s assumes).
-    err = {name: evaluate("integral", d, jobs=1, progress=False).summary["qad_mean_deg"]
-           for name, d in (("clean", ds), ("noisy", noisy))}
+    err = {
+        name: evaluate("integral", d, jobs=1, progress=False).summary["qad_mean_deg"]
+        for name, d in (("clean", ds), ("noisy", noisy))
+    }
     assert err["clean"] < err["noisy"] - 1.0, err

@@ -40,7 +40,8 @@ def test_pelvis_shifts_towards_the_stance_leg_at_mid_stance():
     names = body.model.channel_names()
     hip = {s: ch[:, names.index(f"{s}_upper_leg.flex")] for s in ("right", "left")}
     moving = np.convolve(np.abs(np.gradient(hip["right"])), np.ones(60) / 60, mode="same") > 0.5 * np.median(
-        np.abs(np.gradient(hip["right"])))
+        np.abs(np.gradient(hip["right"]))
+    )
     for side, sign in (("right", -1.0), ("left", 1.0)):
         x = hip[side] - np.convolve(hip[side], np.ones(60) / 60, mode="same")
         # mid-stance: the stance hip extends through its mean angle (leg under the body)

@@ -68,8 +68,13 @@ def test_static_sensor_reads_one_g_up():
     knots = np.repeat(npose_channels(model)[None], 40, axis=0)
     motion = Motion(knots=knots, spacing=0.05, duration=1.9)
     sm = SensorMotion.rigid(rot.identity((9,)), mount_positions(body))
-    r = ideal_readings(body, motion, sm, MagneticField(earth_field(FieldProfile()), np.zeros((0, 3)),
-                                                       np.zeros((0, 3))), np.arange(100) / 100.0)
+    r = ideal_readings(
+        body,
+        motion,
+        sm,
+        MagneticField(earth_field(FieldProfile()), np.zeros((0, 3)), np.zeros((0, 3))),
+        np.arange(100) / 100.0,
+    )
     assert np.allclose(r.acc[:, 0], [0.0, 0.0, G], atol=1e-6)  # pelvis sensor, z up
     assert np.allclose(np.linalg.norm(r.acc, axis=-1), G, atol=1e-6)
     assert np.abs(r.gyr).max() < 1e-9

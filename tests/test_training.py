@@ -33,8 +33,14 @@ from imubench.training.loop import make_optimizer, train_step
 from imubench.training.losses import LOSSES, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
 
-TINY = {"lstm": {"hidden": 8}, "gru": {"hidden": 8}, "tgcn": {"graph_hidden": 4, "hidden": 6},
-        "comp-lstm": {"hidden": 8}, "comp-gru": {"hidden": 8}, "comp-tgcn": {"graph_hidden": 4, "hidden": 6}}
+TINY = {
+    "lstm": {"hidden": 8},
+    "gru": {"hidden": 8},
+    "tgcn": {"graph_hidden": 4, "hidden": 6},
+    "comp-lstm": {"hidden": 8},
+    "comp-gru": {"hidden": 8},
+    "comp-tgcn": {"graph_hidden": 4, "hidden": 6},
+}
 
 
 @pytest.fixture(scope="module")
@@ -286,8 +292,10 @@ def test_provenance_records_release_recipe_and_splits(tiny_weights, small):
     assert prov["dataset"]["name"] == small.name and prov["dataset"]["sha256"] == small.sha256
     assert prov["splits"]["train"]["n_trials"] == len(small.split("train"))
     assert prov["recipe"] == TrainConfig(epochs=1).to_dict()
-    assert prov["trained_on"] == [f"{small.name}:train"] and prov["model"]["hyperparameters"] == {"hidden": 8,
-                                                                                                  "layers": 2}
+    assert prov["trained_on"] == [f"{small.name}:train"] and prov["model"]["hyperparameters"] == {
+        "hidden": 8,
+        "layers": 2,
+    }
     for key in ("epochs_run", "optimizer_steps", "best_val_loss", "best_val_qad_deg", "wall_s"):
         assert key in prov["training"]
     assert "git_commit" in prov["environment"]
@@ -483,8 +491,9 @@ def test_weights_loader_refuses_pickled_objects_and_damaged_files(tmp_path, caps
     import hashlib
     import json
 
-    (tmp_path / "evil.json").write_text(json.dumps({"schema": "imubench.weights/1",
-                                                   "weights_sha256": hashlib.sha256(evil.read_bytes()).hexdigest()}))
+    (tmp_path / "evil.json").write_text(
+        json.dumps({"schema": "imubench.weights/1", "weights_sha256": hashlib.sha256(evil.read_bytes()).hexdigest()})
+    )
     with pytest.raises(InputError, match="not a plain state_dict"):
         load_weights(evil)
     assert "must never run" not in capsys.readouterr().out
@@ -503,8 +512,9 @@ def test_mismatched_weights_are_refused_with_how_to_train(tiny_weights, small):
         est.reset(other)
     imubench.make_estimator("lstm", weights=str(tiny_weights["lstm"]), allow_other_dataset=True).reset(other)
     with pytest.raises(InputError, match="belong to estimator 'lstm'"):
-        imubench.make_estimator("gru", weights=str(tiny_weights["lstm"])).reset(TrialSpec(small.segments, small.fs,
-                                                                                          small.name))
+        imubench.make_estimator("gru", weights=str(tiny_weights["lstm"])).reset(
+            TrialSpec(small.segments, small.fs, small.name)
+        )
     with pytest.raises(ImubenchError, match="no shipped weights for dataset 'cip-mtwawinda'"):
         imubench.make_estimator("lstm").reset(other)
 
@@ -537,7 +547,6 @@ def test_an_untrained_complementary_network_is_the_complementary_filter(small, t
     assert np.abs(q[0].numpy() - expect).max() < 1e-9
 
 
-
 def test_the_complementary_blends_backward_is_the_exact_adjoint():
     """The hand-written backward equals numerical differentiation (gradcheck, float64) and autograd through the
     same loop, for every input, including a hemisphere flip and the state carried between steps."""
@@ -561,6 +570,7 @@ def test_the_complementary_blends_backward_is_the_exact_adjoint():
     for a, c in zip(ours, theirs, strict=True):
         assert torch.allclose(a, c, atol=1e-12, rtol=0)
 
+
 def test_retrained_weights_at_the_same_path_are_not_served_from_the_job_cache(small, tmp_path):
     first = train("gru", small, TrainConfig(epochs=1, seed=0), out_dir=tmp_path / "a", model_params={"hidden": 4},
                   log=None).weights_path  # fmt: skip
@@ -574,6 +584,8 @@ def test_retrained_weights_at_the_same_path_are_not_served_from_the_job_cache(sm
         if src == first:
             before = res.summary["qad_mean_deg"]
     assert res.summary["qad_mean_deg"] != before
+
+
 # --- shipped weights --------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("dataset", ["synth-ergowear", "synth-mtwawinda"])
 @pytest.mark.parametrize("name", sorted(TINY))

@@ -90,7 +90,7 @@ def test_rank_groups_on_constructed_rows() -> None:
               10.02,  # indistinguishable from the best
               14.0,   # clearly worse: opens group 2
               14.01,  # with it
-              20.0]   # group 3  # fmt: skip
+              20.0]  # group 3  # fmt: skip
     # Each row has its own per-trial noise: a difference that is the same on every trial would be real.
     rows = np.stack([base + shift + rng.normal(0.0, 0.5, size=60) for shift in shifts])
     order = [3, 0, 4, 1, 2]  # rows need not be given sorted

@@ -63,7 +63,8 @@ def filter_jacobian(items: list[Any], betas: tuple[float, ...] = (0.041, 0.1, 0.
         norms = []
         for t in range(1, n):
             jac = torch.autograd.functional.jacobian(
-                lambda q, t=t, beta=beta: madgwick_step(q, acc[t], gyr[t], mag[t], dt[t], beta), qs[t - 1])
+                lambda q, t=t, beta=beta: madgwick_step(q, acc[t], gyr[t], mag[t], dt[t], beta), qs[t - 1]
+            )
             # Restricted to the tangent space of unit quaternions (the radial direction is normalised away).
             norms.append(float(torch.linalg.matrix_norm(jac, ord=2)))
         a = np.asarray(norms)
@@ -133,8 +134,14 @@ def run(dataset: str, steps: int, window: int, batch_size: int, hidden: int, n_t
                 n = float(valid.sum())
                 qad_sum += float(qad_loss(pred, target, valid)) * n
                 n_sum += n
-                plain = madgwick_sequence(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"],
-                                          initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]), 0.041)
+                plain = madgwick_sequence(
+                    inputs["acc"],
+                    inputs["gyr"],
+                    inputs["mag"],
+                    inputs["dt"],
+                    initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]),
+                    0.041,
+                )
                 drift_sum += float(rt.qad(pred[:, -1], plain[:, -1]).mean()) * n
         inputs, target, valid = _as64(train_batches[0])
         grad_t1 = state_gradients(module, inputs, target, valid)
@@ -153,8 +160,14 @@ def run(dataset: str, steps: int, window: int, batch_size: int, hidden: int, n_t
     with torch.no_grad():
         for b in val_batches:
             inputs, target, valid = _as64(b)
-            plain = madgwick_sequence(inputs["acc"], inputs["gyr"], inputs["mag"], inputs["dt"],
-                                      initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]), 0.041)
+            plain = madgwick_sequence(
+                inputs["acc"],
+                inputs["gyr"],
+                inputs["mag"],
+                inputs["dt"],
+                initial_orientation(inputs["acc"][:, 0], inputs["mag"][:, 0]),
+                0.041,
+            )
             n = float(valid.sum())
             qad_sum += float(qad_loss(plain, target, valid)) * n
             n_sum += n

@@ -55,7 +55,7 @@ def run(argv: list[str]) -> tuple[str, int, str]:
         return "ok", code, text
     # Progress bars (stderr, carriage returns) may precede the error; only real lines count.
     lines = [seg.strip() for ln in text.splitlines() for seg in ln.split("\r") if seg.strip()]
-    errors = [ln[ln.index("error: "):] for ln in lines if "error: " in ln]
+    errors = [ln[ln.index("error: ") :] for ln in lines if "error: " in ln]
     if code == 2 and len(errors) == 1:
         return "one-line", code, errors[0]
     if code == 2 and any(ln.startswith("Error: ") for ln in lines):  # click's usage error (bad option/argument)
@@ -188,8 +188,15 @@ def main() -> int:
         before = snapshot(home, lb)
         kind, code, text = run(argv)
         changed = snapshot(home, lb) != before
-        rows.append({"case": label, "outcome": kind, "exit": code, "changed_disk": changed,
-                     "message": text.strip().splitlines()[-1][:160] if text.strip() else ""})
+        rows.append(
+            {
+                "case": label,
+                "outcome": kind,
+                "exit": code,
+                "changed_disk": changed,
+                "message": text.strip().splitlines()[-1][:160] if text.strip() else "",
+            }
+        )
     counts = {k: sum(r["outcome"] == k for r in rows) for k in ("one-line", "usage", "traceback", "ok", "other")}
     counts["changed_disk"] = sum(r["changed_disk"] for r in rows)
     if "--json" in sys.argv:

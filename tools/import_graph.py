@@ -106,7 +106,8 @@ def _type_checking_block(node: ast.AST) -> bool:
         return False
     test = node.test
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _walk_runtime(tree: ast.AST) -> Iterator[ast.AST]:
@@ -250,8 +251,13 @@ def private_uses(graph: Graph, aliases: dict[str, dict[str, str]]) -> list[str]:
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in _walk_runtime(tree):
-            if (isinstance(node, ast.Attribute) and _private(node.attr) and isinstance(node.value, ast.Name)
-                    and node.value.id in local and local[node.value.id] != source):
+            if (
+                isinstance(node, ast.Attribute)
+                and _private(node.attr)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in local
+                and local[node.value.id] != source
+            ):
                 target = local[node.value.id]
                 if f"{target}.{node.attr}" in graph.modules:
                     continue  # a private submodule reached by attribute: counted at its import
@@ -318,8 +324,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print(f"{result['modules']} modules, {result['edges']} import edges (imubench/, baselines/)")
     flow = " → ".join("/".join(p.split(".")[-1] for p in stage) for stage in STAGES)
-    for key, title in (("cycles", "import cycles"), ("private_uses", "uses of another module's _private names"),
-                       ("upward_imports", f"upward imports ({flow})")):
+    for key, title in (
+        ("cycles", "import cycles"),
+        ("private_uses", "uses of another module's _private names"),
+        ("upward_imports", f"upward imports ({flow})"),
+    ):
         items = result[key]
         print(f"\n{len(items)} {title}")
         for item in items:

@@ -7,6 +7,7 @@ Not part of pytest (it evaluates a filter twice over a full-scale test split)::
 Prints JSON: the time to read the test split with and without hash verification, and the evaluation wall
 time and compute with the checks on and off (``--both``: on, off, on, off, so warm-up does not favour either).
 """
+
 import json
 import shutil
 import sys
@@ -28,10 +29,9 @@ for verify in (False, True):
     for tid in ids:
         read_trial(ds.path, tid, ds.segments, verify_hash=verify)
     out[f"read_test_split_s_verify_{verify}"] = time.perf_counter() - t0
-for check in ((True, False, True, False) if "--both" in sys.argv else (False, True)):
+for check in (True, False, True, False) if "--both" in sys.argv else (False, True):
     t0 = time.perf_counter()
-    r = evaluate(est, ds, split="test", jobs=1, stream_check=check, progress=False, cache=False,
-                 out_dir=scratch)
+    r = evaluate(est, ds, split="test", jobs=1, stream_check=check, progress=False, cache=False, out_dir=scratch)
     out.setdefault(f"evaluate_wall_s_check_{check}", []).append(round(time.perf_counter() - t0, 2))
     out[f"jobs_compute_s_check_{check}"] = r.timing["jobs_compute_s"]
     if check:

@@ -24,14 +24,28 @@ if find_spec("imubench.training") is not None:
     for _cls, _ref, _trained in (
         (LSTM_MG_DETACH, "LSTM-MG-detach (Madgwick MARG; the network corrects its output)", True),
         (TGCN_MG_DETACH, "TGCN-MG-detach (Madgwick MARG; the network corrects its output)", True),
-        (LSTM_MG_FEEDBACK, "LSTM-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-                           "weights: trained end to end it diverges unless the residual is bounded near the filter's "
-                           "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)", False),
-        (TGCN_MG_FEEDBACK, "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-                           "weights: trained end to end it diverges unless the residual is bounded near the filter's "
-                           "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)", False),
+        (
+            LSTM_MG_FEEDBACK,
+            "LSTM-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
+            "weights: trained end to end it diverges unless the residual is bounded near the filter's "
+            "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)",
+            False,
+        ),
+        (
+            TGCN_MG_FEEDBACK,
+            "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
+            "weights: trained end to end it diverges unless the residual is bounded near the filter's "
+            "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)",
+            False,
+        ),
     ):
-        register_estimator(_cls.name, _cls, version="1.0", family="hybrid-cff", reference=_PAPER + _ref,
-                           trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else (),
-                           baseline=True)  # run-baselines skips a dataset it has no weights for
+        register_estimator(
+            _cls.name,
+            _cls,
+            version="1.0",
+            family="hybrid-cff",
+            reference=_PAPER + _ref,
+            trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else (),
+            baseline=True,
+        )  # run-baselines skips a dataset it has no weights for
     __all__ += ["LSTM_MG_DETACH", "LSTM_MG_FEEDBACK", "TGCN_MG_DETACH", "TGCN_MG_FEEDBACK"]

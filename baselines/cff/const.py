@@ -156,9 +156,14 @@ def _trained_on(name: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-@register_estimator("madgwick-marg-const", version="1.0", family="hybrid-cff", baseline=True,
-                    trained_on=_trained_on("madgwick-marg-const"),
-                    reference="madgwick-marg times one constant rotation per segment fitted on the training split")
+@register_estimator(
+    "madgwick-marg-const",
+    version="1.0",
+    family="hybrid-cff",
+    baseline=True,
+    trained_on=_trained_on("madgwick-marg-const"),
+    reference="madgwick-marg times one constant rotation per segment fitted on the training split",
+)
 class MadgwickMARGConst(_ConstCorrected):
     """``madgwick-marg`` (beta 0.041) times one fitted constant rotation per segment (segment frame)."""
 
@@ -166,9 +171,14 @@ class MadgwickMARGConst(_ConstCorrected):
     filter_cls = MadgwickMARG
 
 
-@register_estimator("madgwick-imu-const", version="1.0", family="hybrid-cff", baseline=True,
-                    trained_on=_trained_on("madgwick-imu-const"),
-                    reference="madgwick-imu times one constant rotation per segment fitted on the training split")
+@register_estimator(
+    "madgwick-imu-const",
+    version="1.0",
+    family="hybrid-cff",
+    baseline=True,
+    trained_on=_trained_on("madgwick-imu-const"),
+    reference="madgwick-imu times one constant rotation per segment fitted on the training split",
+)
 class MadgwickIMUConst(_ConstCorrected):
     """``madgwick-imu`` (beta 0.033) times one fitted constant rotation per segment (segment frame)."""
 

@@ -26,9 +26,7 @@ def qnormalize(w: float, x: float, y: float, z: float) -> tuple[float, float, fl
 
 
 @njit(cache=True, inline="always")
-def rotate(
-    w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float
-) -> tuple[float, float, float]:
+def rotate(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
     """``R(q) v``: a segment-frame vector expressed in the world frame (``q`` unit)."""
     return (
         (1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y - w * z) * vy + 2.0 * (x * z + w * y) * vz,
@@ -38,9 +36,7 @@ def rotate(
 
 
 @njit(cache=True, inline="always")
-def rotate_inv(
-    w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float
-) -> tuple[float, float, float]:
+def rotate_inv(w: float, x: float, y: float, z: float, vx: float, vy: float, vz: float) -> tuple[float, float, float]:
     """``R(q)ᵀ v``: a world-frame vector expressed in the segment frame (``q`` unit)."""
     return rotate(w, -x, -y, -z, vx, vy, vz)
 

@@ -66,9 +66,7 @@ def as_dt(dt: Any, t: int) -> Array:
     return np.ascontiguousarray(arr)
 
 
-def as_batch(
-    acc: Any, gyr: Any, mag: Any, dt: Any, q0: Any
-) -> tuple[Array, Array, Array, Array, Array]:
+def as_batch(acc: Any, gyr: Any, mag: Any, dt: Any, q0: Any) -> tuple[Array, Array, Array, Array, Array]:
     """Validated float64 ``acc, gyr, mag`` (T,N,3), ``dt`` (T,) and a copy of ``q0`` (N,4).
 
     ``mag=None`` becomes NaN, which every kernel treats as "no magnetometer sample".

@@ -23,9 +23,22 @@ from imubench.estimators import register_estimator
 
 @njit(cache=True, inline="always")
 def complementary_update(
-    w: float, x: float, y: float, z: float,
-    ax: float, ay: float, az: float, gx: float, gy: float, gz: float, mx: float, my: float, mz: float,
-    dt: float, tau: float, use_mag: bool,
+    w: float,
+    x: float,
+    y: float,
+    z: float,
+    ax: float,
+    ay: float,
+    az: float,
+    gx: float,
+    gy: float,
+    gz: float,
+    mx: float,
+    my: float,
+    mz: float,
+    dt: float,
+    tau: float,
+    use_mag: bool,
 ) -> tuple[float, float, float, float]:
     """One step: acc any unit, gyr rad/s, mag any unit, dt and tau in s -> the new unit quaternion."""
     if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
@@ -62,16 +75,35 @@ def complementary_kernel(q, acc, gyr, mag, dt, tau, use_mag, out):  # pragma: no
         h = dt[t]
         for n in range(n_f):
             w, x, y, z = complementary_update(
-                q[n, 0], q[n, 1], q[n, 2], q[n, 3],
-                acc[t, n, 0], acc[t, n, 1], acc[t, n, 2], gyr[t, n, 0], gyr[t, n, 1], gyr[t, n, 2],
-                mag[t, n, 0], mag[t, n, 1], mag[t, n, 2], h, tau, use_mag,
+                q[n, 0],
+                q[n, 1],
+                q[n, 2],
+                q[n, 3],
+                acc[t, n, 0],
+                acc[t, n, 1],
+                acc[t, n, 2],
+                gyr[t, n, 0],
+                gyr[t, n, 1],
+                gyr[t, n, 2],
+                mag[t, n, 0],
+                mag[t, n, 1],
+                mag[t, n, 2],
+                h,
+                tau,
+                use_mag,
             )
             store(q, out, t, n, w, x, y, z)
 
 
 def complementary(
-    acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray | None, dt: float | np.ndarray, q0: np.ndarray,
-    *, tau: float = 1.0, use_mag: bool = True,
+    acc: np.ndarray,
+    gyr: np.ndarray,
+    mag: np.ndarray | None,
+    dt: float | np.ndarray,
+    q0: np.ndarray,
+    *,
+    tau: float = 1.0,
+    use_mag: bool = True,
 ) -> np.ndarray:
     """Functional complementary filter: ``acc, gyr, mag`` (T,N,3), ``q0`` (N,4), ``tau`` s -> (T,N,4)."""
     acc, gyr, mag, dtv, q = as_batch(acc, gyr, mag, dt, q0)
@@ -80,8 +112,12 @@ def complementary(
     return out
 
 
-@register_estimator("complementary", version="1.0", family="classical",
-                    reference="Quaternion complementary filter, decoupled tilt/heading correction")
+@register_estimator(
+    "complementary",
+    version="1.0",
+    family="classical",
+    reference="Quaternion complementary filter, decoupled tilt/heading correction",
+)
 class Complementary(KernelFilter):
     """Complementary filter with time constant ``tau`` (s, > 0); uses the magnetometer when allowed."""
 

@@ -201,8 +201,16 @@ def reference_field(q0: np.ndarray, mag0: np.ndarray) -> np.ndarray:
 
 
 def ekf(
-    acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray | None, dt: float | np.ndarray, q0: np.ndarray,
-    *, gyr_var: float = 0.3**2, acc_var: float = 0.5**2, mag_var: float = 0.8**2, use_mag: bool = True,
+    acc: np.ndarray,
+    gyr: np.ndarray,
+    mag: np.ndarray | None,
+    dt: float | np.ndarray,
+    q0: np.ndarray,
+    *,
+    gyr_var: float = 0.3**2,
+    acc_var: float = 0.5**2,
+    mag_var: float = 0.8**2,
+    use_mag: bool = True,
     p0: float = 1.0,
 ) -> np.ndarray:
     """Functional EKF over a flattened batch: ``acc, gyr, mag`` (T,N,3), ``q0`` (N,4) -> (T,N,4).
@@ -242,8 +250,9 @@ class _EKF(KernelFilter):
                    float(self.acc_var), float(self.mag_var), self._use_mag, out)  # fmt: skip
 
 
-@register_estimator("ekf-imu", version="1.1", family="classical",
-                    reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5²), IMU, NWU")
+@register_estimator(
+    "ekf-imu", version="1.1", family="classical", reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5²), IMU, NWU"
+)
 class EKFIMU(_EKF):
     """Quaternion EKF with gyro prediction and gravity correction; variances (rad/s)² and unitless.
 
@@ -260,8 +269,12 @@ class EKFIMU(_EKF):
         super().__init__(gyr_var, acc_var, mag_var, p0)
 
 
-@register_estimator("ekf-marg", version="1.0", family="classical",
-                    reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5², 0.8²), MARG, NWU")
+@register_estimator(
+    "ekf-marg",
+    version="1.0",
+    family="classical",
+    reference="Quaternion EKF (ahrs EKF, noises 0.3², 0.5², 0.8²), MARG, NWU",
+)
 class EKFMARG(_EKF):
     """Quaternion EKF with gravity and magnetic-field correction (dip from the first sample).
 

@@ -40,8 +40,12 @@ def integrate(gyr: np.ndarray, dt: float | np.ndarray, q0: np.ndarray) -> np.nda
     return out
 
 
-@register_estimator("integral", version="1.0", family="classical",
-                    reference="Gyroscope strapdown integration (ahrs AngularRate), TRIAD start")
+@register_estimator(
+    "integral",
+    version="1.0",
+    family="classical",
+    reference="Gyroscope strapdown integration (ahrs AngularRate), TRIAD start",
+)
 class Integral(KernelFilter):
     """Gyro-only orientation: integrates the body rate from a TRIAD (or tilt) start; no parameters."""
 

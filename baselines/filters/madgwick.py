@@ -66,19 +66,32 @@ def field_gradient(
     return (
         -2.0 * bz * y * f4 + (-2.0 * bx * z + 2.0 * bz * x) * f5 + 2.0 * bx * y * f6,
         2.0 * bz * z * f4 + (2.0 * bx * y + 2.0 * bz * w) * f5 + (2.0 * bx * z - 4.0 * bz * x) * f6,
-        (-4.0 * bx * y - 2.0 * bz * w) * f4 + (2.0 * bx * x + 2.0 * bz * z) * f5
-        + (2.0 * bx * w - 4.0 * bz * y) * f6,
+        (-4.0 * bx * y - 2.0 * bz * w) * f4 + (2.0 * bx * x + 2.0 * bz * z) * f5 + (2.0 * bx * w - 4.0 * bz * y) * f6,
         (-4.0 * bx * z + 2.0 * bz * x) * f4 + (-2.0 * bx * w + 2.0 * bz * y) * f5 + 2.0 * bx * x * f6,
     )
 
 
 @njit(cache=True, inline="always")
 def madgwick_update(
-    w: float, x: float, y: float, z: float,
-    ax: float, ay: float, az: float,
-    gx: float, gy: float, gz: float,
-    mx: float, my: float, mz: float,
-    dt: float, beta: float, use_mag: bool, compat: bool, band_lo: float, band_hi: float,
+    w: float,
+    x: float,
+    y: float,
+    z: float,
+    ax: float,
+    ay: float,
+    az: float,
+    gx: float,
+    gy: float,
+    gz: float,
+    mx: float,
+    my: float,
+    mz: float,
+    dt: float,
+    beta: float,
+    use_mag: bool,
+    compat: bool,
+    band_lo: float,
+    band_hi: float,
 ) -> tuple[float, float, float, float]:
     """One Madgwick step: acc any unit, gyr rad/s, mag normalised, dt s -> the new unit quaternion.
 
@@ -121,11 +134,25 @@ def madgwick_kernel(q, acc, gyr, mag, dt, beta, use_mag, compat, band_lo, band_h
         h = dt[t]
         for n in range(n_f):
             w, x, y, z = madgwick_update(
-                q[n, 0], q[n, 1], q[n, 2], q[n, 3],
-                acc[t, n, 0], acc[t, n, 1], acc[t, n, 2],
-                gyr[t, n, 0], gyr[t, n, 1], gyr[t, n, 2],
-                mag[t, n, 0], mag[t, n, 1], mag[t, n, 2],
-                h, beta, use_mag, compat, band_lo, band_hi,
+                q[n, 0],
+                q[n, 1],
+                q[n, 2],
+                q[n, 3],
+                acc[t, n, 0],
+                acc[t, n, 1],
+                acc[t, n, 2],
+                gyr[t, n, 0],
+                gyr[t, n, 1],
+                gyr[t, n, 2],
+                mag[t, n, 0],
+                mag[t, n, 1],
+                mag[t, n, 2],
+                h,
+                beta,
+                use_mag,
+                compat,
+                band_lo,
+                band_hi,
             )
             store(q, out, t, n, w, x, y, z)
 
@@ -173,8 +200,12 @@ class MadgwickBase(KernelFilter):
                         bool(self.broad_compat), lo, hi, out)  # fmt: skip
 
 
-@register_estimator("madgwick-imu", version="1.0", family="classical",
-                    reference="Madgwick 2010, gradient descent, IMU update (ahrs default beta 0.033)")
+@register_estimator(
+    "madgwick-imu",
+    version="1.0",
+    family="classical",
+    reference="Madgwick 2010, gradient descent, IMU update (ahrs default beta 0.033)",
+)
 class MadgwickIMU(MadgwickBase):
     """Madgwick IMU filter (gyro + acc); heading is only integrated. ``beta`` in rad/s."""
 
@@ -184,8 +215,12 @@ class MadgwickIMU(MadgwickBase):
         super().__init__(beta, None, broad_compat)
 
 
-@register_estimator("madgwick-marg", version="1.0", family="classical",
-                    reference="Madgwick 2010, gradient descent, MARG update (ahrs default beta 0.041)")
+@register_estimator(
+    "madgwick-marg",
+    version="1.0",
+    family="classical",
+    reference="Madgwick 2010, gradient descent, MARG update (ahrs default beta 0.041)",
+)
 class MadgwickMARG(MadgwickBase):
     """Madgwick MARG filter (gyro + acc + mag); ``beta`` rad/s.
 
@@ -199,8 +234,12 @@ class MadgwickMARG(MadgwickBase):
         super().__init__(beta, None, broad_compat)
 
 
-@register_estimator("madgwick-marg-reject", version="1.0", family="classical",
-                    reference="Madgwick 2010 MARG with magnetic rejection on the field norm (paper)")
+@register_estimator(
+    "madgwick-marg-reject",
+    version="1.0",
+    family="classical",
+    reference="Madgwick 2010 MARG with magnetic rejection on the field norm (paper)",
+)
 class MadgwickMARGReject(MadgwickBase):
     """Madgwick MARG that falls back to the IMU update while ``|m|`` (normalised) is outside ``band``."""
 

@@ -90,7 +90,8 @@ def _field_gradient(w: Tensor, x: Tensor, y: Tensor, z: Tensor, m: Tensor, compa
         [
             -2.0 * bz * y * f4 + (-2.0 * bx * z + 2.0 * bz * x) * f5 + 2.0 * bx * y * f6,
             2.0 * bz * z * f4 + (2.0 * bx * y + 2.0 * bz * w) * f5 + (2.0 * bx * z - 4.0 * bz * x) * f6,
-            (-4.0 * bx * y - 2.0 * bz * w) * f4 + (2.0 * bx * x + 2.0 * bz * z) * f5
+            (-4.0 * bx * y - 2.0 * bz * w) * f4
+            + (2.0 * bx * x + 2.0 * bz * z) * f5
             + (2.0 * bx * w - 4.0 * bz * y) * f6,
             (-4.0 * bx * z + 2.0 * bz * x) * f4 + (-2.0 * bx * w + 2.0 * bz * y) * f5 + 2.0 * bx * x * f6,
         ],

@@ -30,8 +30,17 @@ from imubench.estimators import register_estimator
 
 @njit(cache=True, inline="always")
 def mahony_error(
-    w: float, x: float, y: float, z: float,
-    ax: float, ay: float, az: float, mx: float, my: float, mz: float, use_mag: bool,
+    w: float,
+    x: float,
+    y: float,
+    z: float,
+    ax: float,
+    ay: float,
+    az: float,
+    mx: float,
+    my: float,
+    mz: float,
+    use_mag: bool,
 ) -> tuple[float, float, float]:
     """Mahony's error vector (rad-like, segment frame) for unit ``a`` and, when ``use_mag``, unit ``m``."""
     vx, vy, vz = rotate_inv(w, x, y, z, 0.0, 0.0, 1.0)
@@ -85,8 +94,15 @@ def mahony_kernel(q, bias, acc, gyr, mag, dt, kp, ki, use_mag, out):  # pragma: 
 
 
 def mahony(
-    acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray | None, dt: float | np.ndarray, q0: np.ndarray,
-    *, kp: float, ki: float, use_mag: bool = True,
+    acc: np.ndarray,
+    gyr: np.ndarray,
+    mag: np.ndarray | None,
+    dt: float | np.ndarray,
+    q0: np.ndarray,
+    *,
+    kp: float,
+    ki: float,
+    use_mag: bool = True,
 ) -> np.ndarray:
     """Functional Mahony over a flattened batch: ``acc, gyr, mag`` (T,N,3), ``q0`` (N,4) -> (T,N,4).
 
@@ -126,8 +142,12 @@ class _Mahony(KernelFilter):
         mahony_kernel(self._q, self._bias, acc, gyr, mag, dt, kp, ki, self._use_mag, out)
 
 
-@register_estimator("mahony-imu", version="1.0", family="classical",
-                    reference="Mahony et al. 2008, explicit complementary filter, IMU (ahrs defaults)")
+@register_estimator(
+    "mahony-imu",
+    version="1.0",
+    family="classical",
+    reference="Mahony et al. 2008, explicit complementary filter, IMU (ahrs defaults)",
+)
 class MahonyIMU(_Mahony):
     """Mahony IMU filter (gyro + acc) with integral bias feedback; ``kp`` 1/s, ``ki`` 1/s².
 
@@ -136,8 +156,7 @@ class MahonyIMU(_Mahony):
 
     uses_mag = False
 
-    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False,
-                 ahrs_compat: bool = False) -> None:
+    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False, ahrs_compat: bool = False) -> None:
         super().__init__(kp, ki, broad_compat, ahrs_compat)
 
 
@@ -147,13 +166,16 @@ class MahonyIMU(_Mahony):
 class MahonyIMUAhrs03(MahonyIMU):
     """The paper's "Mahony (w/o mag)": :class:`MahonyIMU` with ``ahrs_compat=True`` (gain ``kp + ki``, no bias)."""
 
-    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False,
-                 ahrs_compat: bool = True) -> None:
+    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False, ahrs_compat: bool = True) -> None:
         super().__init__(kp, ki, broad_compat, ahrs_compat)
 
 
-@register_estimator("mahony-marg", version="1.0", family="classical",
-                    reference="Mahony et al. 2008, explicit complementary filter, MARG (ahrs defaults)")
+@register_estimator(
+    "mahony-marg",
+    version="1.0",
+    family="classical",
+    reference="Mahony et al. 2008, explicit complementary filter, MARG (ahrs defaults)",
+)
 class MahonyMARG(_Mahony):
     """Mahony MARG filter (gyro + acc + mag), NWU output; ``kp`` 1/s, ``ki`` 1/s².
 
@@ -163,6 +185,5 @@ class MahonyMARG(_Mahony):
 
     uses_mag = True
 
-    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False,
-                 ahrs_compat: bool = False) -> None:
+    def __init__(self, kp: float = 1.0, ki: float = 0.3, broad_compat: bool = False, ahrs_compat: bool = False) -> None:
         super().__init__(kp, ki, broad_compat, ahrs_compat)

@@ -93,8 +93,15 @@ def train_one(task: tuple[str, str, int, str, str, int | None]) -> tuple[str, st
                         log=lambda msg: print(msg, file=log, flush=True), micro_batch=micro_batch,
                         recipe_name=recipe_name)  # fmt: skip
     val = float(outcome.provenance["training"]["best_val_qad_deg"])
-    return model, dataset, seed, str(outcome.weights_path), val, test_qad(model, dataset, outcome.weights_path), \
-        time.perf_counter() - t0
+    return (
+        model,
+        dataset,
+        seed,
+        str(outcome.weights_path),
+        val,
+        test_qad(model, dataset, outcome.weights_path),
+        time.perf_counter() - t0,
+    )
 
 
 def record(runs: Path, recipe_name: str, finished: tuple[str, str, int, str, float, float, float]) -> Path:
@@ -134,9 +141,11 @@ def summary(models: list[str], datasets: list[str]) -> str:
             spread = (f"{mean(tests):.2f} ± {stdev(tests):.2f} ({len(tests)} seeds)" if len(tests) > 1 else
                       f"{tests[0]:.2f} (1 seed)" if tests else "1 seed")  # fmt: skip
             vals = ", ".join(f"{v:.2f}" for v in seeds.get("val_qad_mean_deg", []))
-            lines.append(f"| {model} | {dataset} | {t.get('recipe_name', 'paper')} | {t['epochs_run']}/{rec['epochs']} "
-                         f"| {t['optimizer_steps']} | {t['best_epoch']} | {t['best_val_qad_deg']:.2f} | "
-                         f"{t['minutes_per_epoch']:.2f} | {t['wall_s'] / 60:.1f} | {vals or '-'} | {spread} |")
+            lines.append(
+                f"| {model} | {dataset} | {t.get('recipe_name', 'paper')} | {t['epochs_run']}/{rec['epochs']} "
+                f"| {t['optimizer_steps']} | {t['best_epoch']} | {t['best_val_qad_deg']:.2f} | "
+                f"{t['minutes_per_epoch']:.2f} | {t['wall_s'] / 60:.1f} | {vals or '-'} | {spread} |"
+            )
     return "\n".join(lines)
 
 
@@ -187,15 +196,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--recipe", default=DEFAULT_RECIPE, choices=sorted(RECIPES))
     parser.add_argument("--jobs", type=int, default=1, help="trainings side by side (one core each)")
     parser.add_argument("--runs", type=Path, default=None, help="run folders (default: <data home>/shipped-runs)")
-    parser.add_argument("--micro-batch", nargs="*", default=[], metavar="MODEL:N",
-                        help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16")
-    parser.add_argument("--task", nargs="+", default=None, metavar="MODEL:DATASET:SEED",
-                        help="train exactly these runs, in this order (instead of --models x --datasets x --seeds)")
+    parser.add_argument(
+        "--micro-batch",
+        nargs="*",
+        default=[],
+        metavar="MODEL:N",
+        help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16",
+    )
+    parser.add_argument(
+        "--task",
+        nargs="+",
+        default=None,
+        metavar="MODEL:DATASET:SEED",
+        help="train exactly these runs, in this order (instead of --models x --datasets x --seeds)",
+    )
     parser.add_argument("--summary", action="store_true", help="print the shipped files' training summary and exit")
-    parser.add_argument("--curves", type=Path, default=None, metavar="PNG",
-                        help="plot the runs' validation curves (and --before's) to PNG and exit")
-    parser.add_argument("--before", type=Path, default=None, metavar="DIR",
-                        help="with --curves: earlier weights laid out as baselines/weights, drawn dashed")
+    parser.add_argument(
+        "--curves",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="plot the runs' validation curves (and --before's) to PNG and exit",
+    )
+    parser.add_argument(
+        "--before",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="with --curves: earlier weights laid out as baselines/weights, drawn dashed",
+    )
     args = parser.parse_args(argv)
     if args.summary:
         print(summary(args.models, args.datasets))

@@ -122,6 +122,7 @@ def _vqf_rows(sig: dict[str, np.ndarray], fs: float, repeats: int, stream_sample
     mag = np.ascontiguousarray(sig["mag"].transpose(1, 0, 2))
     rows = []
     for label, use_mag in (("vqf-9d", True), ("vqf-6d", False)):
+
         def batch(use_mag: bool = use_mag) -> None:
             for i in range(s):
                 f = VQF(1.0 / fs)

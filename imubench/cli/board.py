@@ -34,17 +34,17 @@ def submit(
         typer.echo(f"\n{'added' if outcome.created else 'unchanged (identical entry)'}: {outcome.path}")
 
 
-
-
 @app.command()
 def leaderboard(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="only these datasets"),
     fmt: str = typer.Option("md", "--format", "-f", help="md, csv, json, or html (a static site; needs --out)"),
     out: Path | None = typer.Option(None, "--out", "-o", help="with --format html: folder to write the site into"),
-    stats: bool = typer.Option(True, "--stats/--no-stats",
-                               help="with --format html: descriptive statistics of local dataset files (cached)"),
-    board: str = typer.Option("all", help="all (the committed reference rows and your local ones, marked), "
-                              "reference or local"),
+    stats: bool = typer.Option(
+        True, "--stats/--no-stats", help="with --format html: descriptive statistics of local dataset files (cached)"
+    ),
+    board: str = typer.Option(
+        "all", help="all (the committed reference rows and your local ones, marked), reference or local"
+    ),
 ) -> None:
     """Render the leaderboard: rows ranked within one dataset release, reference and local rows together."""
     from imubench.cli._common import fail
@@ -63,8 +63,10 @@ def leaderboard(
             report = build_site(out, datasets=dataset or None, stats=stats, board=board)
         except SiteError as err:
             fail(str(err))
-        typer.echo(f"wrote {report.out / 'index.html'}: {report.n_rows} rows, {report.n_files} files, "
-                   f"{report.n_bytes / 1024:.0f} KiB, in {report.seconds:.1f} s")
+        typer.echo(
+            f"wrote {report.out / 'index.html'}: {report.n_rows} rows, {report.n_files} files, "
+            f"{report.n_bytes / 1024:.0f} KiB, in {report.seconds:.1f} s"
+        )
         return
     if out is not None:
         fail("--out is only for --format html")
@@ -79,9 +81,13 @@ def compare(
     dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset the results are on"),
     n_boot: int = typer.Option(10000, help="bootstrap resamples"),
     seed: int = typer.Option(0, help="bootstrap seed"),
-    resampling: str = typer.Option("subject", "--resampling", help="what the bootstrap resamples: 'subject' "
-                                   "(subjects, then each drawn subject's trials) or 'trial' (trials as if "
-                                   "independent)"),
+    resampling: str = typer.Option(
+        "subject",
+        "--resampling",
+        help="what the bootstrap resamples: 'subject' "
+        "(subjects, then each drawn subject's trials) or 'trial' (trials as if "
+        "independent)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI (subject-level by default)."""

@@ -53,13 +53,19 @@ def dataset_rows() -> list[dict[str, Any]]:
 @app.command()
 def datasets(
     stats: str | None = typer.Option(None, "--stats", help="print descriptive statistics and splits of NAME"),
-    scale: str | None = typer.Option(None, help="scale of the synthetic dataset for --stats and "
-                                     "--write-fingerprints"),
-    verify: bool = typer.Option(False, "--verify", help="read every file: check its content hash and its "
-                                "release fingerprint (within the stated tolerance)"),
-    write_fingerprints: bool = typer.Option(False, "--write-fingerprints", help="maintainers: commit the "
-                                            "fingerprint of every present synthetic file at --scale (default 1) "
-                                            "as its release's reference (imubench/data/releases/)"),
+    scale: str | None = typer.Option(None, help="scale of the synthetic dataset for --stats and --write-fingerprints"),
+    verify: bool = typer.Option(
+        False,
+        "--verify",
+        help="read every file: check its content hash and its release fingerprint (within the stated tolerance)",
+    ),
+    write_fingerprints: bool = typer.Option(
+        False,
+        "--write-fingerprints",
+        help="maintainers: commit the "
+        "fingerprint of every present synthetic file at --scale (default 1) "
+        "as its release's reference (imubench/data/releases/)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """List the known datasets: presence, release, hash, size and subjects/trials/samples per split."""
@@ -78,9 +84,22 @@ def datasets(
     out = []
     for r in rows:
         if not r["present"]:
-            out.append({"dataset": r["name"], "present": "no", "version": "", "scale": "", "seed": "",
-                        "hardware": "", "sha256": "",
-                        "MB": "", "train": "", "val": "", "test": "", "how to get": r.get("obtain", r.get("error"))})
+            out.append(
+                {
+                    "dataset": r["name"],
+                    "present": "no",
+                    "version": "",
+                    "scale": "",
+                    "seed": "",
+                    "hardware": "",
+                    "sha256": "",
+                    "MB": "",
+                    "train": "",
+                    "val": "",
+                    "test": "",
+                    "how to get": r.get("obtain", r.get("error")),
+                }
+            )
             continue
         sp = r["splits"]
 
@@ -121,16 +140,27 @@ def _verify(write: bool, fmt: Format, scale: float) -> None:
             continue
         check = release.verify_dataset(ds, progress=fmt is Format.table)
         bad |= check.status == release.MISMATCH
-        out.append({"file": r["path"], "release": ds.release, "sha256": ds.sha256, **check.record(),
-                    "worst": check.worst, "problems": list(check.problems), "line": check.describe()})
+        out.append(
+            {
+                "file": r["path"],
+                "release": ds.release,
+                "sha256": ds.sha256,
+                **check.record(),
+                "worst": check.worst,
+                "problems": list(check.problems),
+                "line": check.describe(),
+            }
+        )
     if fmt is Format.json:
         emit_json(out)
     else:
         for o in out:
             typer.echo(f"{Path(o['file']).name}: {o['line']}" if "line" in o else f"wrote {o['written']}")
         if not write:
-            typer.echo(f"tolerance: every per-trial channel mean and std within {release.TOLERANCE:g} (absolute, "
-                       "in the field's unit) of the committed fingerprint")
+            typer.echo(
+                f"tolerance: every per-trial channel mean and std within {release.TOLERANCE:g} (absolute, "
+                "in the field's unit) of the committed fingerprint"
+            )
     if bad:
         raise typer.Exit(1)
 
@@ -157,11 +187,15 @@ def generate(
     scale: str | None = typer.Option(None, help="multiplies trial durations; 1.0 = the paper's sample counts"),
     seed: int = typer.Option(0, help="generator seed; the same seed gives identical data and hash"),
     force: bool = typer.Option(False, help="regenerate even if the file exists"),
-    jobs: int | None = typer.Option(None, "--jobs", "-j", help="worker processes (default: the available cores; "
-                                    "same bytes for any)"),
-    hardware: str = typer.Option("profile", help="'profile' (the documented hardware), 'noise-free' (every "
-                                 "sensor, mounting and field error off, the paper's calibration pipeline kept) "
-                                 "or 'ideal' (readings exactly in the segment frame); each a separate file"),
+    jobs: int | None = typer.Option(
+        None, "--jobs", "-j", help="worker processes (default: the available cores; same bytes for any)"
+    ),
+    hardware: str = typer.Option(
+        "profile",
+        help="'profile' (the documented hardware), 'noise-free' (every "
+        "sensor, mounting and field error off, the paper's calibration pipeline kept) "
+        "or 'ideal' (readings exactly in the segment frame); each a separate file",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Generate a simulated CIP-like dataset (deterministic in the seed)."""

@@ -33,8 +33,17 @@ def evaluate(
     from imubench.harness import evaluate as run_evaluate
     from imubench.results import format_result
 
-    result = run_evaluate(estimator, dataset, split=split, params=parse_params(param), jobs=default_jobs(jobs),
-                          backend=backend, scheduler=scheduler, progress=fmt is Format.table, scale=parse_scale(scale))
+    result = run_evaluate(
+        estimator,
+        dataset,
+        split=split,
+        params=parse_params(param),
+        jobs=default_jobs(jobs),
+        backend=backend,
+        scheduler=scheduler,
+        progress=fmt is Format.table,
+        scale=parse_scale(scale),
+    )
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:
@@ -49,9 +58,13 @@ def run_baselines(
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
-    reference: bool = typer.Option(False, "--reference", help="maintainers: regenerate the committed reference "
-                                   "board (the checkout's leaderboard/ and its LEADERBOARD.md) instead of "
-                                   "writing your local board in the data home"),
+    reference: bool = typer.Option(
+        False,
+        "--reference",
+        help="maintainers: regenerate the committed reference "
+        "board (the checkout's leaderboard/ and its LEADERBOARD.md) instead of "
+        "writing your local board in the data home",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Every baseline on the test split of each dataset; entries on your local board (data home), printed
@@ -91,11 +104,18 @@ def reproduce(
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     seed: list[int] = typer.Option([0], "--seed", help="dataset seed(s) (repeatable)"),
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
-    hardware: str = typer.Option("profile", help="'profile' (the documented hardware), 'noise-free' (every "
-                                 "sensor, mounting and field error off; the N-pose calibration kept) or 'ideal' "
-                                 "(readings exactly in the segment frame: what the motion alone costs)"),
-    budget: bool = typer.Option(False, "--budget", help="the error budget instead: per filter and dataset, QAD "
-                                "on ideal → noise-free → profile and what each stage adds (first --seed only)"),
+    hardware: str = typer.Option(
+        "profile",
+        help="'profile' (the documented hardware), 'noise-free' (every "
+        "sensor, mounting and field error off; the N-pose calibration kept) or 'ideal' "
+        "(readings exactly in the segment frame: what the motion alone costs)",
+    ),
+    budget: bool = typer.Option(
+        False,
+        "--budget",
+        help="the error budget instead: per filter and dataset, QAD "
+        "on ideal → noise-free → profile and what each stage adds (first --seed only)",
+    ),
     nn: bool = typer.Option(True, "--nn/--no-nn", help="also the paper's neural-network table beside ours"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
@@ -111,11 +131,18 @@ def reproduce(
         else:
             typer.echo(repro.format_budget(bf))
         return
-    df = repro.reproduce(scale=parse_scale(scale), seeds=tuple(seed), jobs=None if jobs is None else resolve_jobs(jobs),
-                         progress=fmt is Format.table,
-                         hardware=hardware)
-    nets = reproduce_nn.reproduce_nn(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs,
-                                     progress=fmt is Format.table) if nn and hardware == "profile" else None
+    df = repro.reproduce(
+        scale=parse_scale(scale),
+        seeds=tuple(seed),
+        jobs=None if jobs is None else resolve_jobs(jobs),
+        progress=fmt is Format.table,
+        hardware=hardware,
+    )
+    nets = (
+        reproduce_nn.reproduce_nn(scale=parse_scale(scale), seeds=tuple(seed), jobs=jobs, progress=fmt is Format.table)
+        if nn and hardware == "profile"
+        else None
+    )
     if fmt is Format.json:
         records = df.to_dict(orient="records")
         emit_json(records if nets is None else {"classical": records, "nn": nets.to_dict(orient="records")})
@@ -139,8 +166,9 @@ def tune(
     """Trial-agnostic tuning: one parameter set minimising the mean per-trial error on a non-test split."""
     from imubench.studies import tune as tuning
 
-    result = tuning.tune(estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs),
-                         scale=parse_scale(scale))
+    result = tuning.tune(
+        estimator, dataset, split, tuning.parse_grid(grid), jobs=resolve_jobs(jobs), scale=parse_scale(scale)
+    )
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:
@@ -164,8 +192,10 @@ def bench(
     if segments < 1 or not seconds > 0 or not fs > 0 or repeats < 1:
         fail("--segments, --seconds, --fs and --repeats must be positive numbers")
     if not (math.isfinite(seconds) and math.isfinite(fs)) or seconds * fs > MAX_BENCH_SAMPLES:
-        fail(f"--seconds x --fs must be a finite signal of at most {MAX_BENCH_SAMPLES:,} samples (e.g. 600 s at "
-             f"1 kHz), got {seconds:g} s at {fs:g} Hz")
+        fail(
+            f"--seconds x --fs must be a finite signal of at most {MAX_BENCH_SAMPLES:,} samples (e.g. 600 s at "
+            f"1 kHz), got {seconds:g} s at {fs:g} Hz"
+        )
     if fmt is Format.table:
         info("timing filters (numba kernels compile on first use)...")
     df = benchmark.run_bench(segments=segments, seconds=seconds, fs=fs, repeats=repeats, peers=peers)

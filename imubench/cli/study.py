@@ -23,24 +23,36 @@ def _split_names(values: list[str] | None) -> list[str]:
 
 @study_app.command("robustness")
 def robustness(
-    estimator: list[str] = typer.Option(None, "--estimators", "--estimator", "-e",
-                                        help="estimator names or families (repeatable or comma-separated); "
-                                             "default every registered estimator but family 'user'"),
+    estimator: list[str] = typer.Option(
+        None,
+        "--estimators",
+        "--estimator",
+        "-e",
+        help="estimator names or families (repeatable or comma-separated); "
+        "default every registered estimator but family 'user'",
+    ),
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
-    kind: list[str] = typer.Option(None, "--kind", "-k",
-                                   help="perturbation kinds: magnetic, dropout, gyro-bias, mag-off (default all)"),
+    kind: list[str] = typer.Option(
+        None, "--kind", "-k", help="perturbation kinds: magnetic, dropout, gyro-bias, mag-off (default all)"
+    ),
     seed: int = typer.Option(0, help="perturbation seed (every estimator sees the same perturbed readings)"),
     trials: int | None = typer.Option(None, help="only the first N trials of the test split (default all)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
-    out: Path | None = typer.Option(None, help="folder for robustness.json/.md and the plots "
-                                               "(default <data home>/studies/robustness)"),
-    board: bool = typer.Option(False, "--leaderboard", help="also write the robustness section of your local "
-                               "leaderboard (data home)"),
-    reference: bool = typer.Option(False, "--reference", help="maintainers: write the robustness section of the "
-                                   "committed reference board (the checkout's leaderboard/) instead"),
+    out: Path | None = typer.Option(
+        None, help="folder for robustness.json/.md and the plots (default <data home>/studies/robustness)"
+    ),
+    board: bool = typer.Option(
+        False, "--leaderboard", help="also write the robustness section of your local leaderboard (data home)"
+    ),
+    reference: bool = typer.Option(
+        False,
+        "--reference",
+        help="maintainers: write the robustness section of the "
+        "committed reference board (the checkout's leaderboard/) instead",
+    ),
     cache: bool = typer.Option(True, help="reuse finished cells (and clean jobs) from the cache"),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
@@ -70,20 +82,32 @@ def robustness(
 @study_app.command("ablations")
 def ablations(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
-    model: list[str] = typer.Option(None, "--models", "--model", "-m",
-                                    help="learned estimators (repeatable or comma-separated); default the "
-                                         "paper's five: lstm, comp-lstm, tgcn, comp-tgcn, lstm-mg-detach"),
-    variant: list[str] = typer.Option(None, "--variants", "--variant", "-v",
-                                      help="recipe variants (default all eleven: baseline, no-augment, 6d, "
-                                           "no-mag, window-50/5/2/1, mse, qdist, relqad)"),
-    budget: str = typer.Option("full", help="full (the paper's recipe) or a named reduced budget: "
-                                            "reduced, smoke (see docs/studies.md)"),
-    all_cells: bool = typer.Option(False, "--all-cells", help="also the cells the paper left empty (\"-\")"),
+    model: list[str] = typer.Option(
+        None,
+        "--models",
+        "--model",
+        "-m",
+        help="learned estimators (repeatable or comma-separated); default the "
+        "paper's five: lstm, comp-lstm, tgcn, comp-tgcn, lstm-mg-detach",
+    ),
+    variant: list[str] = typer.Option(
+        None,
+        "--variants",
+        "--variant",
+        "-v",
+        help="recipe variants (default all eleven: baseline, no-augment, 6d, "
+        "no-mag, window-50/5/2/1, mse, qdist, relqad)",
+    ),
+    budget: str = typer.Option(
+        "full", help="full (the paper's recipe) or a named reduced budget: reduced, smoke (see docs/studies.md)"
+    ),
+    all_cells: bool = typer.Option(False, "--all-cells", help='also the cells the paper left empty ("-")'),
     jobs: int = typer.Option(1, "--jobs", "-j", help="cells trained at once in local processes"),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
-    out: Path | None = typer.Option(None, help="folder for ablations-<budget>.json/.md "
-                                               "(default <data home>/studies/ablations)"),
+    out: Path | None = typer.Option(
+        None, help="folder for ablations-<budget>.json/.md (default <data home>/studies/ablations)"
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Train and evaluate every (model, variant, dataset) cell of the paper's ablation study; finished cells

@@ -14,8 +14,12 @@ from imubench.cli.app import app
 def train(
     model: str = typer.Argument(..., help="a learned estimator (lstm, gru, tgcn, comp-lstm, ...)"),
     dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name (its train split trains, val selects)"),
-    recipe: str = typer.Option("cpu", "--recipe", help="'cpu' (the suite's default, docs/learned.md) or 'paper' "
-                               "(the study's, exactly); the options below override its fields"),
+    recipe: str = typer.Option(
+        "cpu",
+        "--recipe",
+        help="'cpu' (the suite's default, docs/learned.md) or 'paper' "
+        "(the study's, exactly); the options below override its fields",
+    ),
     epochs: int | None = typer.Option(None, help="epochs (cpu: 30, paper: 25)"),
     batch: int | None = typer.Option(None, help="batch size in trials or windows (cpu: 8, paper: 64)"),
     window: str | None = typer.Option(None, help="'full' trajectories (both recipes) or a window length in samples"),
@@ -23,21 +27,34 @@ def train(
     output: str | None = typer.Option(None, help="network output representation: quat (both recipes), 6d or euler"),
     no_magnetometer: bool = typer.Option(False, "--no-magnetometer", help="train without magnetometer readings"),
     no_augment: bool = typer.Option(False, "--no-augment", help="no train-time augmentation"),
-    seed: int | None = typer.Option(None, help="training seed (initialisation, shuffling, augmentation, dropout; "
-                                    "default 0)"),
-    set_fields: list[str] = typer.Option(None, "--set", help="any other recipe field name=value, e.g. lr=1e-3 "
-                                         "(repeatable; fields: imubench.training.TrainConfig)"),
+    seed: int | None = typer.Option(
+        None, help="training seed (initialisation, shuffling, augmentation, dropout; default 0)"
+    ),
+    set_fields: list[str] = typer.Option(
+        None,
+        "--set",
+        help="any other recipe field name=value, e.g. lr=1e-3 (repeatable; fields: imubench.training.TrainConfig)",
+    ),
     resume: bool = typer.Option(False, "--resume", help="continue from the last epoch checkpoint in --out"),
-    force: bool = typer.Option(False, "--force", help="start over in a run folder that already holds a run "
-                               "(its checkpoint and weights are replaced)"),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help="start over in a run folder that already holds a run (its checkpoint and weights are replaced)",
+    ),
     out: Path | None = typer.Option(None, "--out", help="run folder (default: under the data home)"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
     data_seed: int = typer.Option(0, "--data-seed", help="seed of the synthetic dataset release"),
     param: list[str] = typer.Option(None, "--param", "-p", help="model hyperparameter name=value (repeatable)"),
-    micro_batch: int | None = typer.Option(None, "--micro-batch", help="bound memory: accumulate each batch's "
-                                           "gradient over chunks of this many trials (batch norm sees chunks)"),
-    dry_run: bool = typer.Option(False, "--dry-run", help="print the resolved recipe, hyperparameters and the "
-                                 "command recorded in the provenance, and train nothing"),
+    micro_batch: int | None = typer.Option(
+        None,
+        "--micro-batch",
+        help="bound memory: accumulate each batch's gradient over chunks of this many trials (batch norm sees chunks)",
+    ),
+    dry_run: bool = typer.Option(
+        False,
+        "--dry-run",
+        help="print the resolved recipe, hyperparameters and the command recorded in the provenance, and train nothing",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Train a learned estimator (the cpu recipe unless --recipe paper); writes weights (.pt) and provenance (.json).

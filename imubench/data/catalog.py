@@ -128,13 +128,20 @@ def check_free_space(name: str, path: Path, scale: float | None) -> None:
         folder = folder.parent
     free = shutil.disk_usage(folder).free
     if need > free:
-        raise StorageError(f"not enough free space to generate {name} (scale {scale:g}) in {path.parent}: it needs "
-                           f"about {need / 1e6:.0f} MB, {free / 1e6:.0f} MB are free")
+        raise StorageError(
+            f"not enough free space to generate {name} (scale {scale:g}) in {path.parent}: it needs "
+            f"about {need / 1e6:.0f} MB, {free / 1e6:.0f} MB are free"
+        )
 
 
 def load_dataset(
-    name: str, scale: float | str | None = None, seed: int = 0, generate: bool = True, progress: bool = False,
-    jobs: int | None = None, hardware: str = "profile",
+    name: str,
+    scale: float | str | None = None,
+    seed: int = 0,
+    generate: bool = True,
+    progress: bool = False,
+    jobs: int | None = None,
+    hardware: str = "profile",
 ) -> Dataset:
     """Open dataset ``name``; synthetic datasets are generated on first use (deterministic in ``seed``).
 

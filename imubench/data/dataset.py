@@ -88,15 +88,18 @@ class Dataset:
     def split(self, name: str) -> list[str]:
         """Sorted trial ids of split ``name``; a clear error for unknown splits."""
         if name not in self.meta.splits:
-            raise UnknownNameError(f"dataset {self.name!r} has no split {name!r}; available: "
-                                   f"{sorted(self.meta.splits)}." + did_you_mean(name, self.meta.splits))
+            raise UnknownNameError(
+                f"dataset {self.name!r} has no split {name!r}; available: "
+                f"{sorted(self.meta.splits)}." + did_you_mean(name, self.meta.splits)
+            )
         return sorted(self.meta.splits[name])
 
     def trial(self, trial_id: str) -> Trial:
         """Read and validate one trial."""
         if trial_id not in self.trial_ids:
-            raise UnknownNameError(f"dataset {self.name!r} has no trial {trial_id!r}."
-                                   + did_you_mean(trial_id, self.trial_ids))
+            raise UnknownNameError(
+                f"dataset {self.name!r} has no trial {trial_id!r}." + did_you_mean(trial_id, self.trial_ids)
+            )
         return read_trial(self.path, trial_id, self.segments)
 
     def shared_trial(self, trial_id: str) -> Trial:

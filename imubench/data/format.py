@@ -283,8 +283,10 @@ def check_trial_hashes(path: str | os.PathLike[str], meta: DatasetMeta) -> None:
     with _open(path) as f:
         hashes = {tid: str(g.attrs.get("sha256", "")) for tid, g in f["trials"].items()}
     if content_hash(meta, hashes) != meta.content_sha256:
-        raise DatasetFormatError(f"{path}: the per-trial hashes do not add up to the content hash "
-                                 f"{meta.content_sha256[:12]}; the file was modified: regenerate or re-import it")
+        raise DatasetFormatError(
+            f"{path}: the per-trial hashes do not add up to the content hash "
+            f"{meta.content_sha256[:12]}; the file was modified: regenerate or re-import it"
+        )
 
 
 def verify(path: str | os.PathLike[str]) -> str:

@@ -74,7 +74,7 @@ def _fill_columns(x: Array, valid: NDArray[np.bool_], max_gap: int, max_edge: in
                 continue
             # Order-2 polynomial through the valid neighbours on both sides of the gap.
             pos = np.searchsorted(idx_valid, start)
-            src = np.concatenate([idx_valid[max(0, pos - context):pos], idx_valid[pos:pos + context]])
+            src = np.concatenate([idx_valid[max(0, pos - context) : pos], idx_valid[pos : pos + context]])
             deg = min(2, src.size - 1)
         tgt = np.arange(start, stop)
         # Centre and scale the abscissa so the Vandermonde system stays well conditioned.
@@ -108,13 +108,9 @@ def interpolate_missing(
     if ok.dtype != np.bool_:
         raise ParameterError(f"valid must be a boolean mask, got dtype {ok.dtype}")
     if arr.ndim == 0 or ok.ndim == 0 or ok.shape != arr.shape[: ok.ndim]:
-        raise InputError(
-            f"valid must have the leading shape of x: x has shape {arr.shape}, valid has shape {ok.shape}"
-        )
+        raise InputError(f"valid must have the leading shape of x: x has shape {arr.shape}, valid has shape {ok.shape}")
     if max_gap < 0 or max_edge < 0 or context < 1:
-        raise InputError(
-            f"need max_gap >= 0, max_edge >= 0, context >= 1; got {max_gap}, {max_edge}, {context}"
-        )
+        raise InputError(f"need max_gap >= 0, max_edge >= 0, context >= 1; got {max_gap}, {max_edge}, {context}")
     T = arr.shape[0]
     mask_shape = ok.shape
     if ok.ndim == 1:
@@ -171,8 +167,7 @@ def _check_times(t_src: Array, n: int, t_out: Array) -> None:
         raise InputError(f"t_out must be 1-D, got shape {t_out.shape}")
     if t_out.size and (t_out[0] < t_src[0] - 1e-9 or t_out[-1] > t_src[-1] + 1e-9):
         raise InputError(
-            f"t_out [{t_out[0]:.6f}, {t_out[-1]:.6f}] s must lie inside "
-            f"t_src [{t_src[0]:.6f}, {t_src[-1]:.6f}] s"
+            f"t_out [{t_out[0]:.6f}, {t_out[-1]:.6f}] s must lie inside t_src [{t_src[0]:.6f}, {t_src[-1]:.6f}] s"
         )
 
 
@@ -250,9 +245,7 @@ def calibration_window(n_samples: int, fs: float, seconds: float = 5.0) -> slice
     """The slice of the first ``seconds`` (s) of a trial at ``fs`` (Hz): the static N-pose window."""
     n = int(round(seconds * fs))
     if n < 1 or n > n_samples:
-        raise InputError(
-            f"calibration window of {seconds} s at {fs} Hz ({n} samples) does not fit {n_samples} samples"
-        )
+        raise InputError(f"calibration window of {seconds} s at {fs} Hz ({n} samples) does not fit {n_samples} samples")
     return slice(0, n)
 
 
@@ -276,9 +269,7 @@ def _check_tsc(name: str, x: Array) -> None:
         raise InputError(f"{name} contains non-finite values; interpolate missing samples first")
 
 
-def static_calibration(
-    acc: ArrayLike, gyr: ArrayLike, mag: ArrayLike, window: slice | ArrayLike
-) -> StaticCalibration:
+def static_calibration(acc: ArrayLike, gyr: ArrayLike, mag: ArrayLike, window: slice | ArrayLike) -> StaticCalibration:
     """Estimate accelerometer/magnetometer magnitudes and gyroscope bias from a static window.
 
     ``acc, gyr, mag`` are ``(T, S, 3)`` sensor-frame readings (any consistent units; gyr in rad/s);
@@ -349,9 +340,7 @@ def npose(segments: Sequence[str]) -> Array:
     return q
 
 
-def static_s2s(
-    acc_window_mean: ArrayLike, manual: ArrayLike | None = None, pose: ArrayLike | None = None
-) -> Array:
+def static_s2s(acc_window_mean: ArrayLike, manual: ArrayLike | None = None, pose: ArrayLike | None = None) -> Array:
     """Sensor-to-segment quaternions ``(S, 4)`` from gravity in a static pose (the paper's "static" method).
 
     ``acc_window_mean`` ``(S, 3)``: mean sensor-frame specific force in the static window (any unit).

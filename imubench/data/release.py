@@ -124,12 +124,16 @@ class ReleaseCheck:
         if self.status == IDENTICAL:
             return f"{self.release}: identical to the reference (sha256 {self.sha256[:12]})"
         if self.status == MATCH:
-            return (f"{self.release}: matches the reference fingerprint (max deviation {self.max_deviation:.2g} "
-                    f"<= {TOLERANCE:g}, at {self.worst}); sha256 {self.sha256[:12]} differs from the reference "
-                    f"{(self.reference_sha256 or '')[:12]} only in last bits (CPU-dependent rounding)")
+            return (
+                f"{self.release}: matches the reference fingerprint (max deviation {self.max_deviation:.2g} "
+                f"<= {TOLERANCE:g}, at {self.worst}); sha256 {self.sha256[:12]} differs from the reference "
+                f"{(self.reference_sha256 or '')[:12]} only in last bits (CPU-dependent rounding)"
+            )
         if self.status == MISMATCH:
-            return (f"{self.release}: DOES NOT MATCH the release fingerprint ({'; '.join(self.problems[:3])}); "
-                    f"its rows are ranked apart")
+            return (
+                f"{self.release}: DOES NOT MATCH the release fingerprint ({'; '.join(self.problems[:3])}); "
+                f"its rows are ranked apart"
+            )
         return f"{self.release}: no committed fingerprint for this release (sha256 {self.sha256[:12]})"
 
 
@@ -233,8 +237,14 @@ def verify_dataset(dataset: Any, progress: bool = False) -> ReleaseCheck:
         trials[tid] = trial_fingerprint(trial)
     digest = content_hash(dataset.meta, hashes)
     if digest != dataset.sha256:
-        return ReleaseCheck(dataset.release, MISMATCH, dataset.sha256, problems=(
-            f"content hash mismatch: the file records {dataset.sha256[:12]}, its data hashes to {digest[:12]}",))
+        return ReleaseCheck(
+            dataset.release,
+            MISMATCH,
+            dataset.sha256,
+            problems=(
+                f"content hash mismatch: the file records {dataset.sha256[:12]}, its data hashes to {digest[:12]}",
+            ),
+        )
     store_fingerprint(dataset, trials)
     return check_release(dataset)
 
@@ -250,7 +260,9 @@ def write_reference(dataset: Any, progress: bool = True, known: dict[str, str] |
     head = {k: v for k, v in fp.items() if k != "trials"}
     lines = [json.dumps(head, sort_keys=True)[:-1] + ', "trials": {']
     items = list(fp["trials"].items())
-    lines += [f"  {json.dumps(t)}: {json.dumps(v, sort_keys=True)}{',' if i < len(items) - 1 else ''}"
-              for i, (t, v) in enumerate(items)]
+    lines += [
+        f"  {json.dumps(t)}: {json.dumps(v, sort_keys=True)}{',' if i < len(items) - 1 else ''}"
+        for i, (t, v) in enumerate(items)
+    ]
     atomic_write_text(path, "\n".join(lines) + "\n}}\n")
     return path

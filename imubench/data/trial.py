@@ -96,7 +96,8 @@ class Trial:
         if np.any(off):
             bad = np.argwhere(off)[0]
             raise TrialValidationError(
-                self.id, "quat",
+                self.id,
+                "quat",
                 f"reference quaternion not unit at sample {bad[0]}, segment {bad[1]} (norm {n[tuple(bad)]:.6f})",
             )
         if self.mask is not None and self.mask.shape != (t,):

@@ -48,8 +48,10 @@ def cut_points(n_samples: int, key: str, n_cuts: int = 1) -> list[int]:
     rng = np.random.default_rng(seed)
     n = max(1, min(n_cuts, n_samples - 1))
     edges = np.linspace(1, n_samples, n + 1)
-    cuts = {int(min(n_samples - 1, max(1, np.floor(rng.uniform(lo, hi))))) for lo, hi in zip(edges[:-1], edges[1:],
-                                                                                             strict=True)}
+    cuts = {
+        int(min(n_samples - 1, max(1, np.floor(rng.uniform(lo, hi)))))
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+    }
     return sorted(cuts)
 
 

@@ -155,8 +155,9 @@ def check_estimator(
 # ----------------------------------------------------------------------------------------------------
 
 
-def recordings(dataset: Any = None, split: str | None = None, trials: int = 1,
-               max_samples: int | None = None) -> Iterator[Recording]:
+def recordings(
+    dataset: Any = None, split: str | None = None, trials: int = 1, max_samples: int | None = None
+) -> Iterator[Recording]:
     """The recordings :func:`check_estimator` runs on (its ``dataset``, ``split``, ``trials``, ``max_samples``)."""
     from imubench.data import Dataset, Trial
 
@@ -194,8 +195,9 @@ def _from_trial(trial: Any, dataset_name: str, max_samples: int | None) -> Recor
 
 def _prefix(rec: Recording, k: int) -> Recording:
     """The first ``k`` samples of ``rec``."""
-    return dataclasses.replace(rec, acc=rec.acc[:k].copy(), gyr=rec.gyr[:k].copy(), mag=rec.mag[:k].copy(),
-                               dt=rec.dt[:k].copy())
+    return dataclasses.replace(
+        rec, acc=rec.acc[:k].copy(), gyr=rec.gyr[:k].copy(), mag=rec.mag[:k].copy(), dt=rec.dt[:k].copy()
+    )
 
 
 def _perturb_after(rec: Recording, t: int, seed: int) -> Recording:
@@ -281,8 +283,15 @@ class CheckContext:
         return self.batched[rec.name]
 
 
-def check_context(estimator: Any, dataset: Any = None, *, split: str | None = None, trials: int = 1,
-                  max_samples: int | None = None, atol: float = 1e-6) -> CheckContext:
+def check_context(
+    estimator: Any,
+    dataset: Any = None,
+    *,
+    split: str | None = None,
+    trials: int = 1,
+    max_samples: int | None = None,
+    atol: float = 1e-6,
+) -> CheckContext:
     """The :class:`CheckContext` of ``estimator`` (an instance or a registered name) on the recordings
     :func:`check_estimator` would use, so that :func:`run_check` runs one check alone:
     ``run_check("causality_prefix", check_context(est, max_samples=200))``."""

@@ -96,12 +96,22 @@ def get_params(estimator: object) -> dict[str, Any]:
     """Parameters of any estimator: ``get_params()`` when it has one, else its constructor arguments."""
     if hasattr(estimator, "get_params"):
         return dict(estimator.get_params())
-    return {p.name: getattr(estimator, p.name) for p in constructor_parameters(type(estimator))
-            if hasattr(estimator, p.name)}
+    return {
+        p.name: getattr(estimator, p.name)
+        for p in constructor_parameters(type(estimator))
+        if hasattr(estimator, p.name)
+    }
 
 
-def run_trial(estimator: Any, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
-              dt: NDArray[Any] | float, spec: TrialSpec, stream: bool = False) -> NDArray[np.float64]:
+def run_trial(
+    estimator: Any,
+    acc: NDArray[Any],
+    gyr: NDArray[Any],
+    mag: NDArray[Any],
+    dt: NDArray[Any] | float,
+    spec: TrialSpec,
+    stream: bool = False,
+) -> NDArray[np.float64]:
     """Run an estimator over one trial ``(T, S, 3)`` arrays; the whole-trial fast path unless ``stream``.
 
     Returns ``(T, S, 4)`` float64 quaternions. ``dt`` is a float or ``(T,)`` seconds since the previous sample.

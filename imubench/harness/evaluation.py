@@ -26,8 +26,10 @@ def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
     the results folder; ``params8`` is the start of the estimator's key (name, version and parameters), so
     evaluating other parameters never overwrites an earlier result.
     """
-    return (f"{safe_name(spec.name)}__{safe_name(spec.version)}__p{spec.key[:8]}__{safe_name(dataset.name)}-"
-            f"{dataset.sha256[:12]}__{safe_name(split)}")
+    return (
+        f"{safe_name(spec.name)}__{safe_name(spec.version)}__p{spec.key[:8]}__{safe_name(dataset.name)}-"
+        f"{dataset.sha256[:12]}__{safe_name(split)}"
+    )
 
 
 def _prefix_summary(outputs: dict[str, JobOutput]) -> dict[str, Any]:
@@ -77,8 +79,15 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     return result
 
 
-def _score_task(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput], probe: dict[str, Any],
-                out_dir: Path | None, wall_s: float) -> Result | str:
+def _score_task(
+    spec: EstimatorSpec,
+    dataset: Any,
+    split: str,
+    outputs: dict[str, JobOutput],
+    probe: dict[str, Any],
+    out_dir: Path | None,
+    wall_s: float,
+) -> Result | str:
     """:func:`_build_result` in whatever process this runs; a predictions problem comes back as its message."""
     allow_worker_caches()
     try:
@@ -102,8 +111,9 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
     phases["stream check + latency"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     stats = JobStats()
-    calls = [(spec, ds, tid) for spec, ds in specs_and_datasets if (spec.key, ds.sha256) in probes
-             for tid in ds.split(split)]
+    calls = [
+        (spec, ds, tid) for spec, ds in specs_and_datasets if (spec.key, ds.sha256) in probes for tid in ds.split(split)
+    ]
     local = RunOptions(backend, default_jobs(jobs), options.scheduler) if backend == "local" else options
     done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
     phases["jobs"] = time.perf_counter() - t1
@@ -132,7 +142,8 @@ def _probe_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, n_probe: in
         from joblib import Parallel, delayed
 
         outcomes = Parallel(n_jobs=n_probe, return_as="generator")(
-            delayed(probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in pairs)
+            delayed(probe_or_failure)(spec, ds, split, stream_check, cache) for spec, ds in pairs
+        )
     else:
         outcomes = (probe_or_failure(spec, ds, split, stream_check, cache, strict) for spec, ds in pairs)
     for (spec, ds), outcome in zip(pairs, outcomes, strict=True):
@@ -205,7 +216,14 @@ def evaluate(
     ds = open_dataset(dataset, scale=scale)
     ds.split(split)  # unknown split: clear KeyError before any work
     spec = resolve_estimator(estimator_or_name, params)
-    results, _, _ = run_pairs([(spec, ds)], split, options=RunOptions(backend, jobs, scheduler),
-                              stream_check=stream_check, progress=progress, cache=cache,
-                              out_dir=Path(out_dir) if out_dir is not None else None, strict=True)
+    results, _, _ = run_pairs(
+        [(spec, ds)],
+        split,
+        options=RunOptions(backend, jobs, scheduler),
+        stream_check=stream_check,
+        progress=progress,
+        cache=cache,
+        out_dir=Path(out_dir) if out_dir is not None else None,
+        strict=True,
+    )
     return results[0]

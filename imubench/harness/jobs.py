@@ -71,8 +71,12 @@ class JobOutput:
 
 def trial_spec(dataset: Any, trial: Any) -> TrialSpec:
     # A dataset view may withhold the magnetometer (the robustness study's mag-off level): say so to estimators.
-    return TrialSpec(segments=tuple(dataset.segments), fs=float(trial.fs), dataset=dataset.name,
-                     use_magnetometer=bool(getattr(dataset, "use_magnetometer", True)))
+    return TrialSpec(
+        segments=tuple(dataset.segments),
+        fs=float(trial.fs),
+        dataset=dataset.name,
+        use_magnetometer=bool(getattr(dataset, "use_magnetometer", True)),
+    )
 
 
 def trial_inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
@@ -117,8 +121,9 @@ def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = 
             prefix.update(checked=True, extra_s=time.perf_counter() - t1)
         return JobOutput(spec.key, dataset.sha256, trial_id, q.astype(PREDICTIONS_DTYPE), compute, prefix=prefix)
     except Exception as err:  # noqa: BLE001 - a failing job is reported, the others go on
-        return JobOutput(spec.key, dataset.sha256, trial_id, None, 0.0, f"{type(err).__name__}: {err}",
-                         traceback.format_exc())
+        return JobOutput(
+            spec.key, dataset.sha256, trial_id, None, 0.0, f"{type(err).__name__}: {err}", traceback.format_exc()
+        )
 
 
 def job_cache_path(spec: EstimatorSpec, dataset: Any, trial_id: str) -> Path:
@@ -157,8 +162,13 @@ def _load_cached(path: Path, spec: EstimatorSpec, dataset: Any, trial_id: str) -
 def _save_cached(path: Path, out: JobOutput) -> None:
     assert out.q is not None
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, q=out.q, compute_s=np.float64(out.compute_s), sha256=np.array(_q_sha256(out.q, out.compute_s)),
-                 prefix=np.array(json.dumps(out.prefix)))
+        np.savez(
+            fh,
+            q=out.q,
+            compute_s=np.float64(out.compute_s),
+            sha256=np.array(_q_sha256(out.q, out.compute_s)),
+            prefix=np.array(json.dumps(out.prefix)),
+        )
 
 
 def _has_estimate(spec: EstimatorSpec) -> bool:
@@ -175,8 +185,15 @@ class JobStats:
     n_computed: int = 0
 
 
-def run_jobs(calls: list[tuple[EstimatorSpec, Any, str]], *, options: RunOptions, progress: bool, cache: bool,
-             stats: JobStats, causality: bool = True) -> dict[tuple[str, str, str], JobOutput]:
+def run_jobs(
+    calls: list[tuple[EstimatorSpec, Any, str]],
+    *,
+    options: RunOptions,
+    progress: bool,
+    cache: bool,
+    stats: JobStats,
+    causality: bool = True,
+) -> dict[tuple[str, str, str], JobOutput]:
     """Run ``calls`` (spec, dataset, trial) through :func:`run_calls`, reusing and filling the job cache; keyed by
     (spec, sha, trial); ``stats`` counts them.
 

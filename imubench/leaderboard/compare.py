@@ -118,8 +118,10 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None,
 
     common = sorted({key(d) for d in ca} & {key(d) for d in cb})
     if not common:
-        raise InputError(f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
-                         f"{sorted({k[0][:12] for k in map(key, ca)})} vs {sorted({k[0][:12] for k in map(key, cb)})}")
+        raise InputError(
+            f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
+            f"{sorted({k[0][:12] for k in map(key, ca)})} vs {sorted({k[0][:12] for k in map(key, cb)})}"
+        )
     if len(common) > 1:
         raise InputError(f"{a!r} and {b!r} share several dataset versions/scales ({[c[0][:12] for c in common]}); "
                          "pass result JSON files to choose one")  # fmt: skip

@@ -47,8 +47,10 @@ next group. Rows in one group are not told apart by these subjects; "rank" is th
 def _group_title(r: Row) -> str:
     head = f"## {md_cell(r.dataset)} · release `{md_cell(r.release)}` · split {md_cell(r.split)} ({r.n_trials} trials)"
     if not r.release_ok:
-        head += (f"\n\n**Not ranked with its release:** the dataset file (sha256 `{r.dataset_sha256[:12]}`) does "
-                 "not match the release fingerprint (`imubench datasets --verify`).")
+        head += (
+            f"\n\n**Not ranked with its release:** the dataset file (sha256 `{r.dataset_sha256[:12]}`) does "
+            "not match the release fingerprint (`imubench datasets --verify`)."
+        )
     return head
 
 
@@ -117,12 +119,13 @@ def format_overview(rows: list[Row]) -> str:
         groups.setdefault(key, {})[overview_key(r)] = r
     names = overview_order(rows)
     headers = ["estimator"]
-    for (ds, rel, split, _) in groups:
+    for ds, rel, split, _ in groups:
         headers += [f"{md_cell(ds)} `{md_cell(rel.split('@', 1)[-1])}` {md_cell(split)}: QAD (°)", "time (ms)"]
     table = []
     for n in names:
-        line = [md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}")
-                + (" *(local)*" if n[2] == LOCAL else "")]
+        line = [
+            md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}") + (" *(local)*" if n[2] == LOCAL else "")
+        ]
         for g in groups.values():
             r = g.get(n)
             if r is None:
@@ -130,8 +133,10 @@ def format_overview(rows: list[Row]) -> str:
                 continue
             group = "" if r.rank_group is None else f" (g{r.rank_group})"
             flag = " †" if r.flagged else ""
-            line += [f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}{group}{flag}",
-                     "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4)]
+            line += [
+                f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}{group}{flag}",
+                "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4),
+            ]
         table.append(line)
     return tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)
 

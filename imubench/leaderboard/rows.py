@@ -169,7 +169,8 @@ def load_entries(directory: str | os.PathLike[str] | None = None, datasets: list
             validate_result(d, source=str(path))
         except ResultSchemaError as err:
             line = f"skipped malformed leaderboard entry {path.relative_to(lb)}: {err.problems[0]}" + (
-                f" (+{len(err.problems) - 1} more)" if len(err.problems) > 1 else "")
+                f" (+{len(err.problems) - 1} more)" if len(err.problems) > 1 else ""
+            )
             warnings.warn(line, stacklevel=2)
             if skipped is not None:
                 skipped.append(line)

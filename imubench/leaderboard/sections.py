@@ -40,16 +40,30 @@ def robustness_markdown(boards: list[tuple[Path, str]] | str | os.PathLike[str],
                 rows = [r for r in rec["rows"] if isinstance(r, dict)]
                 graded = ", ".join(md_cell(k) for k in rec.get("graded_kinds", []))
                 levels = "; ".join(md_cell(lv.get("id")) for lv in rec.get("levels", []) if isinstance(lv, dict))
-                ranked = sorted(rows, key=lambda r: (not isinstance(r.get("graded_qad_deg"), int | float),
-                                                     r.get("graded_qad_deg") or 0.0, str(r.get("estimator"))))
+                ranked = sorted(
+                    rows,
+                    key=lambda r: (
+                        not isinstance(r.get("graded_qad_deg"), int | float),
+                        r.get("graded_qad_deg") or 0.0,
+                        str(r.get("estimator")),
+                    ),
+                )
                 deltas = ["mean", "magnetic", "dropout", "gyro-bias", "mag-off"]
-                body = [[i + 1, md_cell(r.get("estimator")), md_cell(r.get("family")),
-                         number_cell(r.get("clean_qad_deg")), number_cell(r.get("graded_qad_deg")),
-                         *(number_cell(r.get(f"{k}_increase_deg"), signed=True) for k in deltas)]
-                        for i, r in enumerate(ranked)]
+                body = [
+                    [
+                        i + 1,
+                        md_cell(r.get("estimator")),
+                        md_cell(r.get("family")),
+                        number_cell(r.get("clean_qad_deg")),
+                        number_cell(r.get("graded_qad_deg")),
+                        *(number_cell(r.get(f"{k}_increase_deg"), signed=True) for k in deltas),
+                    ]
+                    for i, r in enumerate(ranked)
+                ]
             except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
-                notes.append(f"- skipped `{md_cell(path.name)}` ({md_cell(board)} board): "
-                             f"{md_cell(type(err).__name__)}")
+                notes.append(
+                    f"- skipped `{md_cell(path.name)}` ({md_cell(board)} board): {md_cell(type(err).__name__)}"
+                )
                 continue
             heads = ["rank", "estimator", "family", "clean QAD (°)", "perturbed QAD (°)", "mean Δ", "Δ magnetic",
                      "Δ dropout", "Δ gyro bias", "Δ mag off"]  # fmt: skip

@@ -79,8 +79,9 @@ def require_reference_dir(action: str = "writes") -> Path:
     ``action`` the board) needs a checkout's committed board."""
     ref = reference_dir()
     if ref is None:
-        raise ImubenchError(f"no reference board: --reference {action} a checkout's committed leaderboard/ "
-                            f"(or ${REFERENCE_ENV_VAR})")
+        raise ImubenchError(
+            f"no reference board: --reference {action} a checkout's committed leaderboard/ (or ${REFERENCE_ENV_VAR})"
+        )
     return ref
 
 
@@ -178,8 +179,10 @@ def write_locked(path: Path, d: dict[str, Any], overwrite: bool) -> None:
 
 def conflict_message(path: Path, d: dict[str, Any]) -> str:
     e = d["estimator"]
-    return (f"an entry named {e['name']!r} version {e['version']!r} already exists for {d['dataset']['name']} "
-            f"(sha256 {d['dataset']['sha256'][:12]}) with other content ({path}); choose another name or version")
+    return (
+        f"an entry named {e['name']!r} version {e['version']!r} already exists for {d['dataset']['name']} "
+        f"(sha256 {d['dataset']['sha256'][:12]}) with other content ({path}); choose another name or version"
+    )
 
 
 def read_entry(path: Path) -> dict[str, Any] | None:

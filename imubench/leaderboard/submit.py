@@ -223,8 +223,9 @@ def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta:
         path = entry_path(lb, probe["dataset"], name, version)
         old = read_entry(path) if path.exists() else None
         # Predictions that cannot be scored never equal an existing (scored) entry: no need to hash them.
-        if path.exists() and (old is None or scores is None
-                              or old.get("entry", {}).get("content_sha256") != content_sha256(probe)):
+        if path.exists() and (
+            old is None or scores is None or old.get("entry", {}).get("content_sha256") != content_sha256(probe)
+        ):
             problems.append(conflict_message(path, probe))
     if problems or scores is None:
         raise SubmissionError(problems or ["predictions could not be scored"])

@@ -59,8 +59,10 @@ def result_stem(r: Result) -> str:
     """File-name stem shared by every picture of one result: estimator, version, dataset and its hash, split."""
     from imubench.paths import safe_name  # every part safe: no name can write outside the plots folder
 
-    return "__".join(safe_name(x) for x in (r.name, r.estimator["version"],
-                                             f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"]))
+    return "__".join(
+        safe_name(x)
+        for x in (r.name, r.estimator["version"], f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"])
+    )
 
 
 def default_dir(result: Result | str | os.PathLike[str]) -> Path:

@@ -168,8 +168,10 @@ def _read_arrays(group: h5py.Group, want: Mapping[str, tuple[int, ...]] | None,
             continue
         total += int(np.prod(obj.shape, dtype=np.int64)) * 4
         if want is None and total > MAX_PREDICTIONS_BYTES:
-            problems.append(f"the arrays declare more than the {MAX_PREDICTIONS_BYTES / 2**30:.0f} GiB (float32) "
-                            "read without a dataset; pass the dataset so shapes are checked against it")
+            problems.append(
+                f"the arrays declare more than the {MAX_PREDICTIONS_BYTES / 2**30:.0f} GiB (float32) "
+                "read without a dataset; pass the dataset so shapes are checked against it"
+            )
             return {}
         out[tid] = None  # type: ignore[assignment]  # read below, once every declared size passed
     if problems:

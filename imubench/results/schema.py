@@ -94,8 +94,9 @@ def seeds_problems(rec: Any, where: str = "seeds") -> list[str]:
         return [f"{where}: expected an object, got {type(rec).__name__}"]
     problems = []
     known = {"n", "seeds", "test_qad_mean_deg", "val_qad_mean_deg", "shipped", "selected_on"}
-    problems += [f"{where}.{k}: unknown key; expected some of {sorted(known)}"
-                 for k in sorted(set(rec) - known, key=str)]
+    problems += [
+        f"{where}.{k}: unknown key; expected some of {sorted(known)}" for k in sorted(set(rec) - known, key=str)
+    ]
     n = rec.get("n")
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 1000:
         problems.append(f"{where}.n: expected the number of training seeds (an integer 1-1000), got {n!r:.40}")
@@ -117,8 +118,9 @@ def seeds_problems(rec: Any, where: str = "seeds") -> list[str]:
         seeds = None
     shipped = rec.get("shipped")
     if not isinstance(shipped, int) or isinstance(shipped, bool):
-        problems.append(f"{where}.shipped: expected the seed whose weights are shipped (an integer), "
-                        f"got {shipped!r:.40}")
+        problems.append(
+            f"{where}.shipped: expected the seed whose weights are shipped (an integer), got {shipped!r:.40}"
+        )
     elif isinstance(seeds, list) and shipped not in seeds:
         problems.append(f"{where}.shipped: seed {shipped} is not one of the trained seeds {seeds}")
     if rec.get("selected_on", "val") != "val":
@@ -136,8 +138,11 @@ def validate_result(d: Any, source: str = "result") -> None:
         raise ResultSchemaError(f"schema_version {d['schema_version']} is not supported "
                                 f"(expected {SCHEMA_VERSION}; {hint})", source)  # fmt: skip
     _check(d, _SCHEMA, "result", problems)
-    training = d.get("provenance", {}).get("training") if isinstance(d, dict) and isinstance(d.get("provenance"),
-                                                                                              dict) else None
+    training = (
+        d.get("provenance", {}).get("training")
+        if isinstance(d, dict) and isinstance(d.get("provenance"), dict)
+        else None
+    )
     if isinstance(training, dict) and training.get("seeds") is not None:
         problems += seeds_problems(training["seeds"], "result.provenance.training.seeds")
     if problems:
@@ -190,18 +195,36 @@ class Result:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
     @classmethod
-    def from_scores(cls, scores: Mapping[str, Any], dataset: Any, split: str, *, estimator: dict[str, Any],
-                    summary: dict[str, Any], wall_s: float | None, seeds: dict[str, Any],
-                    provenance: dict[str, Any], timing: dict[str, Any] | None = None) -> Result:
+    def from_scores(
+        cls,
+        scores: Mapping[str, Any],
+        dataset: Any,
+        split: str,
+        *,
+        estimator: dict[str, Any],
+        summary: dict[str, Any],
+        wall_s: float | None,
+        seeds: dict[str, Any],
+        provenance: dict[str, Any],
+        timing: dict[str, Any] | None = None,
+    ) -> Result:
         """The result of ``scores`` (:func:`imubench.scoring.score_predictions` on ``split`` of ``dataset``) with
         ``summary`` added to the scored summary, this machine's environment and the current time: the one place
         ``evaluate`` and ``submit`` build a Result."""
         return cls(
-            dataset=dataset_record(dataset), split=split_record(dataset, split), estimator=estimator,
-            summary={**scores["summary"], **summary}, per_trial=scores["per_trial"],
-            per_segment=scores["per_segment"], per_keypoint=scores["per_keypoint"], environment=environment(),
-            date=datetime.now(UTC).isoformat(timespec="seconds"), wall_s=wall_s, seeds=seeds,
-            provenance=provenance, timing={} if timing is None else timing,
+            dataset=dataset_record(dataset),
+            split=split_record(dataset, split),
+            estimator=estimator,
+            summary={**scores["summary"], **summary},
+            per_trial=scores["per_trial"],
+            per_segment=scores["per_segment"],
+            per_keypoint=scores["per_keypoint"],
+            environment=environment(),
+            date=datetime.now(UTC).isoformat(timespec="seconds"),
+            wall_s=wall_s,
+            seeds=seeds,
+            provenance=provenance,
+            timing={} if timing is None else timing,
         )
 
     @classmethod

@@ -25,8 +25,12 @@ def format_result(result: Result) -> str:
         f"QAD {_fmt(s.get('qad_mean_deg'))} ± {_fmt(s.get('qad_std_deg'))} deg (pooled mean ± std), "
         f"RMSE {_fmt(s.get('qad_rmse_deg'))}, heading RMSE {_fmt(s.get('heading_rmse_deg'))}, "
         f"inclination RMSE {_fmt(s.get('inclination_rmse_deg'))} deg\n"
-        + (f"position error {_fmt(s.get('pos_mean_cm'))} ± {_fmt(s.get('pos_std_cm'))} cm (keypoints, root-relative, "
-           f"pooled mean ± std), p95 {_fmt(s.get('pos_p95_cm'))} cm\n" if "pos_mean_cm" in s else "")
+        + (
+            f"position error {_fmt(s.get('pos_mean_cm'))} ± {_fmt(s.get('pos_std_cm'))} cm (keypoints, root-relative, "
+            f"pooled mean ± std), p95 {_fmt(s.get('pos_p95_cm'))} cm\n"
+            if "pos_mean_cm" in s
+            else ""
+        )
         + f"latency {_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)} ms/sample "
         f"(full body), throughput {_fmt(s.get('throughput_samples_per_s'), 0)} segment-samples/s"
     )

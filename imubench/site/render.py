@@ -202,8 +202,9 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     files = [p for p in out.rglob("*") if p.is_file()]
-    return SiteReport(out, len(content.rows), len(files), sum(p.stat().st_size for p in files),
-                      time.perf_counter() - t0)
+    return SiteReport(
+        out, len(content.rows), len(files), sum(p.stat().st_size for p in files), time.perf_counter() - t0
+    )
 
 
 def _detail(env: Any, tmp: Path, g: model.Group, r: model.SiteRow, preds: dict[str, Path],
@@ -221,8 +222,10 @@ def _detail(env: Any, tmp: Path, g: model.Group, r: model.SiteRow, preds: dict[s
         except (OSError, ValueError, KeyError) as err:
             qad_time_note = f"QAD over time could not be drawn here: {err}"
     else:
-        qad_time_note = ("The predictions of this entry are not on this machine, so QAD over time is not drawn. "
-                         "Run the command below, then render the site again.")
+        qad_time_note = (
+            "The predictions of this entry are not on this machine, so QAD over time is not drawn. "
+            "Run the command below, then render the site again."
+        )
     html = env.get_template("detail.html.j2").render(
         root="../../", g=g, r=r, e=r.entry, box=svg.boxplot_svg(r.entry.get("per_segment", [])), trial=trial,
         qad_time_note=qad_time_note, command=model.reproduce_command(r.entry) if r.entry else "",

@@ -72,8 +72,9 @@ def _fmt_tick(v: float) -> str:
     return f"{v:.0f}" if abs(v) >= 10 else f"{v:g}"
 
 
-def _open(cls: str, label: str, size: tuple[int, int], box: tuple[float, float, float, float],
-          ydata_max: float) -> tuple[Callable[[float], float], list[str]]:
+def _open(
+    cls: str, label: str, size: tuple[int, int], box: tuple[float, float, float, float], ydata_max: float
+) -> tuple[Callable[[float], float], list[str]]:
     """The start of a figure: svg element, plot frame, y grid, ticks and the "QAD (°)" label; returns the
     map from degrees to y and the parts. ``box`` is (left, top, width, height) of the plot area in px."""
     ml, mt, pw, ph = box
@@ -90,10 +91,14 @@ def _open(cls: str, label: str, size: tuple[int, int], box: tuple[float, float, 
            f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" class="frame"/>']  # fmt: skip
     for t in yticks:
         y = fy(t)
-        out.append(f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" class="grid"/>'
-                   f'<text x="{ml - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{_fmt_tick(t)}</text>')
-    out.append(f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" class="axis" text-anchor="middle">'
-               f"{'QAD mean (°)' if cls == 'scatter' else 'QAD (°)'}</text>")
+        out.append(
+            f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" class="grid"/>'
+            f'<text x="{ml - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{_fmt_tick(t)}</text>'
+        )
+    out.append(
+        f'<text transform="translate(14 {mt + ph / 2}) rotate(-90)" class="axis" text-anchor="middle">'
+        f"{'QAD mean (°)' if cls == 'scatter' else 'QAD (°)'}</text>"
+    )
     return fy, out
 
 
@@ -127,10 +132,14 @@ def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: i
     for t in xticks:
         x = fx(t)
         label = f"{t:g}" if not log else (f"{t:g}" if 1e-3 <= t <= 1e3 else f"1e{round(math.log10(t))}")
-        out.append(f'<line x1="{x:.1f}" y1="{mt}" x2="{x:.1f}" y2="{mt + ph}" class="grid"/>'
-                   f'<text x="{x:.1f}" y="{mt + ph + 16}" class="tick" text-anchor="middle">{label}</text>')
-    out.append(f'<text x="{ml + pw / 2}" y="{height - 8}" class="axis" text-anchor="middle">full-body streaming '
-               f'latency per step (ms{", log scale" if log else ""})</text>')
+        out.append(
+            f'<line x1="{x:.1f}" y1="{mt}" x2="{x:.1f}" y2="{mt + ph}" class="grid"/>'
+            f'<text x="{x:.1f}" y="{mt + ph + 16}" class="tick" text-anchor="middle">{label}</text>'
+        )
+    out.append(
+        f'<text x="{ml + pw / 2}" y="{height - 8}" class="axis" text-anchor="middle">full-body streaming '
+        f"latency per step (ms{', log scale' if log else ''})</text>"
+    )
     front = pareto_front(points)
     if front:
         # The staircase: everything above-right of it is dominated by a point on it.
@@ -182,8 +191,10 @@ def boxplot_svg(per_segment: Sequence[dict[str, Any]], width: int | None = None,
         cx = ml + step * (i + 0.5)
         p05, q1, med, q3, p95 = (fy(float(s[k])) for k in keys)
         name = escape(str(s.get("segment", i)))
-        tip = (f"{name}: median {float(s['qad_median_deg']):.2f}°, IQR {float(s['qad_q25_deg']):.2f}-"
-               f"{float(s['qad_q75_deg']):.2f}°, 5-95 % {float(s['qad_p05_deg']):.2f}-{float(s['qad_p95_deg']):.2f}°")
+        tip = (
+            f"{name}: median {float(s['qad_median_deg']):.2f}°, IQR {float(s['qad_q25_deg']):.2f}-"
+            f"{float(s['qad_q75_deg']):.2f}°, 5-95 % {float(s['qad_p05_deg']):.2f}-{float(s['qad_p95_deg']):.2f}°"
+        )
         out.append(f'<g class="box"><title>{tip}</title>'
                    f'<line x1="{cx:.1f}" y1="{p05:.1f}" x2="{cx:.1f}" y2="{q1:.1f}" class="wh"/>'
                    f'<line x1="{cx:.1f}" y1="{q3:.1f}" x2="{cx:.1f}" y2="{p95:.1f}" class="wh"/>'
@@ -194,9 +205,12 @@ def boxplot_svg(per_segment: Sequence[dict[str, Any]], width: int | None = None,
                    f'class="med"/>')  # fmt: skip
         if isinstance(s.get("qad_mean_deg"), int | float):
             m = fy(float(s["qad_mean_deg"]))
-            out.append(f'<path d="M{cx:.1f},{m - 4:.1f} L{cx + 4:.1f},{m + 3:.1f} L{cx - 4:.1f},{m + 3:.1f} Z" '
-                       f'class="mean"/>')
-        out.append(f'<text transform="translate({cx + 3:.1f} {mt + ph + 10}) rotate(-45)" class="tick" '
-                   f'text-anchor="end">{name}</text></g>')
+            out.append(
+                f'<path d="M{cx:.1f},{m - 4:.1f} L{cx + 4:.1f},{m + 3:.1f} L{cx - 4:.1f},{m + 3:.1f} Z" class="mean"/>'
+            )
+        out.append(
+            f'<text transform="translate({cx + 3:.1f} {mt + ph + 10}) rotate(-45)" class="tick" '
+            f'text-anchor="end">{name}</text></g>'
+        )
     out.append("</svg>")
     return "".join(out)

@@ -79,9 +79,14 @@ class Budget:
 BUDGETS: dict[str, Budget] = {
     "full": Budget("full"),
     # For this project's 2-core machines; sized by measuring per-cell time (docs/studies.md).
-    "reduced": Budget("reduced", epochs=4, scale=0.1, batch_size=8,
-                      note="trials 10 % as long; batch 8 so that a short run still makes about 60-90 optimizer "
-                           "steps (the full recipe makes about 75)"),
+    "reduced": Budget(
+        "reduced",
+        epochs=4,
+        scale=0.1,
+        batch_size=8,
+        note="trials 10 % as long; batch 8 so that a short run still makes about 60-90 optimizer "
+        "steps (the full recipe makes about 75)",
+    ),
     # Seconds per cell: for tests and for trying the command.
     "smoke": Budget("smoke", epochs=1, scale="small", model_params=(("hidden", 8),), note="tests only"),
 }
@@ -110,8 +115,12 @@ def cell_path(root: Path, budget: Budget, dataset: Any, model: str, variant: str
     import json
 
     key = hashlib.sha256(json.dumps(budget.record(), sort_keys=True).encode()).hexdigest()[:8]
-    return Path(root) / f"{plain_name(budget.name)}-{key}" / f"{plain_name(dataset.name)}-{dataset.sha256[:12]}" / \
-        f"{plain_name(model)}__{plain_name(variant)}.json"
+    return (
+        Path(root)
+        / f"{plain_name(budget.name)}-{key}"
+        / f"{plain_name(dataset.name)}-{dataset.sha256[:12]}"
+        / f"{plain_name(model)}__{plain_name(variant)}.json"
+    )
 
 
 def _load(path: Path) -> dict[str, Any] | None:
@@ -250,16 +259,20 @@ class AblationStudy:
 
     def format(self) -> str:
         """Per dataset: the QAD table and the inference-time table, each headed by the budget and compute."""
-        legend = (f"Marks relative to the baseline row of the same column (the paper's rule): **bold** better, "
-                  f"*italic* slightly worse (< {SLIGHT_DEG:g}°), plain worse; — not run (or \"-\" in the paper). "
-                  "QAD mean ± std (°) on the test split; ms: median ± std of one full-body streaming step.")
+        legend = (
+            f"Marks relative to the baseline row of the same column (the paper's rule): **bold** better, "
+            f'*italic* slightly worse (< {SLIGHT_DEG:g}°), plain worse; — not run (or "-" in the paper). '
+            "QAD mean ± std (°) on the test split; ms: median ± std of one full-body streaming step."
+        )
         parts = []
         for d in self.datasets:
             name = d["name"]
             recs = [r for r in self.records if r.get("dataset", {}).get("name") == name and r.get("qad_mean_deg")]
             cpu = sum((r.get("train_s") or 0) + (r.get("eval_s") or 0) for r in recs)
-            head = (f"{name} `{d['sha256'][:12]}` (the paper's {PAPER_DATASETS.get(name, '—')}) — "
-                    f"{self.budget.describe()}; {len(recs)} cell(s), {cpu / 60:.1f} min of training + evaluation")
+            head = (
+                f"{name} `{d['sha256'][:12]}` (the paper's {PAPER_DATASETS.get(name, '—')}) — "
+                f"{self.budget.describe()}; {len(recs)} cell(s), {cpu / 60:.1f} min of training + evaluation"
+            )
             parts.append(f"## {head}\n\n{self.format_table(name)}\n\n### Inference time — {head}\n\n"
                          f"{self.format_table(name, inference=True)}")  # fmt: skip
         parts.append(legend)
@@ -271,10 +284,20 @@ class AblationStudy:
         return "\n\n".join(parts)
 
     def to_dict(self) -> dict[str, Any]:
-        return jsonable({"study": "ablations", "budget": self.budget.record(), "budget_text": self.budget.describe(),
-                        "models": self.models, "variants": self.variants, "datasets": self.datasets,
-                        "wall_s": self.wall_s, "compute_s": self.compute_s, "failures": self.failures,
-                        "records": [{k: v for k, v in r.items() if k != "traceback"} for r in self.records]})
+        return jsonable(
+            {
+                "study": "ablations",
+                "budget": self.budget.record(),
+                "budget_text": self.budget.describe(),
+                "models": self.models,
+                "variants": self.variants,
+                "datasets": self.datasets,
+                "wall_s": self.wall_s,
+                "compute_s": self.compute_s,
+                "failures": self.failures,
+                "records": [{k: v for k, v in r.items() if k != "traceback"} for r in self.records],
+            }
+        )
 
     def save(self, out_dir: str | Path) -> list[Path]:
         """Write ``ablations-<budget>.json`` and ``.md`` into ``out_dir``."""
@@ -282,8 +305,10 @@ class AblationStudy:
 
         out = Path(out_dir)
         stem = f"ablations-{plain_name(self.budget.name)}"
-        return [atomic_write_json(out / f"{stem}.json", self.to_dict()),
-                atomic_write_text(out / f"{stem}.md", "# Ablation study\n\n" + self.format() + "\n")]
+        return [
+            atomic_write_json(out / f"{stem}.json", self.to_dict()),
+            atomic_write_text(out / f"{stem}.md", "# Ablation study\n\n" + self.format() + "\n"),
+        ]
 
 
 def mark(value: float, baseline: float | None, variant: str) -> str:

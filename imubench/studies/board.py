@@ -80,9 +80,19 @@ def merge_records(new: dict[str, Any], path: Path) -> dict[str, Any]:
     ran = {r["estimator"] for r in new["rows"]}
     kept = [r for r in old["rows"] if isinstance(r, dict) and r.get("estimator") not in ran]
     per_level = {k: v for k, v in (old.get("qad_mean_deg") or {}).items() if k not in ran}
-    return {**new, "rows": sorted([*new["rows"], *kept], key=rank_key),
-            "qad_mean_deg": {**per_level, **new["qad_mean_deg"]}}
+    return {
+        **new,
+        "rows": sorted([*new["rows"], *kept], key=rank_key),
+        "qad_mean_deg": {**per_level, **new["qad_mean_deg"]},
+    }
 
 
-__all__ = ["FOLDER", "SAME_STUDY", "SCHEMA_VERSION", "board_record", "merge_records", "robustness_markdown",
-           "write_board"]
+__all__ = [
+    "FOLDER",
+    "SAME_STUDY",
+    "SCHEMA_VERSION",
+    "board_record",
+    "merge_records",
+    "robustness_markdown",
+    "write_board",
+]

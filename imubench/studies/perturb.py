@@ -215,4 +215,3 @@ class PerturbedDataset:
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (PerturbedDataset, (self.base, self.level, self.perturbation_seed, self.split_name))
-

@@ -65,7 +65,7 @@ def _pairs_ok(ours: Mapping[str, float], paper: Mapping[str, float], tie: float)
     bad = []
     names = [e for e in paper if e in ours]
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             dp, do = paper[a] - paper[b], ours[a] - ours[b]
             if abs(dp) <= tie or abs(do) <= tie:
                 continue
@@ -133,8 +133,22 @@ def build_table(measured: Sequence[Mapping[str, Any]], tolerance: float = TOLERA
             "rel_diff": rel, "within": abs(rel) <= tolerance,
             "latency_ms": r.get("latency_ms"), "paper_time_ms": p.time_ms, "_o": order[str(r["estimator"])],
         })  # fmt: skip
-    cols = ["dataset", "seed", "scale", "hardware", "filter", "estimator", "qad_mean", "qad_std", "paper_mean",
-            "paper_std", "rel_diff", "within", "latency_ms", "paper_time_ms"]
+    cols = [
+        "dataset",
+        "seed",
+        "scale",
+        "hardware",
+        "filter",
+        "estimator",
+        "qad_mean",
+        "qad_std",
+        "paper_mean",
+        "paper_std",
+        "rel_diff",
+        "within",
+        "latency_ms",
+        "paper_time_ms",
+    ]
     if not rows:
         return pd.DataFrame(columns=cols)
     df = pd.DataFrame(rows).sort_values(["dataset", "hardware", "seed", "_o"], kind="stable").drop(columns="_o")
@@ -155,8 +169,13 @@ def _group_key(dataset: Any, seed: Any, hardware: Any) -> tuple[Any, ...]:
     return (str(dataset), seed) if hardware == "profile" else (str(dataset), seed, str(hardware))
 
 
-def reproduce(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int | None = None,
-              progress: bool = True, hardware: str = "profile") -> pd.DataFrame:
+def reproduce(
+    scale: float | str | None = None,
+    seeds: Sequence[int] = (0,),
+    jobs: int | None = None,
+    progress: bool = True,
+    hardware: str = "profile",
+) -> pd.DataFrame:
     """Run the paper's six filters on the test split of both synthetic datasets; the side-by-side table.
 
     ``scale``: dataset scale (None = the default); each seed is a separately generated dataset;
@@ -250,8 +269,13 @@ __all__ = [
 BUDGET_VARIANTS = ("ideal", "noise-free", "profile")
 
 
-def budget(scale: float | str | None = None, seed: int = 0, jobs: int | None = None,
-           progress: bool = True, estimators: Sequence[str] | None = None) -> pd.DataFrame:
+def budget(
+    scale: float | str | None = None,
+    seed: int = 0,
+    jobs: int | None = None,
+    progress: bool = True,
+    estimators: Sequence[str] | None = None,
+) -> pd.DataFrame:
     """Where each filter's error comes from: QAD (degrees, test split) on ``ideal`` → ``noise-free`` → ``profile``.
 
     ``ideal``: readings exactly in the segment frame (what the motion alone costs); ``noise-free`` adds the
@@ -267,8 +291,9 @@ def budget(scale: float | str | None = None, seed: int = 0, jobs: int | None = N
     from imubench.harness import default_jobs, evaluate
 
     known = {i.name for i in list_estimators()}
-    names = list(estimators) if estimators else [e for _, e in PAPER_ESTIMATORS] + [
-        e for e in BUDGET_PEERS if e in known]
+    names = (
+        list(estimators) if estimators else [e for _, e in PAPER_ESTIMATORS] + [e for e in BUDGET_PEERS if e in known]
+    )
     n_jobs = default_jobs(jobs)
     qad: dict[tuple[str, str], dict[str, float]] = {}
     floor = []
@@ -308,12 +333,20 @@ def format_budget(df: pd.DataFrame) -> str:
                          f"{100 * r['share_hardware']:+.0f} % |")  # fmt: skip
         floor = [f for f in df.attrs.get("floor", []) if f["dataset"] == name]
         if floor:
-            lines += ["", "Readings against the reference (median segment): gyro-integration drift over 10 s, "
-                      "static tilt error, magnetic-direction spread (°):", ""]
-            lines += [f"- {f['hardware']}: {f['gyro_drift_deg']:.3g}, {f['tilt_deg']:.3g}, {f['mag_spread_deg']:.3g}"
-                      for f in floor]
+            lines += [
+                "",
+                "Readings against the reference (median segment): gyro-integration drift over 10 s, "
+                "static tilt error, magnetic-direction spread (°):",
+                "",
+            ]
+            lines += [
+                f"- {f['hardware']}: {f['gyro_drift_deg']:.3g}, {f['tilt_deg']:.3g}, {f['mag_spread_deg']:.3g}"
+                for f in floor
+            ]
         lines.append("")
-    lines.append("motion / calibration / hardware: the share of the profile's QAD that the motion alone costs "
-                 "(ideal), that the static sensor-to-segment calibration from an imperfect N-pose adds "
-                 "(noise-free − ideal), and that sensor, mounting and field errors add (profile − noise-free).")
+    lines.append(
+        "motion / calibration / hardware: the share of the profile's QAD that the motion alone costs "
+        "(ideal), that the static sensor-to-segment calibration from an imperfect N-pose adds "
+        "(noise-free − ideal), and that sensor, mounting and field errors add (profile − noise-free)."
+    )
     return "\n".join(lines)

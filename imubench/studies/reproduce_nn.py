@@ -85,8 +85,11 @@ def format_nn(df: pd.DataFrame) -> str:
                   "| approach | variant | ours QAD° | paper QAD° | ours ms | paper ms | training |",
                   "|---|---|---|---|---|---|---|"]  # fmt: skip
         for _, r in g.iterrows():
-            paper = "diverged" if r["paper_mean"] is None or pd.isna(r["paper_mean"]) else _cell(r["paper_mean"],
-                                                                                              r["paper_std"])
+            paper = (
+                "diverged"
+                if r["paper_mean"] is None or pd.isna(r["paper_mean"])
+                else _cell(r["paper_mean"], r["paper_std"])
+            )
             ours = r["status"] or _cell(r["qad_mean"], r["qad_std"])
             ms = "—" if r["latency_ms"] is None or pd.isna(r["latency_ms"]) else f"{r['latency_ms']:.3f}"
             pms = "—" if r["paper_ms"] is None or pd.isna(r["paper_ms"]) else f"{r['paper_ms']:.2f}"

@@ -56,8 +56,9 @@ def select_estimators(names: Sequence[str] | None = None) -> list[str]:
         if n in FAMILIES and n not in {i.name for i in infos}:
             members = sorted(i.name for i in infos if i.family == n)
             if not members:
-                raise UnknownNameError(f"no registered estimator has family {n!r} (name estimators, or register "
-                                       "one of that family first)")
+                raise UnknownNameError(
+                    f"no registered estimator has family {n!r} (name estimators, or register one of that family first)"
+                )
             out += members
         else:
             out.append(estimator_info(n).name)  # unknown names: the registry's error with "did you mean"
@@ -90,10 +91,18 @@ def _trials_sha(ids: Sequence[str]) -> str:
 
 def _cell_path(spec: Any, ds: Any, level: Level, ids: Sequence[str], seed: int) -> Path:
     seeded = "" if level.is_clean else f"__seed{seed}"
-    return (cache_dir() / "studies" / "robustness" / f"v{__version__}" / ds.sha256[:16]
-            / f"{plain_name(level.id)}-{level.key[:12]}"
-            / (f"{plain_name(spec.name)}__{plain_name(spec.version)}__{spec.key[:16]}__{_trials_sha(ids)[:12]}"
-               f"{seeded}.json"))
+    return (
+        cache_dir()
+        / "studies"
+        / "robustness"
+        / f"v{__version__}"
+        / ds.sha256[:16]
+        / f"{plain_name(level.id)}-{level.key[:12]}"
+        / (
+            f"{plain_name(spec.name)}__{plain_name(spec.version)}__{spec.key[:16]}__{_trials_sha(ids)[:12]}"
+            f"{seeded}.json"
+        )
+    )
 
 
 def _load_cell(path: Path) -> Cell | None:
@@ -260,8 +269,10 @@ class RobustnessStudy:
             for lv in self.levels:
                 c = self.cell(dataset, name, lv.id)
                 line.append("—" if c is None else "fail" if c.qad_mean_deg is None else f"{c.qad_mean_deg:.2f}")
-            line += [number_cell(summ[name]["graded_qad_deg"]),
-                     number_cell(summ[name]["mean_increase_deg"], signed=True)]
+            line += [
+                number_cell(summ[name]["graded_qad_deg"]),
+                number_cell(summ[name]["mean_increase_deg"], signed=True),
+            ]
             body.append(line)
         return tabulate(body, headers=heads, tablefmt="github", disable_numparse=True)
 
@@ -271,10 +282,17 @@ class RobustnessStudy:
 
         heads = ["estimator", "family", "clean QAD (°)", *(f"Δ {v} (°)" for v in KINDS.values()),
                  "mean Δ graded (°)", "graded mean QAD (°)"]  # fmt: skip
-        body = [[r["estimator"], r["family"], number_cell(r["clean_qad_deg"]),
-                 *(number_cell(r[f"{k}_increase_deg"], signed=True) for k in KINDS),
-                 number_cell(r["mean_increase_deg"], signed=True), number_cell(r["graded_qad_deg"])]
-                for r in self.summary(dataset)]
+        body = [
+            [
+                r["estimator"],
+                r["family"],
+                number_cell(r["clean_qad_deg"]),
+                *(number_cell(r[f"{k}_increase_deg"], signed=True) for k in KINDS),
+                number_cell(r["mean_increase_deg"], signed=True),
+                number_cell(r["graded_qad_deg"]),
+            ]
+            for r in self.summary(dataset)
+        ]
         return tabulate(body, headers=heads, tablefmt="github", disable_numparse=True)
 
     def format(self) -> str:
@@ -315,10 +333,13 @@ class RobustnessStudy:
         from imubench.studies.plots import save_degradation
 
         out = Path(out_dir)
-        paths = [atomic_write_json(out / "robustness.json", jsonable(self.to_dict())),
-                 atomic_write_text(out / "robustness.md", "# Robustness study\n\n" + self.format() + "\n")]
-        paths += [save_degradation(self, name, out / f"robustness-{plain_name(name)}.png")
-                  for name in self.dataset_names()]
+        paths = [
+            atomic_write_json(out / "robustness.json", jsonable(self.to_dict())),
+            atomic_write_text(out / "robustness.md", "# Robustness study\n\n" + self.format() + "\n"),
+        ]
+        paths += [
+            save_degradation(self, name, out / f"robustness-{plain_name(name)}.png") for name in self.dataset_names()
+        ]
         return paths
 
 
@@ -406,8 +427,17 @@ def run_robustness(
     return study
 
 
-def _run_dataset(study: RobustnessStudy, ds: Any, specs: list[Any], split: str, trials: int | None,
-                 options: Any, progress: bool, cache: bool, stats: Any) -> None:
+def _run_dataset(
+    study: RobustnessStudy,
+    ds: Any,
+    specs: list[Any],
+    split: str,
+    trials: int | None,
+    options: Any,
+    progress: bool,
+    cache: bool,
+    stats: Any,
+) -> None:
     from tqdm.auto import tqdm
 
     from imubench import harness, metrics

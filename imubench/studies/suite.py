@@ -110,9 +110,17 @@ def run_baselines(
             raise ImubenchError(f"refusing to write the reference board from {d.path}: {check.describe()}")
     phases["release check"] = time.perf_counter() - t1
     pairs = [(s, d) for d in dsets for s in specs if _runs_on(s, d, progress)]
-    results, failures, stats = run_pairs(pairs, split, options=RunOptions(backend, n_workers, scheduler),
-                                         stream_check=True, progress=progress, cache=cache, out_dir=None,
-                                         strict=False, phases=phases)
+    results, failures, stats = run_pairs(
+        pairs,
+        split,
+        options=RunOptions(backend, n_workers, scheduler),
+        stream_check=True,
+        progress=progress,
+        cache=cache,
+        out_dir=None,
+        strict=False,
+        phases=phases,
+    )
     t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
     entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
@@ -132,8 +140,11 @@ def _runs_on(spec: Any, dataset: Any, say: bool) -> bool:
     if has is None or has(dataset.name):
         return True
     if say:
-        print(f"skipping {spec.name} on {dataset.name}: no weights for it (train them with `imubench train "
-              f"{spec.name} --dataset {dataset.name}`)", file=sys.stderr)
+        print(
+            f"skipping {spec.name} on {dataset.name}: no weights for it (train them with `imubench train "
+            f"{spec.name} --dataset {dataset.name}`)",
+            file=sys.stderr,
+        )
     return False
 
 

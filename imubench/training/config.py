@@ -88,8 +88,9 @@ class TrainConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ProblemsError([f"unknown recipe key {k!r}; known keys: {sorted(known)}" for k in unknown],
-                                "training recipe")
+            raise ProblemsError(
+                [f"unknown recipe key {k!r}; known keys: {sorted(known)}" for k in unknown], "training recipe"
+            )
         return cls(**d)
 
     def replace(self, **changes: Any) -> TrainConfig:

@@ -106,8 +106,11 @@ class TorchEstimator(BaseEstimator):
     def weights_sha256(self) -> str | None:
         """SHA-256 of the ``weights`` file, or of every shipped weights file of this estimator (they are chosen
         per dataset at reset); part of the harness's cache key, so retrained weights are never served stale."""
-        files = [Path(self.weights)] if self.weights is not None else (
-            sorted((self.weights_root / self.name).glob("*.pt")) if self.weights_root is not None else [])
+        files = (
+            [Path(self.weights)]
+            if self.weights is not None
+            else (sorted((self.weights_root / self.name).glob("*.pt")) if self.weights_root is not None else [])
+        )
         if not files:
             return None
         h = hashlib.sha256()
@@ -255,6 +258,7 @@ class TorchEstimator(BaseEstimator):
     def _numpy_sequence(self, stepper: Any, acc: Any, gyr: Any, mag: Any, dt: NDArray[np.float64],
                         extra: dict[str, Any]) -> NDArray[np.float64]:  # fmt: skip
         """:meth:`estimate` through ``stepper.sequence`` (shapes checked here: the kernels do not bounds-check)."""
+
         def f64(x: Any) -> NDArray[np.float64]:
             return np.ascontiguousarray(x, dtype=np.float64)
 

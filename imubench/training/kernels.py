@@ -327,13 +327,21 @@ def blend_adjoint(grad_q, m, q, norm, alpha, grad_u, carry):  # pragma: no cover
         for s in range(q.shape[2]):
             c0 = c1 = c2 = c3 = 0.0
             for t in range(q.shape[1] - 1, -1, -1):
-                g0, g1, g2, g3 = grad_q[b, t, s, 0] + c0, grad_q[b, t, s, 1] + c1, grad_q[b, t, s, 2] + c2, \
-                    grad_q[b, t, s, 3] + c3
+                g0, g1, g2, g3 = (
+                    grad_q[b, t, s, 0] + c0,
+                    grad_q[b, t, s, 1] + c1,
+                    grad_q[b, t, s, 2] + c2,
+                    grad_q[b, t, s, 3] + c3,
+                )
                 q0_, q1_, q2_, q3_ = q[b, t, s, 0], q[b, t, s, 1], q[b, t, s, 2], q[b, t, s, 3]
                 n = norm[b, t, s]
                 radial = 0.0 if n <= _EPS else q0_ * g0 + q1_ * g1 + q2_ * g2 + q3_ * g3
-                u0, u1, u2, u3 = (g0 - q0_ * radial) / n, (g1 - q1_ * radial) / n, (g2 - q2_ * radial) / n, \
-                    (g3 - q3_ * radial) / n
+                u0, u1, u2, u3 = (
+                    (g0 - q0_ * radial) / n,
+                    (g1 - q1_ * radial) / n,
+                    (g2 - q2_ * radial) / n,
+                    (g3 - q3_ * radial) / n,
+                )
                 grad_u[b, t, s, 0], grad_u[b, t, s, 1], grad_u[b, t, s, 2], grad_u[b, t, s, 3] = u0, u1, u2, u3
                 beta = 1.0 - alpha[b, t, s]
                 k = m[b, t, s]

@@ -323,9 +323,14 @@ def train(
     wall = wall_before + time.perf_counter() - t0
     epochs_run = len(history)
     provenance = {
-        "model": {"name": model, "version": info.version, "family": info.family,
-                  "class": f"{type(est).__module__}:{type(est).__qualname__}",
-                  "hyperparameters": est.hyperparameters(), "n_parameters": n_params},  # fmt: skip
+        "model": {
+            "name": model,
+            "version": info.version,
+            "family": info.family,
+            "class": f"{type(est).__module__}:{type(est).__qualname__}",
+            "hyperparameters": est.hyperparameters(),
+            "n_parameters": n_params,
+        },  # fmt: skip
         "dataset": identity,
         "splits": {"train": split_record(ds, "train"), "val": split_record(ds, "val")},
         "trained_on": [f"{ds.name}:train"],
@@ -334,19 +339,36 @@ def train(
         "fs": float(ds.fs),
         "recipe": config.to_dict(),
         "training": {
-            "epochs_run": epochs_run, "complete": epochs_run == config.epochs, "optimizer_steps": step,
-            "steps_per_epoch": steps_per_epoch, "micro_batch": micro_batch, "recipe_name": recipe_name,
-            "initial": initial, "best_epoch": best["epoch"],
+            "epochs_run": epochs_run,
+            "complete": epochs_run == config.epochs,
+            "optimizer_steps": step,
+            "steps_per_epoch": steps_per_epoch,
+            "micro_batch": micro_batch,
+            "recipe_name": recipe_name,
+            "initial": initial,
+            "best_epoch": best["epoch"],
             "best_val_loss": best["loss"],
-            "best_val_qad_deg": best["qad_deg"], "wall_s": wall,
-            "minutes_per_epoch": wall / 60 / epochs_run if epochs_run else None, "history": history,
+            "best_val_qad_deg": best["qad_deg"],
+            "wall_s": wall,
+            "minutes_per_epoch": wall / 60 / epochs_run if epochs_run else None,
+            "history": history,
         },  # fmt: skip
-        "environment": {**sysinfo.environment(), "machine": platform.machine(),
-                        "torch_threads": torch.get_num_threads()},  # fmt: skip
+        "environment": {
+            **sysinfo.environment(),
+            "machine": platform.machine(),
+            "torch_threads": torch.get_num_threads(),
+        },  # fmt: skip
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "command": training_command(model, ds.name, config, recipe_name, scale=identity.get("scale"),
-                                    data_seed=identity.get("seed"), hyperparameters=est.hyperparameters(),
-                                    micro_batch=micro_batch),  # fmt: skip
+        "command": training_command(
+            model,
+            ds.name,
+            config,
+            recipe_name,
+            scale=identity.get("scale"),
+            data_seed=identity.get("seed"),
+            hyperparameters=est.hyperparameters(),
+            micro_batch=micro_batch,
+        ),  # fmt: skip
     }
     weights_path = out / f"{model}__{ds.name}.pt"
     if best["state"] is None:

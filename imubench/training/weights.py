@@ -49,8 +49,10 @@ def read_provenance(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         prov = json.loads(prov_file.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(f"weights {path}: its provenance file {prov_file} is missing (every weights file of a "
-                         "learned estimator has one; `imubench train` writes both)") from None
+        raise InputError(
+            f"weights {path}: its provenance file {prov_file} is missing (every weights file of a "
+            "learned estimator has one; `imubench train` writes both)"
+        ) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InputError(f"weights {path}: cannot read provenance {prov_file}: {err}") from None
     if not isinstance(prov, dict) or prov.get("schema") != SCHEMA:
@@ -70,8 +72,10 @@ def load_weights(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tensor],
         raise InputError(f"cannot read weights file {path}: {err.strerror or err}") from None
     digest = hashlib.sha256(data).hexdigest()
     if digest != prov.get("weights_sha256"):
-        raise InputError(f"weights file {path} does not match its provenance (sha256 {digest[:12]}…, provenance "
-                         f"says {str(prov.get('weights_sha256'))[:12]}…): the file is damaged or was replaced")
+        raise InputError(
+            f"weights file {path} does not match its provenance (sha256 {digest[:12]}…, provenance "
+            f"says {str(prov.get('weights_sha256'))[:12]}…): the file is damaged or was replaced"
+        )
     try:
         state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 - any unpickling refusal or corrupt zip is a bad file, one line

@@ -192,9 +192,7 @@ def _ergowear_sensors(ref: TrialRef) -> tuple[Array, Array, Array, dict[str, Any
     raw = cip_raw.parse_ergowear_trial(ref.path)
     fs_raw = (len(raw.time) - 1) / (raw.time[-1] - raw.time[0])
     if abs(fs_raw - ERGOWEAR_FS_RAW) > ERGOWEAR_FS_TOLERANCE:
-        raise CIPFormatError(
-            raw.sources[0], f"timestamps give {fs_raw:.2f} Hz; expected about {ERGOWEAR_FS_RAW:g} Hz"
-        )
+        raise CIPFormatError(raw.sources[0], f"timestamps give {fs_raw:.2f} Hz; expected about {ERGOWEAR_FS_RAW:g} Hz")
     # Hard-iron offsets are known in raw axes; subtract them before the axis fix.
     x = np.concatenate([raw.acc / GRAVITY, raw.gyr, raw.mag - ERGOWEAR_HARD_IRON], axis=-1)
     x = x * np.tile(ERGOWEAR_AXES, 3)
@@ -243,7 +241,8 @@ def process_raw_trial(ref: TrialRef, s2s_table: dict[str, Array] | None = None) 
     n = min(gt.shape[0], acc.shape[0])
     if n / FS_OUT < CALIB_WINDOW_S + MIN_TRIMMED_S:
         raise CIPFormatError(
-            ref.path, f"only {n / FS_OUT:.1f} s of synchronised data; expected more than "
+            ref.path,
+            f"only {n / FS_OUT:.1f} s of synchronised data; expected more than "
             f"{CALIB_WINDOW_S + MIN_TRIMMED_S:g} s (calibration window + {MIN_TRIMMED_S:g} s)",
         )
     acc, gyr, mag, gt = acc[:n], gyr[:n], mag[:n], gt[:n]
@@ -254,7 +253,8 @@ def process_raw_trial(ref: TrialRef, s2s_table: dict[str, Array] | None = None) 
     for i, name in enumerate(sset.segments):
         if not CALIB_ACC_RANGE[0] <= calib.acc_norm[i] <= CALIB_ACC_RANGE[1] or moving[i] > CALIB_MAX_GYR:
             raise CIPFormatError(
-                ref.path, f"sensor {name}: the first {CALIB_WINDOW_S:g} s are not a static pose (mean |acc| "
+                ref.path,
+                f"sensor {name}: the first {CALIB_WINDOW_S:g} s are not a static pose (mean |acc| "
                 f"{calib.acc_norm[i]:.2f} g, mean |gyr| {moving[i]:.2f} rad/s); expected a still N-pose",
             )
     if kind == "ergowear":

@@ -99,9 +99,7 @@ ERGOWEAR_MANUAL_EULER = np.array([_BACK, _BACK, _BACK, _RARM, _RARM, _RARM, _LAR
 
 #: Segments whose N-pose frame turns into the T-pose frame by right-multiplying Rx(sign·π/2).
 ERGOWEAR_ARM_SIGNS = np.array([0, 0, 0, 1, 1, 1, -1, -1, -1], dtype=float)
-MTW_ARM_SIGNS = np.array(
-    [0, 0, 0, 0, 1, 1, 1, 0, -1, -1, -1, 0, 0, 0, 0, 0, 0], dtype=float
-)
+MTW_ARM_SIGNS = np.array([0, 0, 0, 0, 1, 1, 1, 0, -1, -1, -1, 0, 0, 0, 0, 0, 0], dtype=float)
 
 XSENS_QUAT_SHEET = "Segment Orientation - Quat"
 

@@ -53,8 +53,9 @@ def _check_members(path: Path) -> None:
                     continue
                 with z.open(item) as fh:
                     major, _ = np.lib.format.read_magic(fh)
-                    read_header = np.lib.format.read_array_header_1_0 if major == 1 else \
-                        np.lib.format.read_array_header_2_0
+                    read_header = (
+                        np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+                    )
                     shape, _, dtype = read_header(fh)  # the header only, no data
                 key = item.filename[:-4]
                 if dtype.hasobject:

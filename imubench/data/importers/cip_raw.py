@@ -129,9 +129,12 @@ def _reindex(packets: NDArray[np.int64], values: Array, lo: int, hi: int, where:
     n = hi - lo + 1
     if n > MAX_GRID_FACTOR * len(packets) + GRID_MARGIN:
         jump = int(np.argmax(np.diff(packets))) if len(packets) > 1 else 0
-        raise CIPFormatError(where or Path("."), f"packet counters span {n} packets for {len(packets)} rows (largest "
-                             f"jump {int(packets[jump])} -> {int(packets[min(jump + 1, len(packets) - 1)])}); "
-                             f"expected at most {MAX_GRID_FACTOR}x as many packets as rows: a corrupt packet counter")
+        raise CIPFormatError(
+            where or Path("."),
+            f"packet counters span {n} packets for {len(packets)} rows (largest "
+            f"jump {int(packets[jump])} -> {int(packets[min(jump + 1, len(packets) - 1)])}); "
+            f"expected at most {MAX_GRID_FACTOR}x as many packets as rows: a corrupt packet counter",
+        )
     out = np.full((hi - lo + 1, *values.shape[1:]), np.nan)
     keep = (packets >= lo) & (packets <= hi)
     out[packets[keep] - lo] = values[keep]

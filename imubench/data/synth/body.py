@@ -319,9 +319,17 @@ def forward_kinematics(body: Body, channels: Array) -> tuple[Array, Array]:
     half = 0.5 * (signs * np.deg2rad(ch[:, 3:]))
     seg_start = np.zeros(S + 1, dtype=np.int64)
     seg_start[2:] = np.cumsum([len(model.joints[i]) for i in range(1, S)])
-    _fk_kernel(np.cos(half), np.sin(half), np.array([_AXIS_INDEX[d.axis] for d in dofs], dtype=np.int64),
-               seg_start, np.asarray(model.parents, dtype=np.int64), np.ascontiguousarray(body.offsets),
-               np.ascontiguousarray(ch[:, :3]), quat, pos)
+    _fk_kernel(
+        np.cos(half),
+        np.sin(half),
+        np.array([_AXIS_INDEX[d.axis] for d in dofs], dtype=np.int64),
+        seg_start,
+        np.asarray(model.parents, dtype=np.int64),
+        np.ascontiguousarray(body.offsets),
+        np.ascontiguousarray(ch[:, :3]),
+        quat,
+        pos,
+    )
     return quat, pos
 
 
@@ -329,5 +337,5 @@ def npose_channels(model: SkeletonModel) -> Array:
     """Channel vector ``(C,)`` of the N-pose at the origin (root height at the reference height)."""
     c = np.zeros(len(model.channel_names()))
     c[2] = model.offsets[0, 2]
-    c[len(ROOT_CHANNELS):] = [d.npose for d in model.dofs()]
+    c[len(ROOT_CHANNELS) :] = [d.npose for d in model.dofs()]
     return c

@@ -66,9 +66,14 @@ class MagneticField:
             raise ValueError(f"expected points with last axis 3, got shape {p.shape}")
         pts = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty_like(pts)
-        _dipole_field(pts, np.ascontiguousarray(self.earth, dtype=np.float64),
-                      np.ascontiguousarray(self.positions, dtype=np.float64),
-                      np.ascontiguousarray(self.moments, dtype=np.float64), self.radius**2, out)
+        _dipole_field(
+            pts,
+            np.ascontiguousarray(self.earth, dtype=np.float64),
+            np.ascontiguousarray(self.positions, dtype=np.float64),
+            np.ascontiguousarray(self.moments, dtype=np.float64),
+            self.radius**2,
+            out,
+        )
         return out.reshape(p.shape)
 
     def with_sources(self, positions: Array, moments: Array) -> MagneticField:
@@ -140,16 +145,23 @@ def _moments(rng: np.random.Generator, n: int, median: float, spread: float) -> 
 def room_field(profile: FieldProfile, rng: np.random.Generator) -> MagneticField:
     """The environment's field: Earth plus ``n_room`` fixed dipoles (one draw per dataset)."""
     n = profile.n_room if profile.room_moment_am2 > 0 else 0
-    pos = np.column_stack([
-        rng.uniform(-profile.extent_m, profile.extent_m, (n, 2)),
-        rng.uniform(*profile.height_m, n),
-    ])
-    return MagneticField(earth_field(profile), pos.reshape(n, 3), _moments(rng, n, profile.room_moment_am2,
-                         profile.moment_spread), profile.source_radius_m)
+    pos = np.column_stack(
+        [
+            rng.uniform(-profile.extent_m, profile.extent_m, (n, 2)),
+            rng.uniform(*profile.height_m, n),
+        ]
+    )
+    return MagneticField(
+        earth_field(profile),
+        pos.reshape(n, 3),
+        _moments(rng, n, profile.room_moment_am2, profile.moment_spread),
+        profile.source_radius_m,
+    )
 
 
-def near_sources(profile: FieldProfile, rng: np.random.Generator, xy: tuple[float, float],
-                 heading_deg: float) -> tuple[Array, Array]:
+def near_sources(
+    profile: FieldProfile, rng: np.random.Generator, xy: tuple[float, float], heading_deg: float
+) -> tuple[Array, Array]:
     """Positions and moments of the objects in front of a subject standing at ``xy`` facing ``heading_deg``."""
     n = profile.n_near if profile.near_moment_am2 > 0 else 0
     ang = np.deg2rad(heading_deg) + rng.uniform(-0.9, 0.9, n)

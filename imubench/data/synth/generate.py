@@ -95,9 +95,17 @@ def _default_jobs(scale: float) -> int:
     return available_cores()
 
 
-def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCALE, seed: int = 0,
-                     progress: bool = True, profile: HardwareProfile | None = None,
-                     jobs: int | None = None, hardware: str = "profile") -> Path:
+def generate_dataset(
+    name: str,
+    path: Path,
+    *,
+    scale: float | str = DEFAULT_SCALE,
+    seed: int = 0,
+    progress: bool = True,
+    profile: HardwareProfile | None = None,
+    jobs: int | None = None,
+    hardware: str = "profile",
+) -> Path:
     """Simulate ``name`` ("synth-ergowear" or "synth-mtwawinda") and write it to ``path`` (HDF5, atomic).
 
     Trials are simulated by ``jobs`` worker processes (default: the available cores unless the scale is
@@ -180,5 +188,12 @@ def generate_dataset(name: str, path: Path, *, scale: float | str = DEFAULT_SCAL
     return path
 
 
-__all__ = ["DEFAULT_SCALE", "GENERATOR_VERSION", "SMALL_SCALE", "data_version", "generate_dataset",
-           "resolve_scale", "variant_profile"]
+__all__ = [
+    "DEFAULT_SCALE",
+    "GENERATOR_VERSION",
+    "SMALL_SCALE",
+    "data_version",
+    "generate_dataset",
+    "resolve_scale",
+    "variant_profile",
+]

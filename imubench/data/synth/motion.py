@@ -243,8 +243,16 @@ def _task(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array
     return out
 
 
-def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body,
-             impacts: list[tuple[float, int, float]], seg_index: dict[str, int]) -> Array:
+def _circuit(
+    ch: _Ch,
+    t: Array,
+    rng: np.random.Generator,
+    st: Style,
+    neutral: Array,
+    body: Body,
+    impacts: list[tuple[float, int, float]],
+    seg_index: dict[str, int],
+) -> Array:
     n = t.size
     dt = 1.0 / KNOT_RATE
     # Speed profile: walking with occasional pauses (smooth ramps), and a heading with turns.
@@ -314,7 +322,8 @@ def _circuit(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Ar
             # its specific force a DC part along the segment's vertical axis (issue 8 follow-up: Mahony heading drift).
             # On top, the legs lean into the lateral pelvis sway (GAIT_LEAN), so the feet do not slide sideways.
             out[:, ch.idx[f"{side}_upper_leg.abd"]] += (1 if side == "right" else -1) * (
-                GAIT_OBLIQUITY * a * obliquity + GAIT_LEAN * np.rad2deg(sway / leg))
+                GAIT_OBLIQUITY * a * obliquity + GAIT_LEAN * np.rad2deg(sway / leg)
+            )
         # Heel strike when the hip is most flexed (phase = π/2 mod 2π): a shock through the leg and trunk.
         strikes = np.flatnonzero(np.diff(np.floor((ph - np.pi / 2) / (2 * np.pi))) > 0)
         for k in strikes:
@@ -343,8 +352,9 @@ def _sequence(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: A
     return out
 
 
-def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body,
-            seg_index: dict[str, int]) -> Array:
+def _random(
+    ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body, seg_index: dict[str, int]
+) -> Array:
     n = t.size
     rate = KNOT_RATE
     off = len(ROOT_CHANNELS)
@@ -376,8 +386,20 @@ def _random(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Arr
     return out
 
 
-def _random_legs(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral: Array, body: Body,
-                 seg_index: dict[str, int], out: Array, noise: Array, half: Array, dx: Array, dy: Array) -> Array:
+def _random_legs(
+    ch: _Ch,
+    t: Array,
+    rng: np.random.Generator,
+    st: Style,
+    neutral: Array,
+    body: Body,
+    seg_index: dict[str, int],
+    out: Array,
+    noise: Array,
+    half: Array,
+    dx: Array,
+    dy: Array,
+) -> Array:
     """Legs of a standing subject in a "random" trial (in place, on ``out``); returns the pelvis's lateral offset.
 
     ``dx``/``dy`` are the pelvis sway (m) forward / to the left in its heading frame; the returned lateral
@@ -437,14 +459,22 @@ def _random_legs(ch: _Ch, t: Array, rng: np.random.Generator, st: Style, neutral
         fr_flex = st_flex + 0.25 * half[fl] * (noise[:, fl] + 1.2).clip(0, None)
         fr_knee = st_knee + 0.35 * half[kn] * (noise[:, kn] + 1.2).clip(0, None)
         planted = np.stack([st_flex, st_abd, st_rot, st_knee, st_dorsi, st_inv], -1)
-        lifted_pose = np.stack([fr_flex, st_abd + 0.5 * (fr[:, 1] - neutral[ab]), fr[:, 2], fr_knee, fr[:, 4],
-                                fr[:, 5]], -1)
+        lifted_pose = np.stack(
+            [fr_flex, st_abd + 0.5 * (fr[:, 1] - neutral[ab]), fr[:, 2], fr_knee, fr[:, 4], fr[:, 5]], -1
+        )
         out[:, [fl, ab, ro, kn, do, iv]] = planted + w[:, None] * (lifted_pose - planted)
     return dy
 
 
-def generate_motion(body: Body, sequence: str, duration: float, rng: np.random.Generator, style: Style,
-                    start_xy: tuple[float, float] = (0.0, 0.0), start_heading: float = 0.0) -> Motion:
+def generate_motion(
+    body: Body,
+    sequence: str,
+    duration: float,
+    rng: np.random.Generator,
+    style: Style,
+    start_xy: tuple[float, float] = (0.0, 0.0),
+    start_heading: float = 0.0,
+) -> Motion:
     """Motion of one trial: :data:`NPOSE_SECONDS` of N-pose, then ``duration`` s of ``sequence`` movement.
 
     ``start_xy`` (m) and ``start_heading`` (deg, about world z from north) place the subject in the room.

@@ -121,8 +121,8 @@ class HardwareProfile:
         zero = {
             f.name: 0.0
             for f in dataclasses.fields(self)
-            if f.type in ("float", float) and f.name not in ("fs", "wobble_hz", "gyr_range_dps", "acc_range_g",
-                                                             "mag_range_ut")
+            if f.type in ("float", float)
+            and f.name not in ("fs", "wobble_hz", "gyr_range_dps", "acc_range_g", "mag_range_ut")
         }
         zero["drop_burst"] = 1.0
         return dataclasses.replace(
@@ -136,8 +136,15 @@ class HardwareProfile:
         the segment is physics, not an error, and stays). Gyro readings are the mean rate over each sample
         interval, so integrating them reproduces the reference to float32 precision."""
         base = self.noise_free()
-        return dataclasses.replace(base, name=self.name + "-ideal", fs=60.0, resample=False, s2s="true",
-                                   gyro_bias_from_npose=False, acc_norm_from_npose=False)
+        return dataclasses.replace(
+            base,
+            name=self.name + "-ideal",
+            fs=60.0,
+            resample=False,
+            s2s="true",
+            gyro_bias_from_npose=False,
+            acc_norm_from_npose=False,
+        )
 
 
 #: Low-cost Ergowear garment: 9 InvenSense MPU9250 (gyro, acc) + AK8963 (mag) sensors, indoors.
@@ -190,8 +197,7 @@ MPU9250_GARMENT = HardwareProfile(
     s2s="trial",
     # Issue 8: the N-pose is done at the cleanest of 8 candidate spots (subjects calibrate in an open part of
     # the lab), while the workspace they reach or walk into keeps its desks, shelves and PCs.
-    field=FieldProfile(n_room=14, room_moment_am2=6.0, extent_m=3.5, n_near=2, near_moment_am2=3.0,
-                       start_candidates=8),
+    field=FieldProfile(n_room=14, room_moment_am2=6.0, extent_m=3.5, n_near=2, near_moment_am2=3.0, start_candidates=8),
 )
 
 #: High-end Xsens MTw Awinda: 17 factory-calibrated sensors at 60 Hz, outdoors, strapped tight.
@@ -227,8 +233,9 @@ MTW_AWINDA = HardwareProfile(
     gyro_bias_from_npose=False,
     acc_norm_from_npose=False,
     s2s="subject",
-    field=FieldProfile(n_room=10, room_moment_am2=15.0, extent_m=15.0, height_m=(0.2, 1.5), moment_spread=0.6,
-                       source_radius_m=0.3),
+    field=FieldProfile(
+        n_room=10, room_moment_am2=15.0, extent_m=15.0, height_m=(0.2, 1.5), moment_spread=0.6, source_radius_m=0.3
+    ),
 )
 
 PROFILES: dict[str, HardwareProfile] = {"synth-ergowear": MPU9250_GARMENT, "synth-mtwawinda": MTW_AWINDA}

@@ -146,8 +146,10 @@ def _sensor_kernel(q_seg, p_seg, s2s, q_slip, r, dp, wobble, q_sens, p_sens):  #
     for m in range(n):
         for i in range(n_seg):
             qs = (q_seg[m, i, 0], q_seg[m, i, 1], q_seg[m, i, 2], q_seg[m, i, 3])
-            s2s_t = qmul_tuple((s2s[i, 0], s2s[i, 1], s2s[i, 2], s2s[i, 3]),
-                          (q_slip[m, i, 0], q_slip[m, i, 1], q_slip[m, i, 2], q_slip[m, i, 3]))
+            s2s_t = qmul_tuple(
+                (s2s[i, 0], s2s[i, 1], s2s[i, 2], s2s[i, 3]),
+                (q_slip[m, i, 0], q_slip[m, i, 1], q_slip[m, i, 2], q_slip[m, i, 3]),
+            )
             q_sens[m, i, 0], q_sens[m, i, 1], q_sens[m, i, 2], q_sens[m, i, 3] = qmul_tuple(qs, s2s_t)
             v0, v1, v2 = qrotate_tuple(qs, r[i, 0] + dp[m, i, 0], r[i, 1] + dp[m, i, 1], r[i, 2] + dp[m, i, 2])
             p_sens[m, i, 0] = p_seg[m, i, 0] + v0 + wobble[m, i, 0]
@@ -167,9 +169,17 @@ def sensor_poses(body: Body, motion: Motion, sm: SensorMotion, t: Array) -> tupl
     dp = bspline.evaluate(sm.pos_knots, motion.spacing, t).reshape(t.size, S, 3)
     q_sens = np.empty_like(q_seg)
     p_sens = np.empty_like(p_seg)
-    _sensor_kernel(q_seg, p_seg, np.ascontiguousarray(sm.s2s, dtype=np.float64), rot.from_rotvec(rv),
-                   np.ascontiguousarray(sm.r, dtype=np.float64), np.ascontiguousarray(dp),
-                   _wobble_disp(sm.wobble, sm.wobble_hz, t, S), q_sens, p_sens)
+    _sensor_kernel(
+        q_seg,
+        p_seg,
+        np.ascontiguousarray(sm.s2s, dtype=np.float64),
+        rot.from_rotvec(rv),
+        np.ascontiguousarray(sm.r, dtype=np.float64),
+        np.ascontiguousarray(dp),
+        _wobble_disp(sm.wobble, sm.wobble_hz, t, S),
+        q_sens,
+        p_sens,
+    )
     return q_seg, p_seg, q_sens, p_sens
 
 
@@ -236,8 +246,9 @@ def ideal_readings(body: Body, motion: Motion, sm: SensorMotion, fieldm: Magneti
     # Acc: central second difference of the sensor position, plus gravity, in the sensor frame.
     dq = np.empty_like(q_sens)
     acc = np.empty_like(p_sens)
-    _gyr_acc_kernel(q_sens, q_sens_all[-1], p_sens, p_all[M:2 * M], p_all[2 * M:3 * M], ACC_STEP**2, G * UP[2],
-                    dq, acc)
+    _gyr_acc_kernel(
+        q_sens, q_sens_all[-1], p_sens, p_all[M : 2 * M], p_all[2 * M : 3 * M], ACC_STEP**2, G * UP[2], dq, acc
+    )
     dts = np.diff(np.concatenate([t[:1] - dt0, t]))
     gyr = rot.to_rotvec(dq) / dts[:, None, None]
     b = fieldm.at(p_sens).reshape(-1, 3)
@@ -247,8 +258,9 @@ def ideal_readings(body: Body, motion: Motion, sm: SensorMotion, fieldm: Magneti
     return IdealReadings(t, gyr, acc, mag, q_seg, p_seg, q_sens, p_sens)
 
 
-def draw_sensor_motion(body: Body, motion: Motion, profile: HardwareProfile, rng: np.random.Generator,
-                       mount_rot: Array, mount_r: Array) -> SensorMotion:
+def draw_sensor_motion(
+    body: Body, motion: Motion, profile: HardwareProfile, rng: np.random.Generator, mount_rot: Array, mount_r: Array
+) -> SensorMotion:
     """Slip, skin motion and wobble of every sensor for one trial, on top of the mounting ``(S, 4)``/``(S, 3)``."""
     K = motion.knots.shape[0]
     S = mount_rot.shape[0]
@@ -367,8 +379,9 @@ def _apply_gain(gain: Array, x: Array) -> Array:
     return out
 
 
-def measure(ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, rng: np.random.Generator,
-            fs: float) -> tuple[Array, Array, Array]:
+def measure(
+    ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, rng: np.random.Generator, fs: float
+) -> tuple[Array, Array, Array]:
     """Raw readings ``(acc m/s², gyr rad/s, mag µT)`` ``(M, S, 3)``: gains, biases, noise, saturation."""
     M, S, _ = ideal.acc.shape
     bw = np.sqrt(fs / 2.0)
@@ -382,8 +395,11 @@ def measure(ideal: IdealReadings, dev: DeviceErrors, profile: HardwareProfile, r
     mag = _apply_gain(dev.mag_gain, ideal.mag) + dev.hard_iron
     mag += profile.mag_noise_ut * rng.standard_normal((M, S, 3))
     gr = np.deg2rad(profile.gyr_range_dps)
-    return (np.clip(acc, -profile.acc_range_g * G, profile.acc_range_g * G), np.clip(gyr, -gr, gr),
-            np.clip(mag, -profile.mag_range_ut, profile.mag_range_ut))
+    return (
+        np.clip(acc, -profile.acc_range_g * G, profile.acc_range_g * G),
+        np.clip(gyr, -gr, gr),
+        np.clip(mag, -profile.mag_range_ut, profile.mag_range_ut),
+    )
 
 
 def hard_iron_drift(profile: HardwareProfile, rng: np.random.Generator, t: Array, t0: float, S: int) -> Array:

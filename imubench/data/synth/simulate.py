@@ -115,14 +115,23 @@ def _drops(profile: HardwareProfile, n: int, rng: np.random.Generator) -> NDArra
     starts = np.flatnonzero(rng.random(n) < profile.drop_rate)
     for s in starts:
         length = min(int(rng.geometric(1.0 / max(profile.drop_burst, 1.0))), 30)
-        ok[max(s, 1): s + length] = False
+        ok[max(s, 1) : s + length] = False
     ok[-1] = True  # keep the end so the recording's length is known (the real parser truncates otherwise)
     return ok
 
 
-def preprocess_raw(acc: Array, gyr: Array, mag: Array, stamps: Array, received: NDArray[np.bool_],
-                   profile: HardwareProfile, ctx: SimContext, manual: Array, s2s: Array | None,
-                   segments: tuple[str, ...]) -> tuple[Array, Array, Array, Array, Array, slice]:
+def preprocess_raw(
+    acc: Array,
+    gyr: Array,
+    mag: Array,
+    stamps: Array,
+    received: NDArray[np.bool_],
+    profile: HardwareProfile,
+    ctx: SimContext,
+    manual: Array,
+    s2s: Array | None,
+    segments: tuple[str, ...],
+) -> tuple[Array, Array, Array, Array, Array, slice]:
     """The paper's pipeline on raw readings; returns ``acc (g), gyr, mag (norm), t_out, s2s, keep``.
 
     ``t_out`` are the 60 Hz output times (s, recorder clock) before trimming, ``keep`` the slice that drops
@@ -175,8 +184,9 @@ def _subject_s2s(ctx: SimContext, subj: Subject) -> Array:
     return subj.s2s_estimate
 
 
-def calibration_spot(fp: FieldProfile, room: MagneticField, rng: np.random.Generator,
-                     more: np.random.Generator | None = None) -> tuple[float, float]:
+def calibration_spot(
+    fp: FieldProfile, room: MagneticField, rng: np.random.Generator, more: np.random.Generator | None = None
+) -> tuple[float, float]:
     """Where a trial starts (m, NWU): the magnetically cleanest of ``fp.start_candidates`` random spots.
 
     Experimenters have subjects stand for the N-pose in an open part of the lab; spots are drawn within
