@@ -37,6 +37,12 @@ def main(argv: list[str] | None = None) -> pd.DataFrame:
     args = sys.argv[1:] if argv is None else argv
     source = Path(args[0]) if args else DEFAULT_SOURCE
     path = dataset_path("broad")
+    if not path.exists() and not source.is_dir():
+        # BROAD is public (CC BY 4.0); say where to get it instead of a traceback.
+        sys.exit(
+            f"no BROAD trial files at {source}: download BROAD (https://github.com/dlaidig/broad, its "
+            "data_hdf5 folder of *.hdf5 trials, CC BY 4.0) and run: python examples/broad_table.py PATH_TO_FILES"
+        )
     ds = Dataset(path if path.exists() else import_broad(source, progress=False))
     runs = REPRODUCTIONS + [(i.name, i.name, {}) for i in list_estimators() if i.family in ("classical", "peer")]
     rows = []
