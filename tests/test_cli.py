@@ -171,3 +171,9 @@ def test_datasets_verify_fails_on_a_file_it_cannot_read(content: bytes, tmp_path
                           capture_output=True, text=True, env=env, cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "synth-mtwawinda_scale-1_seed-0.h5: UNREADABLE" in proc.stdout
+
+
+def test_estimators_list_shows_versions_and_defaults_as_written() -> None:
+    out = runner.invoke(app, ["estimators"]).output
+    line = next(row for row in out.splitlines() if row.startswith("| ekf-marg "))
+    assert "| 1.0 " in line and "mag_var=0.64," in line and "p0=1.0" in line

@@ -32,13 +32,23 @@ def estimators(
                     "name": r["name"],
                     "version": r["version"],
                     "family": r["family"],
-                    "parameters": ", ".join(f"{k}={v}" for k, v in r["params"].items()),
+                    "parameters": ", ".join(f"{k}={_value(v)}" for k, v in r["params"].items()),
                     "reference": r["reference"],
                 }
                 for r in rows
-            ]
+            ],
+            disable_numparse=True,  # versions are names ("1.0", "2"), not numbers to reformat as 1.00
         )
     )
+
+
+def _value(v: object) -> str:
+    """A default as a user would type it: the shortest text that reads back as the same float (0.64, not
+    0.6400000000000001: 0.8² computed in the source)."""
+    if isinstance(v, float):
+        text = f"{v:.12g}"
+        return text + ".0" if text.lstrip("-").isdigit() else text
+    return str(v)
 
 
 @app.command()
