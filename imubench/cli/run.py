@@ -120,9 +120,21 @@ def reproduce(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """The paper's classical-filter table beside ours on both synthetic datasets (means within ±25 %?)."""
+    from imubench.data.catalog import HARDWARE_VARIANTS
+    from imubench.errors import InputError, UnknownNameError
     from imubench.studies import reproduce as repro
     from imubench.studies import reproduce_nn
 
+    # Checked before anything is generated or locked: a bad option must cost nothing and leave nothing behind.
+    if hardware not in HARDWARE_VARIANTS:
+        raise UnknownNameError.of("hardware variant", hardware, HARDWARE_VARIANTS)
+    if budget and hardware != "profile":
+        raise InputError(
+            "--budget compares every hardware variant itself (ideal, noise-free, profile): drop --hardware"
+        )
+    bad_seeds = [s for s in seed if s < 0]
+    if bad_seeds:
+        raise InputError(f"--seed must be a non-negative dataset seed, got {bad_seeds[0]}")
     if budget:
         workers = None if jobs is None else resolve_jobs(jobs)
         bf = repro.budget(scale=parse_scale(scale), seed=seed[0], jobs=workers, progress=fmt is Format.table)
