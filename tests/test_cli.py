@@ -180,3 +180,21 @@ def test_estimators_list_shows_versions_and_defaults_as_written() -> None:
     out = runner.invoke(app, ["estimators"]).output
     line = next(row for row in out.splitlines() if row.startswith("| ekf-marg "))
     assert "| 1.0 " in line and "mag_var=0.64," in line and "p0=1.0" in line
+
+
+def test_a_stopped_generation_leaves_no_partial_file(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    env = {**os.environ, "IMUBENCH_HOME": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-c", "from imubench.cli import main; main()", "generate",
+                             "synth-mtwawinda", "-j", "1"], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    folder = tmp_path / "datasets" / "synth-mtwawinda"
+    deadline = time.monotonic() + 60
+    while not list(folder.glob("*.tmp")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert list(folder.glob("*.tmp")), "the generation never started writing"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    assert not list(folder.glob("*.tmp")) and not list(folder.glob("*.h5"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import typer
@@ -23,6 +24,9 @@ def main() -> None:
     one line on stderr and exit code 2; any other exception is a bug and keeps its traceback."""
     from imubench.errors import ImubenchError
 
+    # A stop request (SIGTERM: a scheduler, `timeout`, `kill`) unwinds like Ctrl-C, so every atomic write removes
+    # its partial file (a stopped generation left a 427 MB .h5.tmp) and every lock is released.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
         app()
     except ImubenchError as err:
