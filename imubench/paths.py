@@ -77,6 +77,18 @@ AREAS: dict[str, Area] = {a.name: a for a in (
 )}  # fmt: skip
 
 
+#: Where the local leaderboard lives instead of ``<data home>/leaderboard`` when set.
+LEADERBOARD_ENV = "IMUBENCH_LEADERBOARD"
+
+
+def area_path(name: str, root: Path) -> Path:
+    """Where the area ``name`` of the data home ``root`` is: ``root / name``, except the local leaderboard when
+    ``$IMUBENCH_LEADERBOARD`` moves it (so ``imubench home`` sizes and clears the board that is really used)."""
+    if name == "leaderboard" and os.environ.get(LEADERBOARD_ENV):
+        return Path(os.environ[LEADERBOARD_ENV]).expanduser()
+    return root / name
+
+
 def area(name: str) -> Area:
     """The :data:`AREAS` entry ``name``; :class:`~imubench.errors.UnknownNameError` (with close names) otherwise."""
     from imubench.errors import UnknownNameError
@@ -98,7 +110,7 @@ def area_usage(home: Path | None = None) -> list[dict[str, Any]]:
                     and not p.name.startswith(".")) if root.is_dir() else []  # fmt: skip
     rows: list[dict[str, Any]] = []
     for name in [*AREAS, *others]:
-        path = root / name
+        path = area_path(name, root)
         files = _files(path)
         info = AREAS.get(name, Area(name, "not an imubench area (left as it is)", False))
         rows.append({"name": name, "files": len(files), "bytes": sum(f.stat().st_size for f in files),
@@ -116,11 +128,11 @@ def clear_area(name: str, home: Path | None = None) -> int:
 
     area(name)
     root = home if home is not None else data_home()
-    path = root / name
+    path = area_path(name, root)
     if not path.exists():
         return 0
     freed = sum(f.stat().st_size for f in _files(path))
-    doomed = root / f".{name}.deleting-{os.getpid()}"
+    doomed = path.parent / f".{name}.deleting-{os.getpid()}"
     try:
         path.rename(doomed)
         shutil.rmtree(doomed)

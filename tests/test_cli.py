@@ -164,6 +164,20 @@ def test_home_sizes_each_area_and_clears_only_what_is_named(isolated_home: Path)
     assert not [p for p in isolated_home.iterdir() if p.name.startswith(".")]  # nothing left half deleted
 
 
+def test_home_sizes_and_clears_the_leaderboard_where_imubench_leaderboard_puts_it(
+    isolated_home: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    board = tmp_path / "elsewhere" / "board"
+    (board / "entries" / "d").mkdir(parents=True)
+    (board / "entries" / "d" / "e.json").write_bytes(b"e" * 500)
+    monkeypatch.setenv("IMUBENCH_LEADERBOARD", str(board))
+    code, out, _ = run("home", "--format", "json")
+    areas = {a["name"]: a for a in json.loads(out)["areas"]}
+    assert code == 0 and areas["leaderboard"]["bytes"] == 500 and areas["leaderboard"]["path"] == str(board)
+    code, _, err = run("home", "--clear", "leaderboard", "-y")
+    assert code == 0 and "500 B freed" in err and not board.exists()
+
+
 @pytest.mark.parametrize("content", [b"", b"\x89HDF\r\n\x1a\n truncated"])
 def test_datasets_verify_fails_on_a_file_it_cannot_read(content: bytes, tmp_path: Path) -> None:
     broken = tmp_path / "datasets" / "synth-mtwawinda" / "synth-mtwawinda_scale-1_seed-0.h5"

@@ -15,14 +15,14 @@ from typing import Any
 
 from imubench.errors import ImubenchError, ProblemsError
 from imubench.io import atomic_write_json, clean_stale_tmp, file_lock
-from imubench.paths import data_home, safe_name
+from imubench.paths import LEADERBOARD_ENV, data_home, safe_name
 from imubench.results import (
     Result,
     jsonable,
 )
 from imubench.sysinfo import source_root
 
-ENV_VAR = "IMUBENCH_LEADERBOARD"
+ENV_VAR = LEADERBOARD_ENV
 
 
 REFERENCE_ENV_VAR = "IMUBENCH_REFERENCE_LEADERBOARD"
