@@ -44,3 +44,16 @@ def test_time_plot_has_a_line_per_segment(result) -> None:  # type: ignore[no-un
     assert labels == [s["segment"] for s in result.per_segment]
     with pytest.raises(KeyError, match="not in the predictions"):
         qad_time_figure(result, trial="nope")
+
+
+def test_results_with_other_parameters_never_overwrite_each_others_pictures(tmp_path: Path) -> None:
+    from test_results import ToyTilt, make_toy_dataset
+
+    from imubench.harness import evaluate as run
+
+    ds = make_toy_dataset(tmp_path / "toy.h5")
+    a = run(ToyTilt(yaw_deg=5.0), ds, progress=False, out_dir=tmp_path / "a")
+    b = run(ToyTilt(yaw_deg=9.0), ds, progress=False, out_dir=tmp_path / "b")
+    pa = plot_result(a.files["result"], out_dir=tmp_path / "plots")
+    pb = plot_result(b.files["result"], out_dir=tmp_path / "plots")
+    assert not set(pa) & set(pb) and all(p.exists() for p in pa + pb)

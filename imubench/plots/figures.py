@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from imubench import metrics
 from imubench.errors import InputError
-from imubench.plots.source import as_result, default_dir, result_stem, trial_estimate
+from imubench.plots.source import as_result, default_dir, params_label, result_stem, trial_estimate
 from imubench.results import Result
 
 
@@ -40,7 +40,7 @@ def boxplot_figure(result: Result | str | os.PathLike[str]) -> Figure:
     ax.tick_params(axis="x", labelrotation=45)
     s = r.summary
     ax.set_title(f"{r.name} on {r.dataset['name']} ({r.split['name']}): QAD {s['qad_mean_deg']:.2f} ± "
-                 f"{s['qad_std_deg']:.2f}°  (whiskers 5-95 %)", fontsize=10)  # fmt: skip
+                 f"{s['qad_std_deg']:.2f}°  (whiskers 5-95 %)\n{params_label(r)}", fontsize=9)  # fmt: skip
     ax.grid(axis="y", alpha=0.3)
     return fig
 
@@ -66,7 +66,7 @@ def qad_time_figure(result: Result | str | os.PathLike[str], trial: str | None =
     ax.set_xlabel("time (s)")
     ax.set_ylabel("QAD (°)")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"{r.name} on {r.dataset['name']}, trial {trial}", fontsize=10)
+    ax.set_title(f"{r.name} on {r.dataset['name']}, trial {trial}\n{params_label(r)}", fontsize=9)
     ax.legend(fontsize=7, ncol=1 + len(tr.segments) // 12, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     return fig

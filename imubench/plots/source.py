@@ -55,14 +55,25 @@ def trial_estimate(result: Result | str | os.PathLike[str], trial: str | None = 
     return r, tr, np.asarray(arrays[trial], np.float64)
 
 
+def params_label(r: Result) -> str:
+    """The estimator's parameters as a short line for a title (``beta=0.1, ...``; weights paths left out)."""
+    params = {k: v for k, v in (r.estimator.get("params") or {}).items() if k != "weights"}
+    return ", ".join(f"{k}={v}" for k, v in sorted(params.items()))
+
+
 def result_stem(r: Result) -> str:
-    """File-name stem shared by every picture of one result: estimator, version, dataset and its hash, split."""
+    """File-name stem shared by every picture of one result: estimator, version, a hash of its parameters (two
+    results of one estimator with other parameters never overwrite each other's pictures), dataset and its
+    hash, split."""
+    import hashlib
+    import json
+
     from imubench.paths import safe_name  # every part safe: no name can write outside the plots folder
 
-    return "__".join(
-        safe_name(x)
-        for x in (r.name, r.estimator["version"], f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"])
-    )
+    blob = json.dumps(r.estimator.get("params") or {}, sort_keys=True, default=repr)
+    params = "p-" + hashlib.sha256(blob.encode()).hexdigest()[:8]
+    parts = (r.name, r.estimator["version"], params, f"{r.dataset['name']}-{r.dataset['sha256'][:12]}", r.split["name"])
+    return "__".join(safe_name(x) for x in parts)
 
 
 def default_dir(result: Result | str | os.PathLike[str]) -> Path:
