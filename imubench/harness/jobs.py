@@ -44,6 +44,10 @@ class JobFailure:
         return f"{self.estimator} on {self.dataset} trial {self.trial}: {self.error}"
 
 
+#: Exceptions (by class name: joblib's loky backend) that mean a worker process died and took the pool with it.
+WORKER_DEATHS = ("TerminatedWorkerError", "BrokenProcessPool")
+
+
 class EvaluationError(ImubenchError, RuntimeError):
     """One or more jobs of an evaluation failed; ``failures`` lists them."""
 
@@ -217,12 +221,22 @@ def run_jobs(
     it = run_calls(run_job, todo, options=options)
     with tqdm(total=len(calls), initial=len(calls) - len(todo), disable=not progress, file=sys.stderr,
               desc="jobs (estimator x trial)", unit="job", leave=False) as bar:  # fmt: skip
-        for out in it:
-            key = (out.key, out.dataset_sha256, out.trial)
-            spec, ds = by_key[key]
-            if out.error is None and cache:
-                _save_cached(job_cache_path(spec, ds, out.trial), out)
-            stats.n_computed += 1
-            done[key] = out
-            bar.update(1)
+        try:
+            for out in it:
+                key = (out.key, out.dataset_sha256, out.trial)
+                spec, ds = by_key[key]
+                if out.error is None and cache:
+                    _save_cached(job_cache_path(spec, ds, out.trial), out)
+                stats.n_computed += 1
+                done[key] = out
+                bar.update(1)
+        except Exception as err:
+            if type(err).__name__ not in WORKER_DEATHS:
+                raise
+            # A worker that died (os._exit, a crash, the out-of-memory killer) takes the pool with it: name the
+            # jobs that did not finish, as failures of the evaluation; the finished ones are cached for a rerun.
+            lost = [JobFailure(s.name, d.name, t, f"a worker process died ({type(err).__name__}) before this job "
+                               "finished; finished jobs are cached, so a rerun resumes")
+                    for (k, sha, t), (s, d) in by_key.items() if (k, sha, t) not in done]  # fmt: skip
+            raise EvaluationError(lost) from err
     return done
