@@ -93,3 +93,12 @@ def test_network_sizes_must_be_positive_integers(params: dict) -> None:
 def test_micro_batch_must_be_positive(small, tmp_path: Path, micro: int) -> None:
     with pytest.raises(InputError, match="micro_batch must be a positive number"):
         train("lstm", small, CFG, out_dir=tmp_path, model_params={"hidden": 4}, log=None, micro_batch=micro)
+
+
+def test_nan_weights_with_a_matching_hash_are_refused_as_bad_weights(tmp_path: Path) -> None:
+    from imubench.training import load_weights, save_weights
+
+    state = {"w": torch.tensor([1.0, float("nan")]), "steps": torch.tensor([3])}
+    path = save_weights(tmp_path / "w.pt", state, {"model": {"name": "x"}})
+    with pytest.raises(InputError, match="holds NaN or infinite values \\(in 'w'\\): the training diverged"):
+        load_weights(path)

@@ -82,4 +82,9 @@ def load_weights(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tensor],
         raise InputError(f"weights file {path} is not a plain state_dict of tensors: {err}") from None
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise InputError(f"weights file {path} must hold a state_dict (names -> tensors)")
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:  # else the first sign would be a NaN orientation, reported far from its cause
+        more = f" and {len(bad) - 1} more tensors" if len(bad) > 1 else ""
+        raise InputError(f"weights file {path} holds NaN or infinite values (in {bad[0]!r}{more}): the training "
+                         "diverged")  # fmt: skip
     return state, prov
