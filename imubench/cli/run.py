@@ -26,6 +26,11 @@ def evaluate(
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
+    job_timeout: float | None = typer.Option(
+        None,
+        "--job-timeout",
+        help="seconds one trial may take; a trial that runs longer fails with a clear error (a hanging estimator)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Run one estimator over a split; write predictions and result files; print the summary."""
@@ -43,6 +48,7 @@ def evaluate(
         scheduler=scheduler,
         progress=fmt is Format.table,
         scale=parse_scale(scale),
+        job_timeout=job_timeout,
     )
     if fmt is Format.json:
         emit_json(result.to_dict())

@@ -77,11 +77,14 @@ def default_jobs(jobs: int | None) -> int:
 class RunOptions:
     """Where :func:`run_calls` runs its calls: ``backend`` ``"local"`` (this process when ``jobs`` is 1, else
     ``jobs`` worker processes; None: the available cores) or ``"dask"`` (``scheduler``: an address or a
-    ``distributed.Client`` of a running cluster)."""
+    ``distributed.Client`` of a running cluster). ``job_timeout`` (seconds, None: none) bounds each harness job:
+    one that runs longer fails with a clear error and the others go on (local backend; a job stuck inside
+    compiled code is stopped when it next returns to Python)."""
 
     backend: str = "local"
     jobs: int | None = 1
     scheduler: Any = None
+    job_timeout: float | None = None
 
 
 def run_calls(fn: Callable[..., Any], calls: list[tuple[Any, ...]], *, options: RunOptions) -> Iterator[Any]:

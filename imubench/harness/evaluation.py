@@ -4,12 +4,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from imubench.errors import InputError
 from imubench.estimators.recipe import EstimatorSpec, resolve_estimator
 from imubench.harness.backends import RunOptions, allow_worker_caches, default_jobs
 from imubench.harness.jobs import EvaluationError, JobFailure, JobOutput, JobStats, run_jobs
@@ -114,7 +116,7 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
     calls = [
         (spec, ds, tid) for spec, ds in specs_and_datasets if (spec.key, ds.sha256) in probes for tid in ds.split(split)
     ]
-    local = RunOptions(backend, default_jobs(jobs), options.scheduler) if backend == "local" else options
+    local = dataclasses.replace(options, jobs=default_jobs(jobs)) if backend == "local" else options
     done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
     phases["jobs"] = time.perf_counter() - t1
     t2 = time.perf_counter()
@@ -188,6 +190,13 @@ def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dic
     return results
 
 
+def _check_timeout(seconds: float | None) -> float | None:
+    if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, int | float)
+                                or not 0 < seconds < 1e7):  # fmt: skip
+        raise InputError(f"job_timeout must be a positive number of seconds, got {seconds!r}")
+    return None if seconds is None else float(seconds)
+
+
 def evaluate(
     estimator_or_name: Any,
     dataset: Any,
@@ -201,6 +210,7 @@ def evaluate(
     out_dir: str | os.PathLike[str] | None = None,
     cache: bool = False,
     scale: Any = None,
+    job_timeout: float | None = None,
 ) -> Result:
     """Run one estimator over ``split`` of ``dataset`` and score it; writes result + predictions files.
 
@@ -209,7 +219,7 @@ def evaluate(
     (default ``results_dir()/<dataset>``); ``Result.files`` names them. Quaternions are w, x, y, z,
     segment -> NWU world; errors in degrees; latency in ms per full-body sample. Raises
     :class:`StreamMismatchError` when ``estimate`` differs from stepping, :class:`EvaluationError` when a
-    job fails.
+    job fails; ``job_timeout`` (seconds per trial, None: none) turns a hanging estimator into such a failure.
     """
     from imubench.data.catalog import open_dataset
 
@@ -219,7 +229,7 @@ def evaluate(
     results, _, _ = run_pairs(
         [(spec, ds)],
         split,
-        options=RunOptions(backend, jobs, scheduler),
+        options=RunOptions(backend, jobs, scheduler, job_timeout=_check_timeout(job_timeout)),
         stream_check=stream_check,
         progress=progress,
         cache=cache,

@@ -8,10 +8,13 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import signal
 import sys
+import threading
 import time
 import traceback
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,17 +92,48 @@ def trial_inputs(trial: Any) -> tuple[NDArray[np.float64], ...]:
             np.array(trial.mag, np.float64), trial.dt())  # fmt: skip
 
 
+class JobTimeout(Exception):
+    """A job ran past its time limit (raised inside the estimator by the alarm, caught as the job's failure)."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`JobTimeout` in this thread after ``seconds`` (None: no limit). Needs the main thread of its
+    process (every local worker and a one-process run); elsewhere (Dask's worker threads) it sets no limit."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        raise JobTimeout(f"the job ran past its time limit of {seconds:g} s (job_timeout); the estimator hangs or "
+                         "is far slower than expected")  # fmt: skip
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool = True,
-            parent_pid: int | None = None) -> JobOutput:  # fmt: skip
+            timeout: float | None = None, parent_pid: int | None = None) -> JobOutput:  # fmt: skip
     """Run one estimator over one trial (in whatever process this is called); never raises.
 
     With ``causality`` and an ``estimate`` fast path, the whole-trial prefix check of
     :mod:`imubench.estimators.causality` runs at a seeded cut point of this trial; a look-ahead fails the job.
-    ``parent_pid`` (local worker processes): the worker exits when that process dies.
+    ``timeout`` (seconds) bounds the job (:func:`time_limit`). ``parent_pid`` (local worker processes): the
+    worker exits when that process dies.
     """
     if parent_pid is not None:
         exit_with_parent(parent_pid)
     allow_worker_caches()
+    with time_limit(timeout):
+        return _run_job(spec, dataset, trial_id, causality)
+
+
+def _run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool) -> JobOutput:
     try:
         trial = getattr(dataset, "shared_trial", dataset.trial)(trial_id)  # every estimator reads the same trials
         est = spec.build()
@@ -214,10 +248,10 @@ def run_jobs(
         if out is not None:
             done[(spec.key, ds.sha256, tid)] = out
         else:
-            todo.append((spec, ds, tid, causality))
+            todo.append((spec, ds, tid, causality, options.job_timeout))
     stats.n_jobs += len(calls)
     stats.n_cached += len(calls) - len(todo)
-    by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, _ in todo}
+    by_key = {(s.key, d.sha256, t): (s, d) for s, d, t, *_ in todo}
     it = run_calls(run_job, todo, options=options)
     with tqdm(total=len(calls), initial=len(calls) - len(todo), disable=not progress, file=sys.stderr,
               desc="jobs (estimator x trial)", unit="job", leave=False) as bar:  # fmt: skip
