@@ -64,7 +64,8 @@ def test_tune_picks_the_lowest_mean_error(tmp_path: Path) -> None:
     # The table's mean equals the mean of the per-trial values it was built from.
     sub = res.per_trial[res.per_trial["beta"] == res.best_params["beta"]]
     assert len(sub) == 2 and sub["total_rmse_deg"].mean() == pytest.approx(res.best_score)
-    assert "best" in format_result(res)
+    text = format_result(res)
+    assert "best" in text and "over 2 trials" in text and "2.0000" not in text  # the count, not a float column
 
 
 def test_tune_refuses_test_when_other_splits_exist(tmp_path: Path) -> None:

@@ -186,10 +186,13 @@ def tune(estimator: str, dataset: Any, split: str, grid: Mapping[str, Sequence[f
 def format_result(result: TuneResult, top: int | None = 20) -> str:
     """Markdown table of the grid (best ``top`` rows) with the chosen parameters and the label."""
     shown = result.table if top is None else result.table.head(top)
+    # The trial count is one number for the whole grid: said once in the heading, not as a float column (the
+    # table's floats are printed to 4 places, and a shared row array would print 20 as 20.0000).
+    n_trials = int(shown["n_trials"].iloc[0]) if "n_trials" in shown and len(shown) else 0
     lines = [
         f"tune {result.estimator} on {result.dataset}:{result.split} "
-        f"({len(result.table)} grid points, mean per-trial RMSE in deg)",
-        shown.to_markdown(index=False, floatfmt=".4f"),
+        f"({len(result.table)} grid points over {n_trials} trials, mean per-trial RMSE in deg)",
+        shown.drop(columns=["n_trials"], errors="ignore").to_markdown(index=False, floatfmt=".4f"),
         f"best: {result.best_params}  mean total RMSE {result.best_score:.4f} deg",
     ]
     if result.label:
