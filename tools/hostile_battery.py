@@ -8,7 +8,7 @@ Every case runs in-process through :func:`imubench.cli.main` with a snapshot of 
 and the leaderboard before and after. Each case is classified: ``one-line`` (exit 2, one ``error:`` line, no
 traceback), ``usage`` (click's own message for a malformed option or argument, exit 2), ``traceback`` (any
 exception escaping ``main``), ``ok`` (exit 0), and ``changed`` (a rejected case that altered a byte on disk).
-The figures of issue 12 come from here.
+The figures of issues 12 and 30 come from here (``cases_iii``: fresh probes of issue 30's classes).
 """
 
 from __future__ import annotations
@@ -107,6 +107,12 @@ def files(tmp: Path) -> dict[str, Path]:
         h["movement"] = np.ones(400)
     f["a_file"] = tmp / "a_file"
     f["a_file"].write_text("x")
+    # Hardening III (issue 30): training run folders with nothing, a damaged or a non-file checkpoint.
+    for name in ("run_empty", "run_random_ckpt", "run_dir_ckpt"):
+        f[name] = tmp / name
+        f[name].mkdir()
+    (f["run_random_ckpt"] / "checkpoint.pt").write_bytes(np.random.default_rng(2).bytes(3000))
+    (f["run_dir_ckpt"] / "checkpoint.pt").mkdir()
     return f
 
 
@@ -169,6 +175,38 @@ def cases(f: dict[str, Path]) -> list[tuple[str, list[str]]]:
     ]
 
 
+def cases_iii(f: dict[str, Path]) -> list[tuple[str, list[str]]]:
+    """Fresh probes of the classes issue 30 found (its own reproductions are tests; these inputs are new)."""
+    e, d, s = "madgwick-marg", ["-d", "synth-ergowear"], ["--scale", "small"]
+    t = ["train", "lstm", *d, *s, "--epochs", "1"]
+    return [
+        ("boolean parameter not a boolean", ["evaluate", e, *d, *s, "-p", "broad_compat=nope"]),
+        ("number parameter not a number", ["evaluate", e, *d, *s, "-p", "beta=fast"]),
+        ("boolean of a learned estimator", ["evaluate", "lstm", *d, *s, "-p", "allow_other_dataset=perhaps"]),
+        ("train hidden 0", [*t, "-p", "hidden=0"]),
+        ("train layers -2", [*t, "-p", "layers=-2"]),
+        ("train hidden 2.5", [*t, "-p", "hidden=2.5"]),
+        ("train gate text", ["train", "comp-lstm", *d, *s, "-p", "gate=sometimes", "--dry-run"]),
+        ("train micro-batch 0", [*t, "--micro-batch", "0"]),
+        ("train micro-batch -7", [*t, "--micro-batch", "-7"]),
+        ("resume with nothing to resume", [*t, "--resume", "--out", str(f["run_empty"])]),
+        ("resume a random-bytes checkpoint", [*t, "--resume", "--out", str(f["run_random_ckpt"])]),
+        ("resume a checkpoint that is a folder", [*t, "--resume", "--out", str(f["run_dir_ckpt"])]),
+        ("start over a damaged run without --force", [*t, "--out", str(f["run_random_ckpt"])]),
+        ("--resume with --force", [*t, "--resume", "--force", "--out", str(f["run_empty"])]),
+        ("bench seconds inf", ["bench", "--seconds", "inf"]),
+        ("bench 1 GHz", ["bench", "--fs", "1e9"]),
+        ("animate dpi 10000", ["animate", "r.json", "--dpi", "10000"]),
+        ("animate fps -1", ["animate", "r.json", "--fps", "-1"]),
+        ("ablations unknown budget", ["study", "ablations", "--budget", "huge"]),
+        ("reproduce unknown hardware", ["reproduce", "--hardware", "nope"]),
+        ("reproduce negative seed", ["reproduce", "--seed", "-5"]),
+        ("job timeout 0", ["evaluate", e, *d, *s, "--job-timeout", "0"]),
+        ("job timeout nan", ["evaluate", e, *d, *s, "--job-timeout", "nan"]),
+        ("compare unknown resampling", ["compare", "nope-a", "nope-b", "--resampling", "people"]),
+    ]
+
+
 def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="imubench-battery-"))
     home, lb = tmp / "home", tmp / "lb"
@@ -184,7 +222,7 @@ def main() -> int:
     (tmp / "in").mkdir()
     f = files(tmp / "in")
     rows = []
-    for label, argv in cases(f):
+    for label, argv in cases(f) + cases_iii(f):
         before = snapshot(home, lb)
         kind, code, text = run(argv)
         changed = snapshot(home, lb) != before
