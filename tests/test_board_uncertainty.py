@@ -59,3 +59,28 @@ def test_rows_of_one_subject_get_a_note_not_an_interval(tmp_path: Path) -> None:
     (row,) = load_rows(board, reference=False)
     assert row.qad_ci95_low_deg is None and row.rank_group is None
     assert row.ci_note == "interval needs >= 2 subjects"
+
+
+def test_a_local_run_that_reproduces_its_reference_row_is_shown_once(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    toy = make_toy_dataset(tmp_path / "toy.h5", n_test=3)
+    ref_board, local_board = tmp_path / "ref", tmp_path / "local"
+    same = evaluate(ToyTilt(yaw_deg=3.0), toy, progress=False, out_dir=tmp_path / "a")
+    other = evaluate(ToyTilt(yaw_deg=3.0), toy, progress=False, out_dir=tmp_path / "b")
+    for board in (ref_board, local_board):
+        lb.write_entry(Result.from_dict(same.to_dict() | {"estimator": same.estimator | {"name": "same"}}),
+                       directory=board)  # fmt: skip
+    lb.write_entry(Result.from_dict(other.to_dict() | {"estimator": other.estimator | {"name": "drift"}}),
+                   directory=ref_board)  # fmt: skip
+    drifted = other.to_dict()
+    drifted["summary"] = drifted["summary"] | {"qad_mean_deg": drifted["summary"]["qad_mean_deg"] + 0.5}
+    lb.write_entry(Result.from_dict(drifted | {"estimator": other.estimator | {"name": "drift"}}),
+                   directory=local_board)  # fmt: skip
+    monkeypatch.setenv("IMUBENCH_REFERENCE_LEADERBOARD", str(ref_board))
+    rows = load_rows(local_board)
+    seen = sorted((r.name, r.board, r.local_check) for r in rows)
+    assert seen == [("drift", "local", "differs"), ("drift", "reference", "differs"),
+                    ("same", "reference", "reproduced")]  # fmt: skip
+    page = render(rows, "md")
+    assert "same ✓ reproduced locally" in page and "drift *(local)* ≠ local run differs" in page
+    assert {d["name"]: d["local_check"] for d in json.loads(render(rows, "json")) if d["board"] == "reference"} == {
+        "same": "reproduced", "drift": "differs"}  # fmt: skip

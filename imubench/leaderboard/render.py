@@ -33,7 +33,9 @@ full-body streaming `step`, in ms, on the machine named in the entry (— for su
 time what it did not run). Rows are ranked only within one dataset release (name, generator version, scale,
 seed, hardware variant: the same on every machine; content hashes differ between CPUs in last bits only and
 are kept as provenance). Reference rows are the committed board; rows marked *local* are your own runs and
-submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins.
+submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins. A local
+run that gives exactly the reference row's scores is folded into it (✓ reproduced locally); one that differs keeps
+its own row and both are marked (≠).
 95 % CI: subject-level bootstrap of the mean QAD (subjects resampled with replacement, then each drawn subject's
 trials), * marks an interval from fewer than 5 subjects: it cannot say how a new person will do. Rank groups
 (the "group" column): rows sorted by mean QAD; the best opens group 1, and each next row joins the current group
@@ -55,7 +57,16 @@ def _group_title(r: Row) -> str:
 
 
 def _label(r: Row) -> str:
-    return md_cell(r.name) + (" †" if r.flagged else "") + (" *(local)*" if r.board == LOCAL else "")
+    return (
+        md_cell(r.name)
+        + (" †" if r.flagged else "")
+        + (" *(local)*" if r.board == LOCAL else "")
+        + CHECK_MARKS.get(r.local_check, "")
+    )
+
+
+#: How a row shows its local counterpart (:attr:`Row.local_check`).
+CHECK_MARKS = {"reproduced": " ✓ reproduced locally", "differs": " ≠ local run differs"}
 
 
 def _md_rows(rows: list[Row]) -> list[list[str]]:

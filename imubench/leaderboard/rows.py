@@ -74,6 +74,10 @@ class Row:
     #: Rows of one group whose subject-level interval of the difference to the group's best includes 0 share a
     #: rank group (1 = best); None where no interval exists. ``rank`` stays the strict order by mean.
     rank_group: int | None = None
+    #: A reference row and a local run of the same estimator and version on the same release and split:
+    #: ``"reproduced"`` (the reference row, shown once: the local run gave the same scores), ``"differs"``
+    #: (both rows kept, each marked), ``""`` (no counterpart).
+    local_check: str = ""
 
 
 def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
@@ -140,6 +144,32 @@ def _uncertainty(group: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
         for i, g in zip(usable, groups, strict=True):
             out[i]["rank_group"] = g
     return out
+
+
+#: The scores two entries must share, exactly, for a local run to count as reproducing its reference row.
+REPRODUCED_FIELDS = ("qad_mean_deg", "qad_std_deg", "heading_rmse_deg", "inclination_rmse_deg", "pos_mean_cm",
+                     "n_samples", "n_values")  # fmt: skip
+
+
+def _merge_reproduced(entries: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], dict[int, str]]:
+    """Entries of one release and split with each local run that reproduces its reference row folded into it;
+    returns the entries kept and ``{id(entry): local_check}`` (see :attr:`Row.local_check`)."""
+    by_name: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
+    for d in entries:
+        by_name.setdefault((d["estimator"]["name"], str(d["estimator"]["version"])), {})[d["entry"]["board"]] = d
+    checks: dict[int, str] = {}
+    dropped: set[int] = set()
+    for pair in by_name.values():
+        ref, local = pair.get(REFERENCE), pair.get(LOCAL)
+        if ref is None or local is None:
+            continue
+        same = all(ref["summary"].get(k) == local["summary"].get(k) for k in REPRODUCED_FIELDS)
+        if same:
+            checks[id(ref)] = "reproduced"
+            dropped.add(id(local))
+        else:
+            checks[id(ref)] = checks[id(local)] = "differs"
+    return [d for d in entries if id(d) not in dropped], checks
 
 
 def _flagged(d: dict[str, Any]) -> bool:
@@ -215,8 +245,9 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
         groups.setdefault(g, []).append(d)
     rows = []
     for g in sorted(groups):
-        ds = sorted(groups[g], key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
-                                              d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
+        kept, checks = _merge_reproduced(groups[g])
+        ds = sorted(kept, key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
+                                         d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
         scored = [d for d in ds if d["summary"].get("qad_mean_deg") is not None]
         uncertainty = _uncertainty(ds)
         for i, d in enumerate(ds, 1):
@@ -236,6 +267,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 **dict(zip(("training_seeds", "seeds_qad_mean_deg", "seeds_qad_sd_deg"), _seed_spread(d),
                            strict=True)),
                 **uncertainty.get(i - 1, {}),
+                local_check=checks.get(id(d), ""),
             ))  # fmt: skip
     return rows
 
