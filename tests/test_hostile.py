@@ -87,7 +87,7 @@ def test_1_a_pickled_npz_is_refused_without_running_its_code(tmp_path: Path) -> 
     npz = tmp_path / "ErgowearDataset.npz"
     np.savez(npz, imus_acc=np.array([_Evil(marker)], dtype=object))
     before = snapshot(tmp_path)
-    with pytest.raises(errors.ImubenchError, match="pickled Python objects") as e:
+    with pytest.raises(errors.ImubenchError, match=r"refused global (io|builtins)\.open") as e:
         import_cip("ergowear", npz, dest=tmp_path / "out.h5", progress=False)
     assert str(npz) in one_line(e.value)
     after = snapshot(tmp_path)
