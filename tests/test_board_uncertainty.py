@@ -7,24 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_results import ToyTilt, make_toy_dataset, offset_predictions
+from test_results import ToyTilt, entry_from_predictions, make_toy_dataset, offset_predictions
 
 from imubench import leaderboard as lb
-from imubench.data import Dataset
 from imubench.harness import evaluate
 from imubench.leaderboard.render import render
 from imubench.leaderboard.rows import load_rows
-from imubench.results import Result, score_predictions
-
-
-def entry_from_predictions(ds: Dataset, preds: dict, name: str, out: Path) -> Result:
-    """A result of ``preds`` (trial -> (T, S, 4) quaternions) under the estimator name ``name``."""
-    base = evaluate(ToyTilt(), ds, progress=False, out_dir=out / name).to_dict()
-    scored = score_predictions(preds, ds, "test")
-    base.update(per_trial=scored["per_trial"], per_segment=scored["per_segment"])
-    base["summary"].update(scored["summary"])
-    base["estimator"]["name"] = name
-    return Result.from_dict(base)
+from imubench.results import Result
 
 
 def test_rows_show_subject_intervals_and_rank_groups(tmp_path: Path) -> None:

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_results import ToyTilt, make_toy_dataset, offset_predictions
+from test_results import ToyTilt, entry_from_predictions, make_toy_dataset, offset_predictions
 
 from imubench import leaderboard as lb
 from imubench.data import Dataset
 from imubench.harness import evaluate
 from imubench.leaderboard.compare import compare, format_comparison
-from imubench.results import Result, score_predictions
+from imubench.results import Result
 
 
 @pytest.fixture(scope="module")
@@ -21,12 +21,7 @@ def toy(tmp_path_factory: pytest.TempPathFactory) -> Dataset:
 
 
 def _from_preds(ds: Dataset, preds: dict, name: str) -> Result:
-    base = evaluate(ToyTilt(), ds, progress=False, out_dir=ds.path.parent / "base").to_dict()
-    sc = score_predictions(preds, ds, "test")
-    base.update(per_trial=sc["per_trial"], per_segment=sc["per_segment"])
-    base["summary"].update(sc["summary"])
-    base["estimator"]["name"] = name
-    return Result.from_dict(base)
+    return entry_from_predictions(ds, preds, name, ds.path.parent / "base")
 
 
 def test_known_offsets_give_exact_difference(toy: Dataset) -> None:

@@ -95,6 +95,19 @@ def offset_predictions(ds: Dataset, split: str, yaw_deg: float) -> dict[str, np.
     return {tid: rot.multiply(qz, ds.trial(tid).quat.astype(np.float64)) for tid in ds.split(split)}
 
 
+def entry_from_predictions(ds: Dataset, preds: dict[str, np.ndarray], name: str, out: Path) -> Result:
+    """A result of ``preds`` (trial -> (T, S, 4) w, x, y, z quaternions) under the estimator name ``name``: a
+    ToyTilt run's record with the scores of ``preds`` (for comparisons and boards with known differences)."""
+    from imubench.harness import evaluate
+
+    base = evaluate(ToyTilt(), ds, progress=False, out_dir=out / name).to_dict()
+    scored = score_predictions(preds, ds, "test")
+    base.update(per_trial=scored["per_trial"], per_segment=scored["per_segment"])
+    base["summary"].update(scored["summary"])
+    base["estimator"]["name"] = name
+    return Result.from_dict(base)
+
+
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory: pytest.TempPathFactory) -> Dataset:
     return make_toy_dataset(tmp_path_factory.mktemp("toy") / "toy.h5")

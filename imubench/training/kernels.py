@@ -270,6 +270,15 @@ def _blend(gw, gx, gy, gz, cw, cx, cy, cz, a):  # pragma: no cover
     return uw / norm, ux / norm, uy / norm, uz / norm
 
 
+@njit(cache=True, inline="always")
+def _gyro_step(k, qw, qx, qy, qz):  # pragma: no cover
+    """``k @ q``: one gyro step of the blend, ``k`` the ``(4, 4)`` right-multiplication matrix of the step."""
+    return (k[0, 0] * qw + k[0, 1] * qx + k[0, 2] * qy + k[0, 3] * qz,
+            k[1, 0] * qw + k[1, 1] * qx + k[1, 2] * qy + k[1, 3] * qz,
+            k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz,
+            k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz)  # fmt: skip
+
+
 @njit(cache=True)
 def blend_trial(m, g_glob, q0, alpha, out):  # pragma: no cover
     """The complementary blend over whole trials (``baselines.nn.recurrence``, inference): ``m`` ``(B, T, S, 4, 4)``
@@ -279,11 +288,7 @@ def blend_trial(m, g_glob, q0, alpha, out):  # pragma: no cover
         for s in range(g_glob.shape[2]):
             qw, qx, qy, qz = q0[b, s, 0], q0[b, s, 1], q0[b, s, 2], q0[b, s, 3]
             for t in range(g_glob.shape[1]):
-                k = m[b, t, s]
-                gw = k[0, 0] * qw + k[0, 1] * qx + k[0, 2] * qy + k[0, 3] * qz
-                gx = k[1, 0] * qw + k[1, 1] * qx + k[1, 2] * qy + k[1, 3] * qz
-                gy = k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz
-                gz = k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz
+                gw, gx, gy, gz = _gyro_step(m[b, t, s], qw, qx, qy, qz)
                 c = g_glob[b, t, s]
                 qw, qx, qy, qz = _blend(gw, gx, gy, gz, c[0], c[1], c[2], c[3], alpha[b, t, s])
                 out[b, t, s, 0], out[b, t, s, 1], out[b, t, s, 2], out[b, t, s, 3] = qw, qx, qy, qz
@@ -298,11 +303,7 @@ def blend_trial_train(m, g_glob, q0, alpha, out, gyro, flip, norm):  # pragma: n
         for s in range(g_glob.shape[2]):
             qw, qx, qy, qz = q0[b, s, 0], q0[b, s, 1], q0[b, s, 2], q0[b, s, 3]
             for t in range(g_glob.shape[1]):
-                k = m[b, t, s]
-                gw = k[0, 0] * qw + k[0, 1] * qx + k[0, 2] * qy + k[0, 3] * qz
-                gx = k[1, 0] * qw + k[1, 1] * qx + k[1, 2] * qy + k[1, 3] * qz
-                gy = k[2, 0] * qw + k[2, 1] * qx + k[2, 2] * qy + k[2, 3] * qz
-                gz = k[3, 0] * qw + k[3, 1] * qx + k[3, 2] * qy + k[3, 3] * qz
+                gw, gx, gy, gz = _gyro_step(m[b, t, s], qw, qx, qy, qz)
                 cw, cx, cy, cz = g_glob[b, t, s, 0], g_glob[b, t, s, 1], g_glob[b, t, s, 2], g_glob[b, t, s, 3]
                 flipped = gw * cw + gx * cx + gy * cy + gz * cz < 0
                 if flipped:
