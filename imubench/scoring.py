@@ -27,6 +27,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from imubench import metrics
+from imubench import rotations as rot
 from imubench.body import kinematics
 from imubench.errors import ProblemsError
 from imubench.memo import BytesBoundedCache
@@ -159,6 +160,10 @@ class SplitScorer:
             self.keypoints = kinematics.scored_keypoints(self.skeleton)
             self.pos_pooled = metrics.PooledStats(n_segments=len(self.keypoints))
             self.pos_errors: list[NDArray[np.float32]] = []  # (K-1, T) per trial (by keypoint), for the percentiles
+        self.joints = joints_of(self.segments)
+        if self.joints:
+            self.joint_pooled = metrics.PooledStats(n_segments=len(self.joints))
+            self.joint_errors: list[NDArray[np.float64]] = []  # (J, T) per trial (by joint)
 
     def add(self, trial: Any, q: ArrayLike, ref_positions: ArrayLike | None = None) -> dict[str, Any]:
         """Score one trial's ``(T, S, 4)`` estimates against ``trial.quat``; returns its per-trial row.
@@ -193,8 +198,30 @@ class SplitScorer:
             self.pos_errors.append(perr.astype(np.float32).T)
             v = perr[np.isfinite(perr)]
             row["pos_mean_cm"] = float(v.mean()) if v.size else float("nan")
+        if self.joints:
+            jerr = joint_errors(q, ref, self.joints)
+            self.joint_pooled.add(jerr)
+            self.joint_errors.append(jerr.T)
+            row["joint_qad_mean_deg"] = pooled_summary(jerr)["qad_mean_deg"]
         self.per_trial.append(row)
         return row
+
+    def _joint_rows(self) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """Pooled joint-angle summary (degrees) and one row per parent→child joint; empty without a tree."""
+        if not self.joints:
+            return {}, []
+        cols = _by_row(self.joint_errors, len(self.joints), np.float64)  # (J, N)
+        rows = []
+        for j, (parent, child) in enumerate(self.joints):
+            v = cols[j][np.isfinite(cols[j])]
+            mean = float(v.mean()) if v.size else float("nan")
+            std = float(v.std()) if v.size else float("nan")
+            median, p95 = _quantiles(v, 95) if v.size else (float("nan"),) * 2
+            rows.append({"parent": self.segments[parent], "child": self.segments[child], "n": int(v.size),
+                         "qad_mean_deg": mean, "qad_std_deg": std, "qad_median_deg": float(median),
+                         "qad_p95_deg": float(p95)})  # fmt: skip
+        p = self.joint_pooled
+        return {"joint_qad_mean_deg": p.mean, "joint_qad_std_deg": p.std, "joint_qad_rmse_deg": p.rmse}, rows
 
     def _position(self) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """Pooled position summary (cm) and one row per non-root keypoint; empty without a kinematic model."""
@@ -254,8 +281,32 @@ class SplitScorer:
             "n_trials": len(self.per_trial), "n_samples": self.n_samples, "n_values": p.count, "n_nan": p.n_nan,
         }  # fmt: skip
         pos_summary, per_keypoint = self._position()
-        return {"summary": {**summary, **pos_summary}, "per_trial": self.per_trial,
-                "per_segment": self._segment_rows(cols), "per_keypoint": per_keypoint}  # fmt: skip
+        joint_summary, per_joint = self._joint_rows()
+        return {"summary": {**summary, **pos_summary, **joint_summary}, "per_trial": self.per_trial,
+                "per_segment": self._segment_rows(cols), "per_keypoint": per_keypoint,
+                "per_joint": per_joint}  # fmt: skip
+
+
+def joints_of(segments: tuple[str, ...]) -> list[tuple[int, int]]:
+    """The ``(parent, child)`` segment indices of the kinematic tree of ``segments`` (the dataset's published
+    segment adjacency, :data:`imubench.data.segments.SEGMENT_SETS`); empty for a set without a tree."""
+    from imubench.data.segments import SEGMENT_SETS
+
+    for segment_set in SEGMENT_SETS.values():
+        if tuple(segment_set.segments) == tuple(segments):
+            return segment_set.adjacency()
+    return []
+
+
+def joint_errors(q_est: ArrayLike, q_ref: ArrayLike, joints: list[tuple[int, int]]) -> NDArray[np.float64]:
+    """Joint-angle errors ``(T, J)`` in degrees: the QAD between estimated and reference relative orientations
+    ``q_parent⁻¹ ⊗ q_child`` (w, x, y, z) of each ``(parent, child)`` joint. A rotation shared by every segment
+    (e.g. one heading offset of the whole body) cancels; an error of one segment shows only in its joints."""
+    est, ref = np.asarray(q_est, np.float64), np.asarray(q_ref, np.float64)
+    parent, child = [p for p, _ in joints], [c for _, c in joints]
+    rel_est = rot.multiply(rot.conjugate(est[:, parent]), est[:, child])
+    rel_ref = rot.multiply(rot.conjugate(ref[:, parent]), ref[:, child])
+    return metrics.qad(rel_est, rel_ref, degrees=True)
 
 
 def _by_row(chunks: list[NDArray[Any]], rows: int, dtype: type) -> NDArray[Any]:

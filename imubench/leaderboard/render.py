@@ -72,7 +72,7 @@ CHECK_MARKS = {"reproduced": " ✓ reproduced locally", "differs": " ≠ local r
 def _md_rows(rows: list[Row]) -> list[list[str]]:
     return [["—" if r.rank_group is None else str(r.rank_group), "—" if r.rank is None else str(r.rank), _label(r),
              md_cell(r.version), md_cell(r.family), f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}",
-             ci_cell(r), number_cell(r.heading_rmse_deg),
+             ci_cell(r), number_cell(r.joint_qad_mean_deg), number_cell(r.heading_rmse_deg),
              number_cell(r.inclination_rmse_deg), number_cell(r.pos_mean_cm),
              "—" if r.latency_ms_median is None
              else f"{number_cell(r.latency_ms_median, 4)} ± {number_cell(r.latency_ms_std, 4)}",
@@ -80,7 +80,7 @@ def _md_rows(rows: list[Row]) -> list[list[str]]:
 
 
 MD_HEADERS = ["group", "rank", "estimator", "version", "family", "QAD (°) mean ± std", "95 % CI (subjects)",
-              "heading RMSE (°)",
+              "joint-angle QAD (°)", "heading RMSE (°)",
               "inclination RMSE (°)", "position (cm)", "latency (ms)", "training seeds: test QAD (°) mean ± sd",
               "source", "board"]  # fmt: skip
 
@@ -99,6 +99,37 @@ def format_table(rows: list[Row]) -> str:
         parts.append(_group_title(g[0]) + "\n\n" + tabulate(_md_rows(g), headers=MD_HEADERS, tablefmt="github",
                                                           disable_numparse=True))  # fmt: skip
     return "\n\n".join(parts)
+
+
+def format_joint_section(rows: list[Row]) -> str:
+    """The joint-angle section: per dataset group, rows with a joint-angle score sorted by it (the orientation of
+    each segment relative to its parent, where heading-free 6D estimators compete on equal terms)."""
+    from tabulate import tabulate
+
+    groups: dict[tuple[str, ...], list[Row]] = {}
+    for r in rows:
+        if r.joint_qad_mean_deg is not None:
+            groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
+    parts = []
+    for g in groups.values():
+        ordered = sorted(g, key=lambda r: (r.joint_qad_mean_deg, r.name, r.version, r.board))
+        table = [[str(i), _label(r), md_cell(r.version), number_cell(r.joint_qad_mean_deg),
+                  number_cell(r.qad_mean_deg), number_cell(r.inclination_rmse_deg)]
+                 for i, r in enumerate(ordered, 1)]  # fmt: skip
+        first = g[0]
+        head = f"### Joint angles · {md_cell(first.dataset)} · release `{md_cell(first.release)}` · split {first.split}"
+        parts.append(head + "\n\n" + tabulate(table, headers=["rank", "estimator", "version", "joint-angle QAD (°)",
+                                                             "world QAD (°)", "inclination RMSE (°)"],
+                                               tablefmt="github", disable_numparse=True))  # fmt: skip
+    if not parts:
+        return ""
+    return (
+        "## Joint angles: each segment relative to its parent\n\nQAD between the estimated and the reference "
+        "q_parent⁻¹ ⊗ q_child for every parent→child joint of the dataset's kinematic tree, pooled over samples "
+        "and joints. A heading (or any rotation) shared by the whole body cancels, so 6D estimators without a "
+        "heading reference compete here on equal terms; read this section for joint angles (knee, elbow, "
+        "shoulder), the world QAD for orientation in the room.\n\n" + "\n\n".join(parts)
+    )
 
 
 def overview_key(r: Row) -> tuple[str, ...]:
@@ -159,6 +190,9 @@ def render(rows: list[Row], fmt: str = "md") -> str:
         body = format_table(rows)
         if overview:
             body = "## Overview\n\n" + overview + "\n\n" + body
+        joints = format_joint_section(rows)
+        if joints:
+            body = body + "\n\n" + joints
         return HEADER + "\n" + body + "\n"
     if fmt == "json":
         return json.dumps([jsonable(asdict(r)) for r in rows], indent=2, sort_keys=True) + "\n"

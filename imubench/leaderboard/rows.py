@@ -57,6 +57,8 @@ class Row:
     content_sha256: str
     #: Mean keypoint position error (cm; None for entries scored before positions, or bodies without a model).
     pos_mean_cm: float | None = None
+    #: Joint-angle QAD (degrees, pooled over samples and parent→child joints; None before joint scoring).
+    joint_qad_mean_deg: float | None = None
     release: str = ""
     release_ok: bool = True
     board: str = LOCAL
@@ -260,6 +262,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 qad_mean_deg=s.get("qad_mean_deg"), qad_std_deg=s.get("qad_std_deg"),
                 heading_rmse_deg=s.get("heading_rmse_deg"), inclination_rmse_deg=s.get("inclination_rmse_deg"),
                 pos_mean_cm=s.get("pos_mean_cm"),
+                joint_qad_mean_deg=s.get("joint_qad_mean_deg"),
                 latency_ms_median=s.get("latency_ms_median"), latency_ms_std=s.get("latency_ms_std"),
                 flagged=_flagged(d), date=d.get("date", ""), cpu=d.get("environment", {}).get("cpu"),
                 content_sha256=d["entry"].get("content_sha256", ""), release=g[1],

@@ -171,6 +171,8 @@ class Result:
     files: dict[str, Any] = field(default_factory=dict)
     #: Position error (cm) per non-root keypoint; empty for a segment set without a kinematic model.
     per_keypoint: list[dict[str, Any]] = field(default_factory=list)
+    #: Joint-angle error (degrees) per parent→child joint of the kinematic tree; empty without a tree.
+    per_joint: list[dict[str, Any]] = field(default_factory=list)
     conventions: dict[str, Any] = field(default_factory=lambda: dict(CONVENTION))
     suite_version: str = __version__
     schema_version: int = SCHEMA_VERSION
@@ -219,6 +221,7 @@ class Result:
             per_trial=scores["per_trial"],
             per_segment=scores["per_segment"],
             per_keypoint=scores["per_keypoint"],
+            per_joint=scores.get("per_joint", []),
             environment=environment(),
             date=datetime.now(UTC).isoformat(timespec="seconds"),
             wall_s=wall_s,

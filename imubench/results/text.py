@@ -44,5 +44,11 @@ def format_result(result: Result) -> str:
                  for r in result.per_keypoint]  # fmt: skip
         table += "\n\n" + tabulate(krows, headers=["keypoint", "mean (cm)", "median (cm)", "p95 (cm)"],
                                     tablefmt="github")  # fmt: skip
+    if result.per_joint:
+        jrows = [[f"{r['parent']} → {r['child']}", _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_median_deg")),
+                  _fmt(r.get("qad_p95_deg"))] for r in result.per_joint]  # fmt: skip
+        table += (f"\n\njoint angles (parent⁻¹ ⊗ child): QAD {_fmt(s.get('joint_qad_mean_deg'))} ± "
+                  f"{_fmt(s.get('joint_qad_std_deg'))} deg\n")  # fmt: skip
+        table += tabulate(jrows, headers=["joint", "mean (°)", "median (°)", "p95 (°)"], tablefmt="github")
     files = "".join(f"\n{kind}: {path}" for kind, path in sorted(result.files.items()) if path)
     return head + "\n\n" + table + ("\n" + files if files else "")
