@@ -96,6 +96,8 @@ def test_check_command_passes_for_a_baseline() -> None:
         (["study", "robustness", "-e", "user", "--trials", "1"], "no registered estimator has family 'user'"),
         (["study", "robustness", "-e", "integral", "--trials", "0"], "--trials must be a positive count"),
         (["study", "ablations", "--budget", "bogus"], "unknown budget 'bogus'"),
+        (["run-baselines", "-d", "synth-mtwawinda", "--scale", "small", "--job-timeout", "-3"],
+         "job_timeout must be a positive number of seconds"),
         (["reproduce", "--budget", "--hardware", "bogus"], "unknown hardware variant 'bogus'"),
         (["reproduce", "--budget", "--hardware", "ideal"], "--budget compares every hardware variant itself"),
         (["reproduce", "--seed", "-1"], "--seed must be a non-negative dataset seed, got -1"),
@@ -212,3 +214,10 @@ def test_a_stopped_generation_leaves_no_partial_file(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 143
     assert not list(folder.glob("*.tmp")) and not list(folder.glob("*.h5"))
+
+
+def test_evaluate_quiet_prints_one_line_and_no_progress() -> None:
+    code, out, err = run("evaluate", "madgwick-marg", "-d", "synth-mtwawinda", "--scale", "small", "-j", "1", "-q")
+    assert code == 0 and len(out.strip().splitlines()) == 1, out
+    assert out.startswith("madgwick-marg on synth-mtwawinda test: QAD ") and out.strip().endswith(".json")
+    assert "jobs (estimator x trial)" not in err  # no progress bar

@@ -26,6 +26,9 @@ def evaluate(
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
+    quiet: bool = typer.Option(
+        False, "--quiet", "-q", help="no progress bars; print one line (QAD and the result file) instead of the summary"
+    ),
     job_timeout: float | None = typer.Option(
         None,
         "--job-timeout",
@@ -46,12 +49,16 @@ def evaluate(
         jobs=default_jobs(jobs),
         backend=backend,
         scheduler=scheduler,
-        progress=fmt is Format.table,
+        progress=fmt is Format.table and not quiet,
         scale=parse_scale(scale),
         job_timeout=job_timeout,
     )
     if fmt is Format.json:
         emit_json(result.to_dict())
+    elif quiet:
+        typer.echo(f"{result.name} on {result.dataset['name']} {result.split['name']}: QAD "
+                   f"{result.summary['qad_mean_deg']:.2f} ± {result.summary['qad_std_deg']:.2f} deg -> "
+                   f"{result.files.get('result', '')}")  # fmt: skip
     else:
         typer.echo(format_result(result))
 
@@ -71,6 +78,11 @@ def run_baselines(
         "board (the checkout's leaderboard/ and its LEADERBOARD.md) instead of "
         "writing your local board in the data home",
     ),
+    job_timeout: float | None = typer.Option(
+        None,
+        "--job-timeout",
+        help="seconds one trial may take; a trial that runs longer fails with a clear error, the others go on",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Every baseline on the test split of each dataset; entries on your local board (data home), printed
@@ -82,7 +94,7 @@ def run_baselines(
     report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None,
                  jobs=None if jobs is None else resolve_jobs(jobs),
                  progress=fmt is Format.table, backend=backend, scheduler=scheduler,
-                 reference=reference)  # fmt: skip
+                 reference=reference, job_timeout=job_timeout)  # fmt: skip
     if fmt is Format.json:
         emit_json({"ok": report.ok, "n_jobs": report.n_jobs, "n_computed": report.n_computed,
                    "n_cached": report.n_cached, "wall_s": report.wall_s, "phases_s": report.phases,

@@ -190,7 +190,8 @@ def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dic
     return results
 
 
-def _check_timeout(seconds: float | None) -> float | None:
+def check_job_timeout(seconds: float | None) -> float | None:
+    """``seconds`` as a per-job time limit (None: none), or an InputError for anything but a positive number."""
     if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, int | float)
                                 or not 0 < seconds < 1e7):  # fmt: skip
         raise InputError(f"job_timeout must be a positive number of seconds, got {seconds!r}")
@@ -229,7 +230,7 @@ def evaluate(
     results, _, _ = run_pairs(
         [(spec, ds)],
         split,
-        options=RunOptions(backend, jobs, scheduler, job_timeout=_check_timeout(job_timeout)),
+        options=RunOptions(backend, jobs, scheduler, job_timeout=check_job_timeout(job_timeout)),
         stream_check=stream_check,
         progress=progress,
         cache=cache,

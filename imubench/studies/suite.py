@@ -20,6 +20,7 @@ from imubench.data.catalog import DATASETS, dataset_path, load_dataset, open_dat
 from imubench.errors import ImubenchError
 from imubench.estimators import list_estimators
 from imubench.harness import JobFailure, RunOptions, default_jobs, resolve_estimator, run_pairs
+from imubench.harness.evaluation import check_job_timeout
 from imubench.paper import DEFAULT_DATASETS
 from imubench.results import Result
 
@@ -77,6 +78,7 @@ def run_baselines(
     leaderboard_dir: str | os.PathLike[str] | None = None,
     cache: bool = True,
     reference: bool = False,
+    job_timeout: float | None = None,
 ) -> RunReport:
     """Every baseline (:func:`baseline_names`) on ``split`` of each dataset; entries written, table rendered.
 
@@ -86,7 +88,8 @@ def run_baselines(
     ``reference=True`` is the maintainer's regeneration of the committed reference board (a checkout's
     ``leaderboard/``): it refuses a dataset that does not match its release fingerprint. Jobs are cached
     (see :mod:`imubench.harness`), so an interrupted run resumes. Failures are collected in the report
-    (``report.ok`` is False), never raised, so the other jobs go on. ``report.phases``: wall time per phase (s).
+    (``report.ok`` is False), never raised, so the other jobs go on; ``job_timeout`` (seconds per trial) turns
+    a hanging estimator into such a failure. ``report.phases``: wall time per phase (s).
     """
     from imubench.data.release import check_release
 
@@ -113,7 +116,7 @@ def run_baselines(
     results, failures, stats = run_pairs(
         pairs,
         split,
-        options=RunOptions(backend, n_workers, scheduler),
+        options=RunOptions(backend, n_workers, scheduler, job_timeout=check_job_timeout(job_timeout)),
         stream_check=True,
         progress=progress,
         cache=cache,
