@@ -92,6 +92,11 @@ def test_study_scores_equal_evaluate_and_resume_cell_by_cell(toy, isolated_home:
         )
     )
 
+    from imubench.studies.plots import degradation_figure
+
+    title = degradation_figure(study, "toy").get_suptitle()
+    assert "`" not in title and title.startswith(study.datasets[0].get("release") or "toy")  # plain text, no markdown
+
     again = run_robustness(names, [toy], levels, progress=False)
     assert again.n_jobs_computed == 0 and again.n_cells_cached == 8
     assert {(c.estimator, c.level): c.qad_mean_deg for c in again.cells} == qad

@@ -53,8 +53,9 @@ def degradation_figure(study: Any, dataset: str) -> Figure:
         axes[0].set_ylim(0.8 * min(values), 1.25 * max(values))
     axes[0].set_ylabel("QAD mean (°, log scale)")
     meta = next(d for d in study.datasets if d["name"] == dataset)
-    fig.suptitle(f"{dataset} `{meta['sha256'][:12]}`: {study.split} split, {study.n_trials[dataset]} trials, "
-                 f"seed {study.seed}", fontsize=10)  # fmt: skip
+    # A picture is plain text: the release name (not markdown backticks around a hash) says which data it shows.
+    fig.suptitle(f"{meta.get('release') or dataset}: {study.split} split, {study.n_trials[dataset]} trials, "
+                 f"perturbation seed {study.seed}", fontsize=10)  # fmt: skip
     fig.legend(loc="outside right upper", fontsize=7)
     return fig
 
