@@ -106,3 +106,11 @@ def test_an_estimate_that_mutates_its_inputs_is_not_refused_by_the_stream_check(
     plain = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path / "a")
     scribbled = evaluate(Scribbler(), toy, progress=False, out_dir=tmp_path / "b")
     assert scribbled.summary["qad_mean_deg"] == plain.summary["qad_mean_deg"]
+
+
+def test_reproduce_table_cells_keep_a_status_short() -> None:
+    from imubench.studies.reproduce_nn import STATUS_CELL_CHARS, short_status
+
+    long = "no shipped weights for synth-ergowear: " + "x" * 200 + "; details"
+    assert len(short_status(long)) <= STATUS_CELL_CHARS and short_status(long).endswith("…")
+    assert short_status("not registered") == "not registered" and short_status("") == ""

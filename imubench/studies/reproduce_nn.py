@@ -29,6 +29,17 @@ def _training_note(estimator: Any, dataset: str) -> str:
     return f"{prov['training']['epochs_run']}/{prov['recipe']['epochs']} epochs"
 
 
+#: The longest status a table cell shows; the full text stays in the JSON rows.
+STATUS_CELL_CHARS = 60
+
+
+def short_status(status: str) -> str:
+    """A status for a table cell: its first clause, cut to :data:`STATUS_CELL_CHARS` (a 200-character error
+    message made the table unreadable)."""
+    first = status.split(";")[0].split(". ")[0].strip()
+    return first if len(first) <= STATUS_CELL_CHARS else first[: STATUS_CELL_CHARS - 1].rstrip() + "…"
+
+
 def reproduce_nn(scale: float | str | None = None, seeds: Sequence[int] = (0,), jobs: int | None = None,
                  progress: bool = True) -> pd.DataFrame:  # fmt: skip
     """Every row of the paper's NN table that is registered here, on both synthetic datasets' test splits.
@@ -90,7 +101,7 @@ def format_nn(df: pd.DataFrame) -> str:
                 if r["paper_mean"] is None or pd.isna(r["paper_mean"])
                 else _cell(r["paper_mean"], r["paper_std"])
             )
-            ours = r["status"] or _cell(r["qad_mean"], r["qad_std"])
+            ours = short_status(r["status"]) or _cell(r["qad_mean"], r["qad_std"])
             ms = "—" if r["latency_ms"] is None or pd.isna(r["latency_ms"]) else f"{r['latency_ms']:.3f}"
             pms = "—" if r["paper_ms"] is None or pd.isna(r["paper_ms"]) else f"{r['paper_ms']:.2f}"
             lines.append(f"| {r['approach']} | {r['variant']} (`{r['estimator']}`) | {ours} | {paper} | {ms} | {pms} | "
