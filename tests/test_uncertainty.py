@@ -64,7 +64,8 @@ def test_one_subject_gets_a_note_not_a_number() -> None:
     iv = mean_interval([1.0, 2.0, 3.0], [1, 1, 1], ["only"] * 3)
     assert iv.low is None and iv.high is None and iv.note == NEEDS_TWO_NOTE
     assert iv.to_dict()["ci95"] is None and NEEDS_TWO_NOTE in iv.describe()
-    assert rank_groups([[1.0, 2.0], [3.0, 4.0]], [1, 1], ["x", "x"]).groups == [None, None]
+    alone = rank_groups([[1.0, 2.0], [3.0, 4.0]], [1, 1], ["x", "x"])
+    assert alone.groups == [None, None] and all(m.low is None and m.note == NEEDS_TWO_NOTE for m in alone.means)
     # Trials can still be resampled, labelled as such.
     assert mean_interval([1.0, 2.0, 3.0], [1, 1, 1], ["only"] * 3, resampling="trial").low is not None
 
@@ -99,6 +100,9 @@ def test_rank_groups_on_constructed_rows() -> None:
     assert result.differences[1] is None  # the best of group 1
     diff = result.differences[3]
     assert diff is not None and diff.low <= 0 <= diff.high
+    # Each row's own interval comes from the same replicates: exactly mean_interval's with the same seed.
+    for row, iv in zip(rows[order], result.means, strict=True):
+        assert iv == mean_interval(row, np.ones(60), subjects)
 
 
 def test_bad_input_is_named() -> None:

@@ -25,7 +25,7 @@ from imubench.results import (
     seeds_problems,
     validate_result,
 )
-from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, mean_interval, rank_groups
+from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, rank_groups
 
 
 @dataclass
@@ -132,19 +132,15 @@ def _uncertainty(group: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     arrays = {i: _trial_arrays(group[i], trials) for i in scored}
     usable = [i for i in scored if arrays[i] is not None]
     for i in scored:
-        a = arrays[i]
-        if a is None:
+        if arrays[i] is None:
             out[i] = {"ci_note": "no subjects recorded"}
-            continue
-        iv = mean_interval(*a)
-        out[i] = {"qad_ci95_low_deg": iv.low, "qad_ci95_high_deg": iv.high, "n_subjects": iv.n_subjects,
-                  "ci_note": iv.note}  # fmt: skip
     if usable:
-        subjects = arrays[usable[0]][2]  # type: ignore[index]
-        groups = rank_groups([arrays[i][0] for i in usable], [arrays[i][1] for i in usable],  # type: ignore[index]
-                             subjects).groups  # fmt: skip
-        for i, g in zip(usable, groups, strict=True):
-            out[i]["rank_group"] = g
+        # One bootstrap serves every row's own interval and the rank groups (the same replicates).
+        table = [arrays[i] for i in usable]
+        ranked = rank_groups([a[0] for a in table], [a[1] for a in table], table[0][2])  # type: ignore[index]
+        for i, group, iv in zip(usable, ranked.groups, ranked.means, strict=True):
+            out[i] = {"qad_ci95_low_deg": iv.low, "qad_ci95_high_deg": iv.high, "n_subjects": iv.n_subjects,
+                      "ci_note": iv.note, "rank_group": group}  # fmt: skip
     return out
 
 

@@ -174,10 +174,12 @@ def difference_interval(a: ArrayLike, b: ArrayLike, weights: ArrayLike, subjects
 @dataclass(frozen=True)
 class RankGroups:
     """Rank group per row (1 = the best group; None when no interval exists), in the rows' given order, with
-    each row's interval of its difference to its group's best (the best row itself: None)."""
+    each row's interval of its difference to its group's best (the best row itself: None) and the interval of its
+    own pooled mean (the same replicates: equal to :func:`mean_interval` with the same seed)."""
 
     groups: list[int | None]
     differences: list[Interval | None]
+    means: list[Interval]
     note: str = ""
 
 
@@ -192,23 +194,25 @@ def rank_groups(values: ArrayLike, weights: ArrayLike, subjects: Sequence[str], 
     v = np.atleast_2d(np.asarray(values, dtype=np.float64))
     w = np.broadcast_to(np.asarray(weights, dtype=np.float64), v.shape)
     _check(resampling, n_boot, v.shape[1], len(subjects))
-    n_subjects = len(set(subjects))
-    if resampling == "subject" and n_subjects < 2:
-        return RankGroups([None] * len(v), [None] * len(v), NEEDS_TWO_NOTE)
-    idx, used = resample(subjects, n_boot, seed, resampling)
+    n_subjects, n = len(set(subjects)), v.shape[1]
     means = [_pooled(v[r], w[r]) for r in range(len(v))]
+    if resampling == "subject" and n_subjects < 2:
+        alone = [Interval(m, None, None, resampling, n_subjects, n, n_boot, NEEDS_TWO_NOTE) for m in means]
+        return RankGroups([None] * len(v), [None] * len(v), alone, NEEDS_TWO_NOTE)
+    idx, used = resample(subjects, n_boot, seed, resampling)
     boots = [replicate_means(v[r], w[r], idx, used) for r in range(len(v))]
+    own = [_interval(means[r], boots[r], resampling, n_subjects, n, n_boot) for r in range(len(v))]
     order = sorted(range(len(v)), key=lambda r: (np.isnan(means[r]), means[r]))
     groups: list[int | None] = [None] * len(v)
     differences: list[Interval | None] = [None] * len(v)
     group, best = 1, order[0]
     groups[best] = group
     for r in order[1:]:
-        diff = _interval(means[r] - means[best], boots[r] - boots[best], resampling, n_subjects, v.shape[1], n_boot)
+        diff = _interval(means[r] - means[best], boots[r] - boots[best], resampling, n_subjects, n, n_boot)
         assert diff.low is not None
         if diff.low > 0:  # clearly worse than the group's best: a new group, led by this row
             group, best = group + 1, r
             diff = None
         groups[r], differences[r] = group, diff
     note = FEW_SUBJECTS_NOTE if resampling == "subject" and n_subjects < FEW_SUBJECTS else ""
-    return RankGroups(groups, differences, note)
+    return RankGroups(groups, differences, own, note)
