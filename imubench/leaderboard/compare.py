@@ -24,12 +24,11 @@ from numpy.typing import NDArray
 from imubench.errors import InputError, UnknownNameError
 from imubench.results import Result, jsonable, validate_result
 from imubench.results.uncertainty import (
-    FEW_SUBJECTS,
-    FEW_SUBJECTS_NOTE,
     N_BOOT,
     NEEDS_TWO_NOTE,
-    RESAMPLINGS,
     Resampling,
+    check_options,
+    interval_note,
     replicate_means,
     resample,
 )
@@ -156,10 +155,7 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` replicates (seeded) that resample
     subjects and their trials (``resampling="subject"``, the default) or trials alone (``"trial"``).
     """
-    if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
-        raise InputError(f"n_boot must be a positive number of bootstrap resamples, got {n_boot!r}")
-    if resampling not in RESAMPLINGS:
-        raise InputError(f"resampling must be one of {', '.join(RESAMPLINGS)}, got {resampling!r}")
+    check_options(resampling, n_boot)
     ra, rb = resolve_pair(a, b, dataset, directory)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
@@ -172,8 +168,8 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     # Trial resampling treats every trial as its own cluster; the count of real subjects is still reported.
     subjects = _subjects(ra, ta) if resampling == "subject" else list(ta)
     n_subjects = len({str(r.get("subject")) for r in ra["per_trial"]})
-    no_interval = resampling == "subject" and n_subjects < 2
-    idx, used = resample(subjects, n_boot, seed, resampling) if not no_interval else (None, None)
+    note = interval_note(resampling, n_subjects)
+    idx, used = resample(subjects, n_boot, seed, resampling) if note != NEEDS_TWO_NOTE else (None, None)
     segments = [r["segment"] for r in ra["per_segment"]]
     rows = []
     # overall: per-trial pooled means over segments, weighted by valid samples
@@ -197,8 +193,6 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
         rows.append(row)
     name_a = f"{ra['estimator']['name']}@{ra['estimator']['version']}"
     name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
-    note = NEEDS_TWO_NOTE if no_interval else \
-        FEW_SUBJECTS_NOTE if resampling == "subject" and n_subjects < FEW_SUBJECTS else ""  # fmt: skip
     return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows, resampling,
                       n_subjects, note)  # fmt: skip
 

@@ -64,11 +64,24 @@ class Interval:
         return f"[{self.low:.2f}, {self.high:.2f}] ({what}{': ' + self.note if self.note else ''})"
 
 
-def _check(resampling: str, n_boot: int, n_trials: int, n_subjects_given: int) -> None:
+def check_options(resampling: str, n_boot: int) -> None:
+    """Refuse a resampling other than :data:`RESAMPLINGS` or a replicate count that is not a positive integer."""
     if resampling not in RESAMPLINGS:
         raise InputError(f"resampling must be one of {', '.join(RESAMPLINGS)}, got {resampling!r}")
     if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 1:
         raise InputError(f"n_boot must be a positive number of bootstrap resamples, got {n_boot!r}")
+
+
+def interval_note(resampling: str, n_subjects: int) -> str:
+    """What to say beside an interval over ``n_subjects``: :data:`NEEDS_TWO_NOTE` (there is none),
+    :data:`FEW_SUBJECTS_NOTE` (fewer than :data:`FEW_SUBJECTS`) or nothing; trial resampling gets no note."""
+    if resampling != "subject":
+        return ""
+    return NEEDS_TWO_NOTE if n_subjects < 2 else FEW_SUBJECTS_NOTE if n_subjects < FEW_SUBJECTS else ""
+
+
+def _check(resampling: str, n_boot: int, n_trials: int, n_subjects_given: int) -> None:
+    check_options(resampling, n_boot)
     if n_trials == 0:
         raise InputError("no trials to resample")
     if n_subjects_given != n_trials:
@@ -127,7 +140,7 @@ def _pooled(values: ArrayLike, weights: ArrayLike) -> float:
 def _interval(estimate: float, boots: NDArray[np.float64], resampling: str, n_subjects: int, n_trials: int,
               n_boot: int) -> Interval:  # fmt: skip
     low, high = (float(x) for x in np.percentile(boots, [2.5, 97.5]))
-    note = FEW_SUBJECTS_NOTE if resampling == "subject" and n_subjects < FEW_SUBJECTS else ""
+    note = interval_note(resampling, n_subjects)
     return Interval(estimate, low, high, resampling, n_subjects, n_trials, n_boot, note)
 
 
@@ -214,5 +227,4 @@ def rank_groups(values: ArrayLike, weights: ArrayLike, subjects: Sequence[str], 
             group, best = group + 1, r
             diff = None
         groups[r], differences[r] = group, diff
-    note = FEW_SUBJECTS_NOTE if resampling == "subject" and n_subjects < FEW_SUBJECTS else ""
-    return RankGroups(groups, differences, own, note)
+    return RankGroups(groups, differences, own, interval_note(resampling, n_subjects))
