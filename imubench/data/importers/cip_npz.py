@@ -14,7 +14,6 @@ Quaternions are already ``(w, x, y, z)`` segment→NWU world.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,7 +101,8 @@ def _read_pickled(path: Path) -> _Members:
                 read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
                 shape, fortran, dtype = read_header(fh)
                 if not dtype.hasobject:
-                    out[key] = np.lib.format.read_array(io.BytesIO(_npy_bytes(z, item)), allow_pickle=False)
+                    fh.seek(0)  # a plain member: read it whole from its start, never through pickle
+                    out[key] = np.lib.format.read_array(fh, allow_pickle=False)
                     continue
                 try:  # a member cannot rebuild more array bytes than it stores
                     value = restricted_load(fh, max_bytes=item.file_size)
@@ -122,11 +122,6 @@ def _read_pickled(path: Path) -> _Members:
                         for rep, array in dict(reps).items():
                             out[f"{key}/{subject}/{sequence}/{rep}"] = array
     return out
-
-
-def _npy_bytes(z: Any, item: Any) -> bytes:
-    with z.open(item) as fh:
-        return fh.read()
 
 
 def _tables(path: Path, data: Any) -> dict[str, dict[str, dict[str, dict[str, str]]]]:
