@@ -14,8 +14,7 @@ from typing import Any
 
 from imubench.errors import InputError, ParameterError
 from imubench.estimators.contract import constructor_parameters, get_params
-from imubench.estimators.parameters import coerce_parameters
-from imubench.estimators.registry import estimator_info, make_estimator
+from imubench.estimators.registry import estimator_info, make_estimator, typed_params
 
 
 @dataclass(frozen=True)
@@ -69,8 +68,7 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
     if isinstance(estimator_or_name, str):
         info = estimator_info(estimator_or_name)
         # Typed now, so the recorded parameters and the cache key are the values the estimator runs with.
-        params = coerce_parameters(f"estimator {estimator_or_name!r}", info.load(),
-                                   constructor_parameters(info.load()), params)  # fmt: skip
+        params = typed_params(estimator_or_name, params)
         est = make_estimator(estimator_or_name, **params)  # validates the parameter names now, in the caller
         full = {**info.default_params(), **params}
         with contextlib.suppress(Exception):  # an estimator without readable params still runs

@@ -184,6 +184,13 @@ def estimator_info(name: str) -> EstimatorInfo:
     return _REGISTRY[name]
 
 
+def typed_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` of the registered estimator ``name`` read by the types its constructor declares
+    (:mod:`imubench.estimators.parameters`); unknown names pass through for :func:`make_estimator` to refuse."""
+    factory = estimator_info(name).load()
+    return coerce_parameters(f"estimator {name!r}", factory, constructor_parameters(factory), params)
+
+
 def make_estimator(name: str, **params: Any) -> Any:
     """Build the registered estimator ``name`` with constructor keyword ``params``.
 
@@ -194,7 +201,7 @@ def make_estimator(name: str, **params: Any) -> Any:
     info = estimator_info(name)
     factory = info.load()
     accepted = constructor_parameters(factory)
-    merged = coerce_parameters(f"estimator {name!r}", factory, accepted, {**info.params, **params})
+    merged = typed_params(name, {**info.params, **params})
     accepts_kwargs = any(p.kind == p.VAR_KEYWORD for p in accepted)
     known = [p.name for p in accepted]
     unknown = [k for k in merged if k not in known]
