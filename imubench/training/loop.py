@@ -328,7 +328,7 @@ def train(
             "version": info.version,
             "family": info.family,
             "class": f"{type(est).__module__}:{type(est).__qualname__}",
-            "hyperparameters": est.hyperparameters(),
+            "hyperparameters": hyper,
             "n_parameters": n_params,
         },  # fmt: skip
         "dataset": identity,
@@ -366,7 +366,7 @@ def train(
             recipe_name,
             scale=identity.get("scale"),
             data_seed=identity.get("seed"),
-            hyperparameters=est.hyperparameters(),
+            hyperparameters=hyper,
             micro_batch=micro_batch,
         ),  # fmt: skip
     }
