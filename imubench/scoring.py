@@ -289,13 +289,11 @@ class SplitScorer:
 
 def joints_of(segments: tuple[str, ...]) -> list[tuple[int, int]]:
     """The ``(parent, child)`` segment indices of the kinematic tree of ``segments`` (the dataset's published
-    segment adjacency, :data:`imubench.data.segments.SEGMENT_SETS`); empty for a set without a tree."""
-    from imubench.data.segments import SEGMENT_SETS
+    segment adjacency, :func:`imubench.data.segments.find_segment_set`); empty for a set without a tree."""
+    from imubench.data.segments import find_segment_set
 
-    for segment_set in SEGMENT_SETS.values():
-        if tuple(segment_set.segments) == tuple(segments):
-            return segment_set.adjacency()
-    return []
+    found = find_segment_set(segments)
+    return [] if found is None else found.adjacency()
 
 
 def joint_errors(q_est: ArrayLike, q_ref: ArrayLike, joints: list[tuple[int, int]]) -> NDArray[np.float64]:

@@ -8,6 +8,7 @@ bone lengths in metres (the bone that starts at the segment's origin and points 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 
@@ -105,3 +106,8 @@ XSENS_TO_ERGOWEAR: tuple[int, ...] = (0, 4, 5, 8, 9, 10, 12, 13, 14)
 XSENS_TO_MTWAWINDA: tuple[int, ...] = (0, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 19, 20, 21)
 
 SEGMENT_SETS: dict[str, SegmentSet] = {s.name: s for s in (ERGOWEAR, MTWAWINDA, SINGLE_IMU)}
+
+
+def find_segment_set(segments: Sequence[str]) -> SegmentSet | None:
+    """The known segment set with exactly these ``segments``, in this order; None when no set has them."""
+    return next((s for s in SEGMENT_SETS.values() if s.segments == tuple(segments)), None)

@@ -36,7 +36,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from imubench.data.segments import SEGMENT_SETS, SegmentSet
+from imubench.data.segments import SEGMENT_SETS, SegmentSet, find_segment_set
 from imubench.errors import InputError, ParameterError
 from imubench.estimators import BaseEstimator, TrialSpec
 from imubench.training.config import TrainConfig
@@ -63,9 +63,9 @@ def positive_sizes(owner: str, **sizes: Any) -> None:
 
 def segment_set(segments: tuple[str, ...]) -> SegmentSet:
     """The known segment set with exactly these ``segments`` (for its kinematic tree)."""
-    for s in SEGMENT_SETS.values():
-        if s.segments == tuple(segments):
-            return s
+    found = find_segment_set(segments)
+    if found is not None:
+        return found
     raise InputError(f"no known segment set has the segments {list(segments)}; known sets: {sorted(SEGMENT_SETS)}")
 
 
