@@ -45,10 +45,31 @@ def leaderboard(
     board: str = typer.Option(
         "all", help="all (the committed reference rows and your local ones, marked), reference or local"
     ),
+    section: str | None = typer.Option(
+        None,
+        "--section",
+        help="only one section: fresh-subjects (the baselines on the test subjects of dataset seeds 1-5, pooled, "
+        "as md or json)",
+    ),
 ) -> None:
     """Render the leaderboard: rows ranked within one dataset release, reference and local rows together."""
     from imubench.cli._common import fail
     from imubench.leaderboard import leaderboard as render
+
+    if section is not None:
+        from imubench.leaderboard.fresh import FRESH_SECTION, boards_of, fresh_json, fresh_markdown
+
+        if section != FRESH_SECTION:
+            fail(f"--section must be {FRESH_SECTION} (the whole board is the default), got {section!r}")
+        if fmt not in ("md", "json", "table"):
+            fail(f"--section {FRESH_SECTION} renders md or json, got --format {fmt!r}")
+        boards = boards_of(None, reference=board != "local", local=board != "reference")
+        if fmt == "json":
+            emit_json(fresh_json(boards, dataset or None))
+        else:
+            typer.echo(fresh_markdown(boards, dataset or None) or f"(no {FRESH_SECTION} entries: run `imubench "
+                       f"run-baselines --section {FRESH_SECTION}`)")  # fmt: skip
+        return
 
     if fmt not in ("md", "csv", "json", "table", "html"):
         fail(f"--format must be md, csv, json or html, got {fmt!r}")
@@ -88,13 +109,20 @@ def compare(
         "(subjects, then each drawn subject's trials) or 'trial' (trials as if "
         "independent)",
     ),
+    section: str = typer.Option(
+        "fixed-split",
+        "--section",
+        help="fixed-split (the entries or results of one dataset file) or fresh-subjects (the board's entries "
+        "on the test subjects of dataset seeds 1-5, pooled: 10 people; needs --dataset)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI (subject-level by default)."""
     from imubench.leaderboard.compare import compare as do_compare
     from imubench.leaderboard.compare import format_comparison
 
-    result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed, resampling=resampling)  # type: ignore[arg-type]
+    result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed, resampling=resampling,  # type: ignore[arg-type]
+                        section=section)  # fmt: skip
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:

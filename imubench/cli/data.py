@@ -196,6 +196,12 @@ def generate(
         "sensor, mounting and field error off, the paper's calibration pipeline kept) "
         "or 'ideal' (readings exactly in the segment frame); each a separate file",
     ),
+    split: str | None = typer.Option(
+        None,
+        "--split",
+        help="generate only this split ('test': the fresh-subject section's files, ..._test.h5; "
+        "the same trials as the whole file)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Generate a simulated CIP-like dataset (deterministic in the seed)."""
@@ -209,14 +215,15 @@ def generate(
         jobs = resolve_jobs(jobs)  # every argument is validated before anything is deleted
     if seed < 0:
         fail(f"--seed must be a non-negative integer, got {seed}")
-    path = dataset_path(name, s, seed, hardware)
+    path = dataset_path(name, s, seed, hardware, split)
     if path.exists() and force:
         path.unlink()
-    if not path.exists():
+    if not path.exists() and not (split and dataset_path(name, s, seed, hardware).exists()):
         variant = "" if hardware == "profile" else f", {hardware} hardware"
+        part = "" if split is None else f", {split} split only"
         info(f"generating {name} (scale {synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s):g}, "
-             f"seed {seed}{variant}) -> {path}")  # fmt: skip
-    ds = load_dataset(name, scale=s, seed=seed, progress=True, jobs=jobs, hardware=hardware)
+             f"seed {seed}{variant}{part}) -> {path}")  # fmt: skip
+    ds = load_dataset(name, scale=s, seed=seed, progress=True, jobs=jobs, hardware=hardware, split_only=split)
     if fmt is Format.json:
         emit_json({**ds.describe(), "hardware": ds.hardware, "path": str(ds.path), "splits": ds.split_summary()})
     else:

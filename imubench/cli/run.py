@@ -83,6 +83,12 @@ def run_baselines(
         "--job-timeout",
         help="seconds one trial may take; a trial that runs longer fails with a clear error, the others go on",
     ),
+    section: str = typer.Option(
+        "fixed-split",
+        "--section",
+        help="fixed-split (the paper's split of seed 0, the headline) or fresh-subjects (the test subjects of "
+        "dataset seeds 1-5: 10 new people per dataset, no retraining; generates their test split on first use)",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Every baseline on the test split of each dataset; entries on your local board (data home), printed
@@ -94,7 +100,7 @@ def run_baselines(
     report = run(datasets=dataset or None, scale=parse_scale(scale), estimators=estimator or None,
                  jobs=None if jobs is None else resolve_jobs(jobs),
                  progress=fmt is Format.table, backend=backend, scheduler=scheduler,
-                 reference=reference, job_timeout=job_timeout)  # fmt: skip
+                 reference=reference, job_timeout=job_timeout, section=section)  # fmt: skip
     if fmt is Format.json:
         emit_json({"ok": report.ok, "n_jobs": report.n_jobs, "n_computed": report.n_computed,
                    "n_cached": report.n_cached, "wall_s": report.wall_s, "phases_s": report.phases,
@@ -103,7 +109,7 @@ def run_baselines(
                    "failures": [f.describe() for f in report.failures]})  # fmt: skip
     else:
         typer.echo(report.format())
-        side = _beside_paper(report)
+        side = _beside_paper(report) if section == "fixed-split" else ""
         if side:
             typer.echo("\n" + side)
     if not report.ok:

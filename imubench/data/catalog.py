@@ -98,15 +98,26 @@ def resolve_scale(name: str, scale: float | str | None) -> float | None:
     return synth.resolve_scale(synth.DEFAULT_SCALE if scale is None else scale)
 
 
-def dataset_path(name: str, scale: float | str | None = None, seed: int = 0, hardware: str = "profile") -> Path:
-    """Where dataset ``name`` lives (or will live) under the data home (``hardware``: see :data:`HARDWARE_VARIANTS`)."""
+#: Splits a synthetic file may be generated alone (``split_only``): the test split of the fresh-subject seeds.
+PARTIAL_SPLITS = ("test",)
+
+
+def dataset_path(name: str, scale: float | str | None = None, seed: int = 0, hardware: str = "profile",
+                 split_only: str | None = None) -> Path:  # fmt: skip
+    """Where dataset ``name`` lives (or will live) under the data home (``hardware``: see :data:`HARDWARE_VARIANTS`;
+    ``split_only``: the file that holds only that split, e.g. ``..._seed-1_test.h5``)."""
     s = resolve_scale(name, scale)
     check_hardware(name, hardware)
     folder = datasets_dir() / name
     if s is None:
+        if split_only is not None:
+            raise InputError(f"dataset {name!r} is imported whole; only synthetic datasets have single-split files")
         return folder / f"{name}.h5"
+    if split_only is not None and split_only not in PARTIAL_SPLITS:
+        raise InputError(f"a single-split file holds one of {', '.join(PARTIAL_SPLITS)}, got {split_only!r}")
     variant = "" if hardware == "profile" else f"_{hardware}"
-    return folder / f"{name}{variant}_scale-{s:g}_seed-{seed}.h5"
+    part = "" if split_only is None else f"_{split_only}"
+    return folder / f"{name}{variant}_scale-{s:g}_seed-{seed}{part}.h5"
 
 
 def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bool:
@@ -115,14 +126,17 @@ def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bo
 
 #: Size of each synthetic dataset file at scale 1.0 (generator 1.5/1.6), for the free-space check.
 FULL_SCALE_BYTES = {"synth-ergowear": 641_000_000, "synth-mtwawinda": 808_000_000}
+#: The test split's share of a file (2 of 21 and 2 of 10 subjects), for the free-space check of a test-only file.
+TEST_FRACTION = {"synth-ergowear": 0.12, "synth-mtwawinda": 0.25}
 
 
-def check_free_space(name: str, path: Path, scale: float | None) -> None:
+def check_free_space(name: str, path: Path, scale: float | None, split_only: str | None = None) -> None:
     """Refuse to generate when the disk cannot hold the file (plus 10 %): a full disk in the middle of an HDF5
     write can crash the HDF5 library itself instead of raising an error."""
     import shutil
 
-    need = int(1.1 * FULL_SCALE_BYTES.get(name, 0) * (scale or 1.0))
+    share = 1.0 if split_only is None else TEST_FRACTION.get(name, 1.0)
+    need = int(1.1 * FULL_SCALE_BYTES.get(name, 0) * (scale or 1.0) * share)
     folder = path.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
@@ -142,27 +156,33 @@ def load_dataset(
     progress: bool = False,
     jobs: int | None = None,
     hardware: str = "profile",
+    split_only: str | None = None,
 ) -> Dataset:
     """Open dataset ``name``; synthetic datasets are generated on first use (deterministic in ``seed``).
 
     ``scale`` multiplies the synthetic trial durations (``None``: the default scale; ``"small"`` for tests);
     ``jobs`` is the number of generator worker processes (the bytes do not depend on it); ``hardware``
-    picks a variant of a synthetic dataset (:data:`HARDWARE_VARIANTS`; a separate file).
+    picks a variant of a synthetic dataset (:data:`HARDWARE_VARIANTS`; a separate file). ``split_only``
+    (``"test"``) needs only that split: the whole file when present, else a file generated with that split alone
+    (the same trials, a fraction of the time and disk).
     Imported datasets that are absent raise :class:`DatasetNotFoundError` saying how to import them.
     """
     row = info(name)
     path = dataset_path(name, scale, seed, hardware)
+    if split_only is not None and not path.exists():
+        path = dataset_path(name, scale, seed, hardware, split_only)
     if not path.exists():
         if row.kind != "synthetic" or not generate:
             raise DatasetNotFoundError(f"dataset {name!r} is not present at {path}. To get it: {row.obtain}")
         from imubench.data import synth
 
-        check_free_space(name, path, resolve_scale(name, scale))
+        check_free_space(name, path, resolve_scale(name, scale), split_only)
         # A lock, so two processes asking for the same dataset generate it once.
         with file_lock(path.with_suffix(".lock")):
             if not path.exists():
                 synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress,
-                                       jobs=jobs, hardware=hardware)  # fmt: skip
+                                       jobs=jobs, hardware=hardware,
+                                       splits=None if split_only is None else (split_only,))  # fmt: skip
     return Dataset(path, scale=resolve_scale(name, scale), seed=seed if row.kind == "synthetic" else None)
 
 

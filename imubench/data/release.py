@@ -22,6 +22,7 @@ with its release.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,13 @@ FINGERPRINT_SCHEMA = 1
 #: Where the committed fingerprints of the default releases live (package data).
 RELEASES_DIR = Path(__file__).with_name("releases")
 
+#: The fresh-subjects section (generalisation): the test subjects of these dataset seeds, scored with every
+#: baseline as trained and tuned on seed 0 (no retraining, no tuning). Two test subjects per seed, so five seeds
+#: give each dataset 10 people none of the baselines has seen; only their test split is generated.
+FRESH_SEEDS: tuple[int, ...] = (1, 2, 3, 4, 5)
+FRESH_SECTION = "fresh-subjects"
+FIXED_SECTION = "fixed-split"
+
 #: Check outcomes: bit-identical content hash, fingerprint within tolerance, fingerprint off, no reference.
 IDENTICAL, MATCH, MISMATCH, UNREFERENCED = "identical", "within-tolerance", "mismatch", "no-reference"
 
@@ -48,6 +56,23 @@ def release_id(name: str, version: str, scale: float | None = None, seed: int | 
     if scale is None:
         return f"{name}@{version}:sha-{sha256[:12]}"
     return f"{name}@{version}:scale-{float(scale):g}:seed-{int(seed or 0)}:{hardware or 'profile'}"
+
+
+def release_seed(release: str) -> int | None:
+    """The dataset seed of a simulated release (``...:seed-3:...`` → 3); None for an imported one."""
+    match = re.search(r":seed-(\d+):", release)
+    return None if match is None else int(match.group(1))
+
+
+def release_section(release: str) -> str:
+    """:data:`FRESH_SECTION` for a ``profile`` release of one of :data:`FRESH_SEEDS`, else :data:`FIXED_SECTION`."""
+    return FRESH_SECTION if release_seed(release) in FRESH_SEEDS and release.endswith(":profile") else FIXED_SECTION
+
+
+def pooled_release(release: str) -> str:
+    """The fresh-subject section's name for the releases it pools: ``...:seed-3:...`` → ``...:seeds-1-5:...``."""
+    seeds = f"seeds-{FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]}"
+    return re.sub(r":seed-\d+:", f":{seeds}:", release)
 
 
 def release_folder(release: str) -> str:
@@ -93,8 +118,12 @@ def fingerprint(dataset: Any, trials: dict[str, dict[str, Any]] | None = None,
         trials = {tid: trial_fingerprint(dataset.trial(tid))
                   for tid in tqdm(ids, desc=f"fingerprinting {dataset.name}", unit="trial", disable=not progress,
                                   leave=False)}  # fmt: skip
-    return {"schema": FINGERPRINT_SCHEMA, "release": dataset.release, "sha256": dataset.sha256,
-            "tolerance": TOLERANCE, "trials": dict(sorted(trials.items()))}  # fmt: skip
+    fp = {"schema": FINGERPRINT_SCHEMA, "release": dataset.release, "sha256": dataset.sha256,
+          "tolerance": TOLERANCE, "trials": dict(sorted(trials.items()))}  # fmt: skip
+    partial = getattr(getattr(dataset, "meta", None), "provenance", {}).get("splits_generated")
+    if partial:
+        fp["splits"] = list(partial)
+    return fp
 
 
 @dataclass
@@ -138,9 +167,19 @@ class ReleaseCheck:
 
 
 def compare(fp: dict[str, Any], ref: dict[str, Any], tolerance: float = TOLERANCE) -> tuple[float, str, list[str]]:
-    """Max absolute deviation between fingerprints, where it is, and every structural problem."""
+    """Max absolute deviation between fingerprints, where it is, and every structural problem.
+
+    A fingerprint of a partial file or reference (``"splits"``: the splits it holds, e.g. ``["test"]``; a file
+    generated with ``--split``) is compared on the trials both hold: a test-only file matches its full release,
+    and a full file matches a test-only reference.
+    """
     problems = []
     a, b = fp["trials"], ref["trials"]
+    if fp.get("splits") or ref.get("splits"):
+        both = set(a) & set(b)
+        if not both:
+            problems.append("no trial in common with the release")
+        a, b = {k: a[k] for k in both}, {k: b[k] for k in both}
     missing, extra = sorted(set(b) - set(a)), sorted(set(a) - set(b))
     if missing:
         problems.append(f"{len(missing)} trial(s) of the release missing, e.g. {missing[0]!r}")

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imubench.data.release import FIXED_SECTION, FRESH_SECTION
 from imubench.errors import InputError, UnknownNameError
+from imubench.leaderboard.fresh import check_section, fresh_pair
 from imubench.results import Result, jsonable, validate_result
 from imubench.results.uncertainty import (
     N_BOOT,
@@ -148,15 +150,22 @@ def _subjects(d: dict[str, Any], trials: list[str]) -> list[str]:
 
 
 def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, seed: int = 0,
-            directory: str | os.PathLike[str] | None = None, resampling: Resampling = "subject"
-            ) -> Comparison:  # fmt: skip
+            directory: str | os.PathLike[str] | None = None, resampling: Resampling = "subject",
+            section: str = FIXED_SECTION) -> Comparison:  # fmt: skip
     """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be).
 
     Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` replicates (seeded) that resample
     subjects and their trials (``resampling="subject"``, the default) or trials alone (``"trial"``).
+    ``section="fresh-subjects"`` compares the two estimators' board entries on the fresh-subject seeds, pooled
+    (:mod:`imubench.leaderboard.fresh`; ``a`` and ``b`` are names, ``dataset`` is required).
     """
     check_options(resampling, n_boot)
-    ra, rb = resolve_pair(a, b, dataset, directory)
+    if check_section(section) == FRESH_SECTION:
+        if not dataset:
+            raise InputError(f"comparing on the {FRESH_SECTION} section needs the dataset (--dataset NAME)")
+        ra, rb = fresh_pair(str(a), str(b), dataset, directory)
+    else:
+        ra, rb = resolve_pair(a, b, dataset, directory)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
     if ta != tb:
@@ -211,7 +220,10 @@ def format_comparison(c: Comparison) -> str:
     what = (f"paired bootstrap over subjects ({c.n_subjects} subjects, each drawn with its own trials resampled)"
             if c.resampling == "subject" else
             "paired bootstrap over trials (trials treated as independent, subjects ignored)")  # fmt: skip
-    head = (f"A = {c.a}, B = {c.b} on {c.dataset['name']} (sha256 {c.dataset['sha256'][:12]}) split "
+    where = (f"release {c.dataset['release']} (the {FRESH_SECTION} section: test subjects of seeds "
+             f"{', '.join(map(str, c.dataset['seeds']))}, pooled)" if c.dataset.get("seeds") else
+             f"(sha256 {c.dataset['sha256'][:12]})")  # fmt: skip
+    head = (f"A = {c.a}, B = {c.b} on {c.dataset['name']} {where} split "
             f"{c.split['name']}: {c.n_trials} trials; {what}, {c.n_boot} resamples, seed {c.seed}"
             f"{' [' + c.note + ']' if c.note else ''}; diff = A - B in degrees, negative means A is better"
             )  # fmt: skip

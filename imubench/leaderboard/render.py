@@ -11,6 +11,7 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
+from imubench.data.release import FIXED_SECTION
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
 from imubench.leaderboard.markdown import md_cell, number_cell
@@ -94,6 +95,8 @@ def format_table(rows: list[Row]) -> str:
     parts = []
     groups: dict[tuple[str, ...], list[Row]] = {}
     for r in rows:
+        if r.section != FIXED_SECTION:
+            continue
         groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
     for g in groups.values():  # rows are already in deterministic group order
         parts.append(_group_title(g[0]) + "\n\n" + tabulate(_md_rows(g), headers=MD_HEADERS, tablefmt="github",
@@ -184,8 +187,11 @@ def format_overview(rows: list[Row]) -> str:
 
 
 def render(rows: list[Row], fmt: str = "md") -> str:
-    """Rows as ``md`` (page with header), ``csv`` or ``json``; identical input gives identical text."""
+    """Rows as ``md`` (page with header), ``csv`` or ``json``; identical input gives identical text. The markdown
+    tables hold the fixed-split rows; the fresh-subject releases are pooled in their own section
+    (:func:`imubench.leaderboard.fresh.fresh_markdown`, added with the stored sections)."""
     if fmt == "md":
+        rows = [r for r in rows if r.section == FIXED_SECTION]
         overview = format_overview(rows)
         body = format_table(rows)
         if overview:
@@ -212,17 +218,24 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
                 local: bool = True) -> str:  # fmt: skip
     """The rendered leaderboard, reference and local rows together (optionally for some dataset names)."""
     names = [dataset] if isinstance(dataset, str) else dataset
-    text = render(load_rows(directory, names, reference=reference, local=local), fmt)
+    rows = load_rows(directory, names, reference=reference, local=local)
+    text = render(rows, fmt)
     if fmt != "md":
         return text
-    return _with_sections(text, [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local], names)
+    return _with_sections(text, [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local], names,
+                          rows)  # fmt: skip
 
 
-def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None) -> str:
-    """The markdown page plus the study sections stored beside the entries (robustness)."""
+def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None,
+                   rows: list[Row] | None = None) -> str:  # fmt: skip
+    """The markdown page plus the fresh-subject section (pooled from the fresh releases' entries, beside the
+    fixed-split ``rows``) and the study sections stored beside the entries (robustness)."""
+    from imubench.leaderboard.fresh import fresh_markdown
     from imubench.leaderboard.sections import robustness_markdown
 
-    extra = robustness_markdown(boards, datasets)
+    fixed = {(r.release, r.name, r.version, r.board): r for r in rows or [] if r.section == FIXED_SECTION}
+    sections = (fresh_markdown(boards, datasets, fixed), robustness_markdown(boards, datasets))
+    extra = "\n\n".join(x for x in sections if x)
     return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 
 
@@ -249,7 +262,7 @@ def write_markdown_locked(lb: Path) -> Path:
     only_ref = ref is not None and ref.resolve() == lb.resolve()
     boards = [(lb, REFERENCE)] if only_ref else board_dirs(lb, True)
     rows = load_rows(lb, reference=not only_ref)
-    text = _with_sections(render(rows, "md"), boards)
+    text = _with_sections(render(rows, "md"), boards, rows=rows)
     absent = absent_baselines_markdown(rows) if only_ref else ""
     if absent:
         text = text.rstrip("\n") + "\n\n" + absent + "\n"

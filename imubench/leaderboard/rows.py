@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from imubench.data.release import FIXED_SECTION, release_section
 from imubench.leaderboard.markdown import number_cell
 from imubench.leaderboard.store import (
     LOCAL,
@@ -80,6 +81,9 @@ class Row:
     #: ``"reproduced"`` (the reference row, shown once: the local run gave the same scores), ``"differs"``
     #: (both rows kept, each marked), ``""`` (no counterpart).
     local_check: str = ""
+    #: :data:`~imubench.data.release.FIXED_SECTION` (the headline tables) or ``FRESH_SECTION`` (a release of the
+    #: fresh-subject seeds: shown pooled in its own section, :mod:`imubench.leaderboard.fresh`).
+    section: str = FIXED_SECTION
 
 
 def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
@@ -112,8 +116,9 @@ def ci_cell(r: Row) -> str:
     return f"[{number_cell(r.qad_ci95_low_deg)}, {number_cell(r.qad_ci95_high_deg)}]{mark}"
 
 
-def _trial_arrays(d: dict[str, Any], trials: list[str]) -> tuple[list[float], list[float], list[str]] | None:
-    """Per-trial pooled QAD means, valid-value counts and subjects in ``trials`` order; None without subjects."""
+def trial_arrays(d: dict[str, Any], trials: list[str]) -> tuple[list[float], list[float], list[str]] | None:
+    """An entry's per-trial pooled QAD means, valid-value counts and subjects in ``trials`` order (None when a
+    trial names no subject)."""
     by = {t["trial"]: t for t in d["per_trial"]}
     if any(t not in by or not by[t].get("subject") for t in trials):
         return None
@@ -129,7 +134,7 @@ def _uncertainty(group: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     if not scored:
         return out
     trials = sorted(t["trial"] for t in group[scored[0]]["per_trial"])
-    arrays = {i: _trial_arrays(group[i], trials) for i in scored}
+    arrays = {i: trial_arrays(group[i], trials) for i in scored}
     usable = [i for i in scored if arrays[i] is not None]
     for i in scored:
         if arrays[i] is None:
@@ -266,7 +271,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 **dict(zip(("training_seeds", "seeds_qad_mean_deg", "seeds_qad_sd_deg"), _seed_spread(d),
                            strict=True)),
                 **uncertainty.get(i - 1, {}),
-                local_check=checks.get(id(d), ""),
+                local_check=checks.get(id(d), ""), section=release_section(g[1]),
             ))  # fmt: skip
     return rows
 

@@ -17,7 +17,8 @@ from typing import Any
 
 from imubench import leaderboard
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset, open_dataset
-from imubench.errors import ImubenchError
+from imubench.data.release import FIXED_SECTION, FRESH_SECTION, FRESH_SEEDS
+from imubench.errors import ImubenchError, InputError
 from imubench.estimators import list_estimators
 from imubench.harness import JobFailure, RunOptions, default_jobs, resolve_estimator, run_pairs
 from imubench.harness.evaluation import check_job_timeout
@@ -79,6 +80,7 @@ def run_baselines(
     cache: bool = True,
     reference: bool = False,
     job_timeout: float | None = None,
+    section: str = FIXED_SECTION,
 ) -> RunReport:
     """Every baseline (:func:`baseline_names`) on ``split`` of each dataset; entries written, table rendered.
 
@@ -90,6 +92,10 @@ def run_baselines(
     (see :mod:`imubench.harness`), so an interrupted run resumes. Failures are collected in the report
     (``report.ok`` is False), never raised, so the other jobs go on; ``job_timeout`` (seconds per trial) turns
     a hanging estimator into such a failure. ``report.phases``: wall time per phase (s).
+
+    ``section=FRESH_SECTION`` ("fresh-subjects") runs the same baselines, as trained and tuned on seed 0, on the
+    test split of each synthetic dataset's seeds :data:`~imubench.data.release.FRESH_SEEDS` (new simulated people
+    and motions; only their test split is generated, on first use): entries of those releases, pooled on the board.
     """
     from imubench.data.release import check_release
 
@@ -102,7 +108,14 @@ def run_baselines(
     if not names:
         raise ImubenchError("no baseline estimators are registered (is the 'baselines' package installed?)")
     specs = [resolve_estimator(n) for n in names]
-    dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
+    if section == FRESH_SECTION:
+        dsets = fresh_datasets(datasets or DEFAULT_DATASETS, scale, n_workers, progress)
+    elif section == FIXED_SECTION:
+        dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
+    else:
+        raise InputError(f"section must be {FIXED_SECTION!r} or {FRESH_SECTION!r}, got {section!r}")
+    if split != "test" and section == FRESH_SECTION:
+        raise InputError(f"the {FRESH_SECTION} section holds the test split only, got split {split!r}")
     phases["datasets"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     for d in dsets:
@@ -130,8 +143,13 @@ def run_baselines(
     if reference:  # the regenerated rows replace the ones they supersede (e.g. an older entry layout)
         leaderboard.prune_superseded(entries, directory=lb_dir)
     md = leaderboard.write_markdown(directory=lb_dir)
-    table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir,
-                                                           datasets=sorted({d.name for d in dsets})))  # fmt: skip
+    shown = sorted({d.name for d in dsets})
+    if section == FRESH_SECTION:
+        from imubench.leaderboard.fresh import boards_of, fresh_markdown
+
+        table = fresh_markdown(boards_of(lb_dir), shown) or "(no fresh-subject rows)"
+    else:
+        table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir, datasets=shown))
     phases["leaderboard"] = time.perf_counter() - t2
     return RunReport(results, failures, stats.n_jobs, stats.n_computed, stats.n_cached,
                      time.perf_counter() - t0, entries, md, table, phases, n_workers)  # fmt: skip
@@ -149,6 +167,23 @@ def _runs_on(spec: Any, dataset: Any, say: bool) -> bool:
             file=sys.stderr,
         )
     return False
+
+
+def fresh_datasets(names: Sequence[Any], scale: Any, jobs: int, progress: bool) -> list[Any]:
+    """The test-split files of every fresh-subject seed of each synthetic dataset in ``names`` (generated on first
+    use with ``jobs`` workers; a whole file of that seed is used when present)."""
+    out = []
+    for name in names:
+        if not isinstance(name, str) or DATASETS.get(name) is None or DATASETS[name].kind != "synthetic":
+            raise InputError(f"the {FRESH_SECTION} section draws new subjects from the simulator: pass synthetic "
+                             f"dataset names ({', '.join(n for n, d in DATASETS.items() if d.kind == 'synthetic')}), "
+                             f"got {name!r}")  # fmt: skip
+        for seed in FRESH_SEEDS:
+            if progress and not dataset_path(name, scale, seed).exists() and \
+                    not dataset_path(name, scale, seed, split_only="test").exists():  # fmt: skip
+                print(f"{name} seed {seed}: generating its test split (first use only)", file=sys.stderr)
+            out.append(load_dataset(name, scale=scale, seed=seed, progress=progress, jobs=jobs, split_only="test"))
+    return out
 
 
 def _open_with_progress(dataset: Any, scale: Any, jobs: int, progress: bool) -> Any:

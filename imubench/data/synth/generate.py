@@ -105,6 +105,7 @@ def generate_dataset(
     profile: HardwareProfile | None = None,
     jobs: int | None = None,
     hardware: str = "profile",
+    splits: tuple[str, ...] | None = None,
 ) -> Path:
     """Simulate ``name`` ("synth-ergowear" or "synth-mtwawinda") and write it to ``path`` (HDF5, atomic).
 
@@ -113,7 +114,8 @@ def generate_dataset(
     same ``seed`` and ``scale`` give identical content on one machine whatever ``jobs`` is (other CPUs may
     differ in last bits: :mod:`imubench.data.release`). ``hardware`` picks the variant
     (:func:`variant_profile`); ``profile`` overrides it (tests). The fingerprint is computed on the way and
-    cached. Returns ``path``.
+    cached. ``splits`` (e.g. ``("test",)``) simulates only the trials of those splits (the other splits are
+    empty and the file records ``splits_generated``); every trial is the same as in the whole file. Returns ``path``.
     """
     if name not in FAMILIES:
         raise InputError(f"unknown simulated dataset {name!r}; expected one of {sorted(FAMILIES)}")
@@ -124,12 +126,17 @@ def generate_dataset(
     prof = profile or variant_profile(name, hardware)
     version = data_version(s, hardware)
     plans = trial_plans(family, seed)
+    only = None if splits is None else sorted(set(splits))
+    if only is not None:
+        if not only or set(only) - {"train", "val", "test"}:
+            raise InputError(f"splits must be a non-empty subset of train, val, test; got {list(splits or ())!r}")
+        plans = [p for p in plans if p.split in only]
     n_jobs = _default_jobs(s) if jobs is None else int(jobs)
     if n_jobs < 1:
         raise InputError(f"jobs must be a positive integer, got {jobs!r}")
-    splits: dict[str, list[str]] = {"train": [], "val": [], "test": []}
+    split_ids: dict[str, list[str]] = {"train": [], "val": [], "test": []}
     for p in plans:
-        splits[p.split].append(p.id)
+        split_ids[p.split].append(p.id)
     from imubench.data.synth.body import SKELETONS
 
     meta = DatasetMeta(
@@ -137,7 +144,7 @@ def generate_dataset(
         version=version,
         fs=60.0,
         segments=SKELETONS[family].segments,
-        splits=splits,
+        splits=split_ids,
         subject_splits={k: list(v) for k, v in SPLITS_V1[family].items()},
         provenance={
             "generator": "imubench.data.synth",
@@ -147,6 +154,7 @@ def generate_dataset(
             "splits_version": SPLITS_VERSION,
             "profile": prof.to_dict(),
             "source": "simulated",
+            **({} if only is None else {"splits_generated": only}),
         },
     )
     it = plans
