@@ -50,6 +50,12 @@ def train(
         "--micro-batch",
         help="bound memory: accumulate each batch's gradient over chunks of this many trials (batch norm sees chunks)",
     ),
+    extra_train_seed: list[int] = typer.Option(
+        None,
+        "--extra-train-seed",
+        help="add the train split of this seed of the same simulated dataset (more training subjects; repeatable; "
+        "never seeds 1-5, the fresh-subject section); the board marks such rows 'extra training data'",
+    ),
     dry_run: bool = typer.Option(
         False,
         "--dry-run",
@@ -89,7 +95,8 @@ def train(
         hyper = make_estimator(model, **params).hyperparameters()
         scale_value = parse_scale(scale)
         command = training_command(model, dataset, config, recipe, scale=scale_value, data_seed=data_seed,
-                                   hyperparameters=hyper, micro_batch=micro_batch)  # fmt: skip
+                                   hyperparameters=hyper, micro_batch=micro_batch,
+                                   extra_train_seeds=tuple(extra_train_seed or ()))  # fmt: skip
         if fmt is Format.json:
             emit_json({"model": model, "dataset": dataset, "recipe_name": recipe, "recipe": config.to_dict(),
                        "hyperparameters": hyper, "scale": scale_value, "data_seed": data_seed,
@@ -99,7 +106,7 @@ def train(
         return
     outcome = run_training(model, dataset, config, out_dir=out, resume=resume, force=force, scale=parse_scale(scale),
                            seed_data=data_seed, model_params=params, log=info, micro_batch=micro_batch,
-                           recipe_name=recipe)  # fmt: skip
+                           recipe_name=recipe, extra_train_seeds=tuple(extra_train_seed or ()))  # fmt: skip
     if fmt is Format.json:
         emit_json({"weights": str(outcome.weights_path), "provenance": outcome.provenance})
     else:

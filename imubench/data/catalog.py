@@ -98,8 +98,9 @@ def resolve_scale(name: str, scale: float | str | None) -> float | None:
     return synth.resolve_scale(synth.DEFAULT_SCALE if scale is None else scale)
 
 
-#: Splits a synthetic file may be generated alone (``split_only``): the test split of the fresh-subject seeds.
-PARTIAL_SPLITS = ("test",)
+#: Splits a synthetic file may be generated alone (``split_only``): the test split of the fresh-subject seeds, the
+#: train split of the seeds that lend extra training subjects (``imubench train --extra-train-seeds``).
+PARTIAL_SPLITS = ("test", "train")
 
 
 def dataset_path(name: str, scale: float | str | None = None, seed: int = 0, hardware: str = "profile",
@@ -126,8 +127,9 @@ def is_present(name: str, scale: float | str | None = None, seed: int = 0) -> bo
 
 #: Size of each synthetic dataset file at scale 1.0 (generator 1.5/1.6), for the free-space check.
 FULL_SCALE_BYTES = {"synth-ergowear": 641_000_000, "synth-mtwawinda": 808_000_000}
-#: The test split's share of a file (2 of 21 and 2 of 10 subjects), for the free-space check of a test-only file.
-TEST_FRACTION = {"synth-ergowear": 0.12, "synth-mtwawinda": 0.25}
+#: A split's share of a whole file (measured at scale 1), for the free-space check of a single-split file.
+SPLIT_FRACTION = {"test": {"synth-ergowear": 0.22, "synth-mtwawinda": 0.26},
+                  "train": {"synth-ergowear": 0.70, "synth-mtwawinda": 0.70}}  # fmt: skip
 
 
 def check_free_space(name: str, path: Path, scale: float | None, split_only: str | None = None) -> None:
@@ -135,7 +137,7 @@ def check_free_space(name: str, path: Path, scale: float | None, split_only: str
     write can crash the HDF5 library itself instead of raising an error."""
     import shutil
 
-    share = 1.0 if split_only is None else TEST_FRACTION.get(name, 1.0)
+    share = 1.0 if split_only is None else SPLIT_FRACTION[split_only].get(name, 1.0)
     need = int(1.1 * FULL_SCALE_BYTES.get(name, 0) * (scale or 1.0) * share)
     folder = path.parent
     while not folder.exists() and folder != folder.parent:

@@ -21,7 +21,7 @@ from typing import Any
 from imubench.data.release import FRESH_SECTION, FRESH_SEEDS, pooled_release, release_section, release_seed
 from imubench.errors import InputError, UnknownNameError
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import board_dirs, load_entries, trial_arrays
+from imubench.leaderboard.rows import board_dirs, extra_mark, extra_subjects, load_entries, trial_arrays
 from imubench.leaderboard.store import LOCAL, release_key
 from imubench.results import jsonable
 from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, rank_groups
@@ -48,6 +48,8 @@ class FreshRow:
     rank_group: int | None = None
     #: Why the row is not ranked ("" when it is), e.g. "no entry for seed 4".
     incomplete: str = ""
+    #: Training subjects added beyond the fixed train split (None: none), as :attr:`Row.extra_training_subjects`.
+    extra_training_subjects: int | None = None
 
 
 def pooled_entry(entries: list[dict[str, Any]]) -> dict[str, Any]:
@@ -156,7 +158,8 @@ def _row(dataset: str, release: str, key: tuple[str, ...], p: dict[str, Any], se
          mean: float | None, low: float | None, high: float | None, note: str, group: int | None,
          incomplete: str = "") -> FreshRow:  # fmt: skip
     return FreshRow(dataset, release, key[2], key[3], p["estimator"]["family"], key[4], seeds,
-                    len(p["per_trial"]), n_subjects, mean, low, high, note, None, group, incomplete)  # fmt: skip
+                    len(p["per_trial"]), n_subjects, mean, low, high, note, None, group, incomplete,
+                    extra_subjects(p))  # fmt: skip
 
 
 def fixed_release(pooled: str) -> str:
@@ -217,7 +220,8 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
                 f"{number_cell(f.qad_mean_deg)}" + ("" if f.rank_group is None else f" (g{f.rank_group})"))  # fmt: skip
             table.append([
                 "—" if r.rank_group is None else str(r.rank_group), "—" if r.rank is None else str(r.rank),
-                md_cell(r.name) + (" *(local)*" if r.board == LOCAL else ""), md_cell(r.version), md_cell(r.family),
+                md_cell(r.name) + (" *(local)*" if r.board == LOCAL else "") + extra_mark(r.extra_training_subjects),
+                md_cell(r.version), md_cell(r.family),
                 number_cell(r.qad_mean_deg) if not r.incomplete else md_cell(r.incomplete), ci,
                 str(r.n_subjects or "—"), str(r.n_trials), fixed_cell,
             ])  # fmt: skip

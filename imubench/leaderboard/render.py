@@ -15,7 +15,7 @@ from imubench.data.release import FIXED_SECTION
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import Row, board_dirs, ci_cell, load_rows, rank_value, seeds_cell
+from imubench.leaderboard.rows import Row, board_dirs, ci_cell, extra_mark, load_rows, rank_value, seeds_cell
 from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
 from imubench.results import (
     jsonable,
@@ -42,7 +42,9 @@ trials), * marks an interval from fewer than 5 subjects: it cannot say how a new
 (the "group" column): rows sorted by mean QAD; the best opens group 1, and each next row joins the current group
 while the subject-level 95 % interval of its paired difference to the group's best includes 0, else it opens the
 next group. Rows in one group are not told apart by these subjects; "rank" is the strict order by mean.
-† trained or tuned on the evaluated split. Every score was computed by the suite from predictions
+† trained or tuned on the evaluated split. ‡ extra training data: trained with simulated subjects of other dataset
+seeds beside the fixed train split (how many are added is shown; never a test subject, never a fresh-subject seed);
+rows without ‡ are the default comparison. Every score was computed by the suite from predictions
 (`imubench submit`), never taken from a submitter.
 """
 
@@ -63,6 +65,7 @@ def _label(r: Row) -> str:
         + (" †" if r.flagged else "")
         + (" *(local)*" if r.board == LOCAL else "")
         + CHECK_MARKS.get(r.local_check, "")
+        + extra_mark(r.extra_training_subjects)
     )
 
 

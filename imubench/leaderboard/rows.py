@@ -84,6 +84,21 @@ class Row:
     #: :data:`~imubench.data.release.FIXED_SECTION` (the headline tables) or ``FRESH_SECTION`` (a release of the
     #: fresh-subject seeds: shown pooled in its own section, :mod:`imubench.leaderboard.fresh`).
     section: str = FIXED_SECTION
+    #: Training subjects added from other simulated seeds (``provenance.training.extra_training``); None for rows
+    #: trained on the fixed train split alone (the default comparison). Marked ‡ on the board.
+    extra_training_subjects: int | None = None
+
+
+def extra_subjects(d: dict[str, Any]) -> int | None:
+    """How many training subjects an entry's estimator added beyond the fixed train split (None: none)."""
+    training = d.get("provenance", {}).get("training")
+    extra = training.get("extra_training") if isinstance(training, dict) else None
+    return int(extra["n_subjects"]) if isinstance(extra, dict) and isinstance(extra.get("n_subjects"), int) else None
+
+
+def extra_mark(n: int | None) -> str:
+    """The label mark of a row trained with extra subjects: `` ‡ +21 training subjects`` ("" for none)."""
+    return "" if n is None else f" ‡ +{n} training subjects"
 
 
 def _seed_spread(d: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
@@ -272,6 +287,7 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                            strict=True)),
                 **uncertainty.get(i - 1, {}),
                 local_check=checks.get(id(d), ""), section=release_section(g[1]),
+                extra_training_subjects=extra_subjects(d),
             ))  # fmt: skip
     return rows
 

@@ -28,6 +28,7 @@ from imubench.leaderboard.store import (
 from imubench.results import (
     PredictionsError,
     Result,
+    extra_training_problems,
     read_predictions,
     score_predictions,
     seeds_problems,
@@ -98,6 +99,8 @@ def validate_meta(meta: Any) -> list[str]:
             problems += _param_problems(v)
     if "seeds" in meta:
         problems += seeds_problems(meta["seeds"], "metadata 'seeds'")
+    if "extra_training" in meta:
+        problems += extra_training_problems(meta["extra_training"], "metadata 'extra_training'")
     if isinstance(meta.get("weights_sha256"), str) and not _HEX64.match(meta["weights_sha256"]):
         problems.append("metadata 'weights_sha256' must be 64 lowercase hex digits")
     from imubench.estimators import FAMILIES
@@ -248,7 +251,7 @@ def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: d
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,
                     "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator,
-                    "training": {"seeds": m["seeds"]} if "seeds" in m else None},
+                    "training": {k: m[k] for k in ("seeds", "extra_training") if k in m} or None},
     )  # fmt: skip
     return result
 

@@ -22,13 +22,20 @@ from imubench.results.predictions import (
     read_predictions,
     write_predictions,
 )
-from imubench.results.schema import SCHEMA_VERSION, Result, ResultSchemaError, seeds_problems, validate_result
+from imubench.results.schema import (
+    SCHEMA_VERSION,
+    Result,
+    ResultSchemaError,
+    extra_training_problems,
+    seeds_problems,
+    validate_result,
+)
 from imubench.results.text import format_result
 from imubench.scoring import PREDICTIONS_DTYPE, ZERO_NORM, PredictionsError, score_predictions
 
 __all__ = [
     "CONVENTION", "MAX_PREDICTIONS_BYTES", "PREDICTIONS_DTYPE", "PREDICTIONS_FORMAT", "SCHEMA_VERSION", "ZERO_NORM",
     "Predictions", "PredictionsError", "Result", "ResultSchemaError", "dataset_record", "expected_shapes",
-    "format_result", "jsonable", "predictions_sha256", "read_predictions", "score_predictions", "seeds_problems",
-    "split_record", "split_sha256", "validate_result", "write_predictions",
+    "extra_training_problems", "format_result", "jsonable", "predictions_sha256", "read_predictions",
+    "score_predictions", "seeds_problems", "split_record", "split_sha256", "validate_result", "write_predictions",
 ]  # fmt: skip

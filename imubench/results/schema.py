@@ -129,6 +129,31 @@ def seeds_problems(rec: Any, where: str = "seeds") -> list[str]:
     return problems
 
 
+def extra_training_problems(rec: Any, where: str = "extra_training") -> list[str]:
+    """Every problem of an extra-training-data record (empty when valid): ``{"seeds": [distinct dataset seeds
+    whose train split was added, none of them a fresh-subject seed], "n_subjects": training subjects added (an
+    integer >= 1), "base_subjects": those of the fixed train split (an integer >= 0)}``, optionally ``"n_trials"``."""
+    from imubench.data.release import FRESH_SEEDS
+
+    if not isinstance(rec, dict):
+        return [f"{where}: expected an object, got {type(rec).__name__}"]
+    known = {"seeds", "n_subjects", "base_subjects", "n_trials"}
+    problems = [f"{where}.{k}: unknown key; expected some of {sorted(known)}"
+                for k in sorted(set(rec) - known, key=str)]  # fmt: skip
+    seeds = rec.get("seeds")
+    if not isinstance(seeds, list) or not seeds or len(set(map(repr, seeds))) != len(seeds) or not all(
+            isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in seeds):  # fmt: skip
+        problems.append(f"{where}.seeds: expected a non-empty list of distinct dataset seeds, got {seeds!r:.60}")
+    elif fresh := sorted(set(seeds) & set(FRESH_SEEDS)):
+        problems.append(f"{where}.seeds: {fresh} are fresh-subject seeds (evaluation only); training on them is "
+                        "refused")  # fmt: skip
+    for key, low in (("n_subjects", 1), ("base_subjects", 0), ("n_trials", 1)):
+        v = rec.get(key)
+        if (key in rec or key != "n_trials") and (not isinstance(v, int) or isinstance(v, bool) or v < low):
+            problems.append(f"{where}.{key}: expected an integer >= {low}, got {v!r:.40}")
+    return problems
+
+
 def validate_result(d: Any, source: str = "result") -> None:
     """Raise :class:`ResultSchemaError` listing every schema problem of a result dict."""
     problems: list[str] = []
@@ -145,6 +170,8 @@ def validate_result(d: Any, source: str = "result") -> None:
     )
     if isinstance(training, dict) and training.get("seeds") is not None:
         problems += seeds_problems(training["seeds"], "result.provenance.training.seeds")
+    if isinstance(training, dict) and training.get("extra_training") is not None:
+        problems += extra_training_problems(training["extra_training"], "result.provenance.training.extra_training")
     if problems:
         raise ResultSchemaError(problems, source, f"not a valid imubench result (schema {SCHEMA_VERSION})")
 

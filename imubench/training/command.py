@@ -4,7 +4,7 @@ Every option that changes the result is written out, defaults included, so a rec
 weights after a default changes: the recipe it derives from, the recipe fields that have an option of their own
 (epochs, batch, window, loss, output, seed, magnetometer, augmentation), every other field that differs from the
 named recipe (``--set``), the dataset release (scale, data seed), every hyperparameter of the network (``-p``)
-and the micro-batch (batch norm sees chunks). Only where the files go (``--out``) is left out.
+the micro-batch (batch norm sees chunks) and the extra training seeds. Only where the files go (``--out``) is left out.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ SWITCH_FIELDS = {"use_magnetometer": "--no-magnetometer", "augment": "--no-augme
 
 def training_command(model: str, dataset: str, config: TrainConfig, recipe_name: str, *,
                      scale: float | str | None = None, data_seed: int | None = None,
-                     hyperparameters: dict[str, Any] | None = None, micro_batch: int | None = None) -> str:  # fmt: skip
+                     hyperparameters: dict[str, Any] | None = None, micro_batch: int | None = None,
+                     extra_train_seeds: tuple[int, ...] = ()) -> str:  # fmt: skip
     """The shell command that trains ``model`` on ``dataset`` with ``config`` (derived from ``recipe_name``)."""
     words = ["imubench", "train", model, "--dataset", dataset, "--recipe", recipe_name]
     for field, option in OPTION_FIELDS.items():
@@ -43,4 +44,6 @@ def training_command(model: str, dataset: str, config: TrainConfig, recipe_name:
         words += ["-p", f"{key}={json.dumps(list(value) if isinstance(value, tuple) else value)}"]
     if micro_batch is not None:
         words += ["--micro-batch", str(micro_batch)]
+    for k in extra_train_seeds:
+        words += ["--extra-train-seed", str(k)]
     return shlex.join(words)

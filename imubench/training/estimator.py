@@ -159,6 +159,7 @@ class TorchEstimator(BaseEstimator):
             "git_commit": prov.get("environment", {}).get("git_commit"), "command": prov.get("command"),
             "recipe_name": t.get("recipe_name", "paper"), "initial_val_qad_deg": (t.get("initial") or {}).get(
                 "val_qad_deg"), "seeds": t.get("seeds"),
+            **({"extra_training": t["extra_training"]} if t.get("extra_training") else {}),
         }  # fmt: skip
 
     def _check_compatible(self, prov: dict[str, Any], spec: TrialSpec, path: Path) -> None:

@@ -152,6 +152,27 @@ def _dataset_identity(ds: Any) -> dict[str, Any]:
     return rec
 
 
+def check_extra_seeds(ds: Any, seeds: Any) -> tuple[int, ...]:
+    """The extra training seeds, checked: distinct non-negative integers, not the dataset's own seed, not a
+    fresh-subject seed, and only for a simulated dataset (real recordings have no other seeds)."""
+    from imubench.data.release import FRESH_SEEDS
+
+    values = tuple(seeds or ())
+    if not values:
+        return ()
+    if ds.meta.provenance.get("source") != "simulated":
+        raise InputError(f"extra training seeds draw other simulated people; {ds.name!r} holds real recordings")
+    if not all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in values) or len(set(values)) != len(
+            values):  # fmt: skip
+        raise InputError(f"extra training seeds must be distinct non-negative integers, got {list(values)!r}")
+    if fresh := sorted(set(values) & set(FRESH_SEEDS)):
+        raise InputError(f"seeds {fresh} hold the fresh-subject section's people (evaluation only); pick other "
+                         f"extra training seeds (e.g. 10, 11, 12)")  # fmt: skip
+    if ds.seed in values:
+        raise InputError(f"seed {ds.seed} is the dataset's own release; its train split is already the training set")
+    return values
+
+
 def _save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     buf = io.BytesIO()
     torch.save(payload, buf)
@@ -174,6 +195,7 @@ def train(
     micro_batch: int | None = None,
     recipe_name: str | None = None,
     force: bool = False,
+    extra_train_seeds: tuple[int, ...] = (),
 ) -> TrainOutcome:
     """Train the registered learned estimator ``model`` on ``dataset``'s train split, selecting on val.
 
@@ -189,6 +211,10 @@ def train(
     (measured 15x slower with 2 threads on a loaded 2-core machine). ``micro_batch`` bounds memory (see
     :func:`train_step`); it is recorded in the provenance. A run folder that already holds a run is never
     overwritten: ``resume`` continues it (and refuses when there is nothing to resume), ``force`` starts it over.
+    ``extra_train_seeds`` adds the train split of those seeds of the same simulated dataset (other simulated people;
+    generated on first use, train split only) to the training set: never a test subject of any seed, never a
+    fresh-subject seed (:data:`~imubench.data.release.FRESH_SEEDS`), validation stays the dataset's own. The
+    provenance records it (``training.extra_training``) and the board marks such rows.
     Returns a :class:`TrainOutcome`.
     """
     from imubench.data.catalog import open_dataset
@@ -217,8 +243,10 @@ def train(
         if split not in ds.splits or not ds.splits[split]:
             raise InputError(f"dataset {ds.name!r} has no {split!r} split to train with; splits: {sorted(ds.splits)}")
     identity = _dataset_identity(ds)
+    extra_seeds = check_extra_seeds(ds, extra_train_seeds)
     hyper = est.hyperparameters()
-    out = Path(out_dir) if out_dir is not None else default_out_dir(model, ds.name, config, str(ds.sha256), hyper)
+    key = {**hyper, "extra_train_seeds": list(extra_seeds)} if extra_seeds else hyper
+    out = Path(out_dir) if out_dir is not None else default_out_dir(model, ds.name, config, str(ds.sha256), key)
     ckpt_path = out / CHECKPOINT
     weights_path = out / f"{model}__{ds.name}.pt"
     if resume and not ckpt_path.exists():
@@ -236,6 +264,21 @@ def train(
 
     t_load = time.perf_counter()
     train_trials = _split(ds, "train", config.use_magnetometer)
+    extra_training = None
+    if extra_seeds:
+        from imubench.data.catalog import load_dataset
+
+        base_subjects = len({t.split("_")[0] for t in ds.split("train")})
+        added, subjects = [], set()
+        for k in extra_seeds:
+            other = load_dataset(ds.name, scale=ds.scale, seed=k, split_only="train", progress=log is not None)
+            added += _split(other, "train", config.use_magnetometer)
+            subjects |= {f"seed-{k}/{t.split('_')[0]}" for t in other.split("train")}
+        train_trials = [*train_trials, *added]
+        extra_training = {"seeds": list(extra_seeds), "n_subjects": len(subjects), "base_subjects": base_subjects,
+                          "n_trials": len(added)}  # fmt: skip
+        say(f"extra training data: {len(added)} trials of {len(subjects)} subjects from seeds {list(extra_seeds)} "
+            f"(train splits only) beside the {base_subjects} subjects of the fixed train split")  # fmt: skip
     val_items = [_with_extra(est, t) for t in _split(ds, "val", config.use_magnetometer)]
     say(f"loaded {len(train_trials)} train / {len(val_items)} val trials of {ds.name} in "
         f"{time.perf_counter() - t_load:.1f} s")  # fmt: skip
@@ -333,7 +376,7 @@ def train(
         },  # fmt: skip
         "dataset": identity,
         "splits": {"train": split_record(ds, "train"), "val": split_record(ds, "val")},
-        "trained_on": [f"{ds.name}:train"],
+        "trained_on": [f"{ds.name}:train", *(f"{ds.name}@seed-{k}:train" for k in extra_seeds)],
         "selected_on": [f"{ds.name}:val"],
         "segments": list(ds.segments),
         "fs": float(ds.fs),
@@ -346,6 +389,7 @@ def train(
             "micro_batch": micro_batch,
             "recipe_name": recipe_name,
             "initial": initial,
+            **({"extra_training": extra_training} if extra_training else {}),
             "best_epoch": best["epoch"],
             "best_val_loss": best["loss"],
             "best_val_qad_deg": best["qad_deg"],
@@ -368,6 +412,7 @@ def train(
             data_seed=identity.get("seed"),
             hyperparameters=hyper,
             micro_batch=micro_batch,
+            extra_train_seeds=extra_seeds,
         ),  # fmt: skip
     }
     weights_path = out / f"{model}__{ds.name}.pt"
