@@ -161,3 +161,12 @@ def test_the_committed_section_is_verified_against_its_releases() -> None:
     rows = fresh.fresh_rows([(REPO_ROOT / "leaderboard", "reference")])
     assert rows and all(r.n_subjects == 10 for r in rows if not r.incomplete)
     assert np.all([r.rank_group is not None for r in rows if not r.incomplete])
+
+
+def test_the_site_shows_the_section_pooled(section_board: Path, tmp_path: Path) -> None:
+    from imubench.site import build_site
+
+    build_site(tmp_path / "site", directory=section_board, stats=False, qad_time=False, board="local")
+    index = (tmp_path / "site" / "index.html").read_text()
+    assert 'id="fresh-subjects"' in index and index.count('<td class="name">madgwick-marg') == 1
+    assert "seed-3" not in index  # no per-seed release tables

@@ -175,6 +175,8 @@ class Board:
     groups: list[Group]
     overview: list[tuple[str, ...]]  # imubench.leaderboard.overview_key of each line, in the overview's order
     skipped: list[str] = field(default_factory=list)  # one line per malformed entry file left out
+    #: The fresh-subjects section's rows (:func:`imubench.leaderboard.fresh.fresh_rows`), shown pooled.
+    fresh: list[Any] = field(default_factory=list)
 
     @property
     def rows(self) -> list[SiteRow]:
@@ -199,8 +201,14 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
     their entries, grouped by release; ``directory`` is the local board (its default when None); ``board``
     "reference" or "local" keeps only that board's rows."""
     skipped: list[str] = []
+    from imubench.data.release import FIXED_SECTION
+    from imubench.leaderboard.fresh import boards_of, fresh_rows
+
     rows = lb.load_rows(directory, datasets, reference=board != lb.LOCAL, local=board != lb.REFERENCE,
                         skipped=skipped)  # fmt: skip
+    # The fresh-subject seeds' releases are shown pooled (one table per dataset), not as ten release tables.
+    rows = [r for r in rows if r.section == FIXED_SECTION]
+    fresh = fresh_rows(boards_of(directory, reference=board != lb.LOCAL, local=board != lb.REFERENCE), datasets)
     entries = _entries(directory, datasets)
     groups: dict[tuple[str, ...], Group] = {}
     paper_cache: dict[str, dict[str, Any]] = {}
@@ -223,4 +231,4 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
             row=r, entry=e, row_id=f"{g.slug}--{stem}", href=f"e/{g.slug}/{stem}.html",
             release=g.release, origin=_origin(r, e), paper=paper,
             position=position_cm(r, e)))  # fmt: skip
-    return Board(list(groups.values()), lb.overview_order(rows), skipped)
+    return Board(list(groups.values()), lb.overview_order(rows), skipped, fresh)
