@@ -2,6 +2,7 @@
 
     python -m baselines.nn.train_shipped --models lstm comp-lstm --seeds 0 1 2 [--jobs 2] [--recipe cpu]
     python -m baselines.nn.train_shipped --summary      # the shipped files' training summary, a markdown table
+    python -m baselines.nn.train_shipped --task tgcn:synth-ergowear:0 --set tgcn:window=50 --set tgcn:batch_size=32
 
 Each run is ``imubench train MODEL --dataset DATASET --recipe RECIPE --seed K`` (default scale; the command each
 provenance records). Runs go to ``<data home>/shipped-runs/<recipe>/<model>/<dataset>/seed-<K>`` and resume from
@@ -36,9 +37,11 @@ DATASETS = ("synth-ergowear", "synth-mtwawinda")
 SEEDS_FILE = "seeds.json"
 
 
-def run_dir(runs: Path, recipe_name: str, model: str, dataset: str, seed: int) -> Path:
-    """The folder of one shipped run."""
-    return runs / recipe_name / model / dataset / f"seed-{seed}"
+def run_dir(runs: Path, recipe_name: str, model: str, dataset: str, seed: int,
+            overrides: dict[str, Any] | None = None) -> Path:  # fmt: skip
+    """The folder of one shipped run (``cpu+window=50`` for a recipe with per-model ``overrides``)."""
+    variant = "".join(f"+{k}={v}" for k, v in sorted((overrides or {}).items()))
+    return runs / f"{recipe_name}{variant}" / model / dataset / f"seed-{seed}"
 
 
 def ship(weights: Path, model: str, dataset: str, seeds: dict[str, Any] | None = None) -> Path:
@@ -78,20 +81,23 @@ def seeds_record(pair_dir: Path) -> dict[str, Any] | None:
             "shipped": int(best), "selected_on": "val", "weights": done[best]["weights"]}  # fmt: skip
 
 
-def train_one(task: tuple[str, str, int, str, str, int | None]) -> tuple[str, str, int, str, float, float, float]:
+Task = tuple[str, str, int, str, str, int | None, dict[str, Any]]
+
+
+def train_one(task: Task) -> tuple[str, str, int, str, float, float, float]:
     """Train (or finish) one run and score its weights on test; runs in a worker process."""
     from imubench.training import train
     from imubench.training.loop import CHECKPOINT
 
-    model, dataset, seed, recipe_name, runs, micro_batch = task
-    out = run_dir(Path(runs), recipe_name, model, dataset, seed)
+    model, dataset, seed, recipe_name, runs, micro_batch, overrides = task
+    out = run_dir(Path(runs), recipe_name, model, dataset, seed, overrides)
     t0 = time.perf_counter()
     log_path = out.parent / f"seed-{seed}.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with log_path.open("a") as log:
-        outcome = train(model, dataset, recipe(recipe_name, seed=seed), out_dir=out, resume=(out / CHECKPOINT).exists(),
-                        log=lambda msg: print(msg, file=log, flush=True), micro_batch=micro_batch,
-                        recipe_name=recipe_name)  # fmt: skip
+        outcome = train(model, dataset, recipe(recipe_name, seed=seed, **overrides), out_dir=out,
+                        resume=(out / CHECKPOINT).exists(), log=lambda msg: print(msg, file=log, flush=True),
+                        micro_batch=micro_batch, recipe_name=recipe_name)  # fmt: skip
     val = float(outcome.provenance["training"]["best_val_qad_deg"])
     return (
         model,
@@ -104,10 +110,11 @@ def train_one(task: tuple[str, str, int, str, str, int | None]) -> tuple[str, st
     )
 
 
-def record(runs: Path, recipe_name: str, finished: tuple[str, str, int, str, float, float, float]) -> Path:
+def record(runs: Path, recipe_name: str, finished: tuple[str, str, int, str, float, float, float],
+           overrides: dict[str, Any] | None = None) -> Path:  # fmt: skip
     """Add a finished run to its pair's seeds file and ship the seed best on validation."""
     model, dataset, seed, weights, val, test, _ = finished
-    pair = run_dir(runs, recipe_name, model, dataset, seed).parent
+    pair = run_dir(runs, recipe_name, model, dataset, seed, overrides).parent
     path = pair / SEEDS_FILE
     done = json.loads(path.read_text()) if path.exists() else {}
     done[str(seed)] = {"val": val, "test": test, "weights": weights}
@@ -204,6 +211,13 @@ def main(argv: list[str] | None = None) -> None:
         help="accumulate gradients over chunks of N trials for MODEL (memory), e.g. tgcn:16",
     )
     parser.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="MODEL:FIELD=VALUE",
+        help="a recipe field for MODEL's runs, e.g. tgcn:window=50 (recorded in the provenance's command)",
+    )
+    parser.add_argument(
         "--task",
         nargs="+",
         default=None,
@@ -234,18 +248,26 @@ def main(argv: list[str] | None = None) -> None:
         print(curves(args.models, args.datasets, runs, args.before, args.curves))
         return
     micro = {k: int(v) for k, _, v in (item.partition(":") for item in args.micro_batch)}
+    from imubench.training.config import parse_field
+
+    sets: dict[str, dict[str, Any]] = {}
+    for item in args.set:
+        model, _, assignment = item.partition(":")
+        field, _, value = assignment.partition("=")
+        sets.setdefault(model, {})[field] = parse_field(field, value)
     # Seed-major order: every pair's first seed before any second seed, so a short session ships every pair.
-    tasks = [(m, d, s, args.recipe, str(runs), micro.get(m)) for s in args.seeds for m in args.models
-             for d in args.datasets]  # fmt: skip
+    tasks: list[Task] = [(m, d, s, args.recipe, str(runs), micro.get(m), sets.get(m, {})) for s in args.seeds
+                         for m in args.models for d in args.datasets]  # fmt: skip
     if args.task:
-        tasks = [(m, d, int(s), args.recipe, str(runs), micro.get(m)) for m, d, s in (t.split(":") for t in args.task)]
+        tasks = [(m, d, int(s), args.recipe, str(runs), micro.get(m), sets.get(m, {}))
+                 for m, d, s in (t.split(":") for t in args.task)]  # fmt: skip
     # A stopped scheduler stops its trainings (the pool's exit terminates its workers), so no orphaned worker
     # keeps writing a run's checkpoint beside the resumed one.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
         for finished in pool.imap_unordered(train_one, tasks):
-            dest = record(runs, args.recipe, finished)
+            dest = record(runs, args.recipe, finished, sets.get(finished[0]))
             model, dataset, seed, _, val, test, seconds = finished
             print(f"{model:>14} {dataset:<16} seed {seed}: val {val:6.2f} deg, test {test:6.2f} deg, "
                   f"{seconds / 60:5.1f} min -> {dest}", flush=True)  # fmt: skip
