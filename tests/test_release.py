@@ -238,3 +238,18 @@ def test_the_reference_boards_own_page_shows_reference_rows(ergo_small: Dataset,
     assert {r.board for r in lb.load_rows(ref)} == {lb.REFERENCE}
     page = lb.write_markdown(ref).read_text()
     assert "filt" in page and "*(local)*" not in page
+
+
+def test_rewriting_a_reference_from_another_cpus_file_keeps_the_committed_numbers(ergo_small: Dataset,
+                                                                                  refs: Path) -> None:  # fmt: skip
+    release.write_reference(ergo_small, progress=False)
+    ref = json.loads(release.reference_path(ergo_small.release).read_text())
+    tid = next(iter(ref["trials"]))
+    ref["sha256"] = "0" * 64  # as if committed from another CPU, whose last bits differ
+    ref["trials"][tid]["gyr"][0] += 3e-7
+    release.reference_path(ergo_small.release).write_text(json.dumps(ref))
+    release.write_reference(ergo_small, progress=False)
+    again = json.loads(release.reference_path(ergo_small.release).read_text())
+    assert again["sha256"] == "0" * 64 and again["trials"][tid]["gyr"][0] == ref["trials"][tid]["gyr"][0]
+    assert ergo_small.sha256 in again["known_sha256"]
+    assert release.check_release(ergo_small).status == release.IDENTICAL

@@ -290,9 +290,18 @@ def verify_dataset(dataset: Any, progress: bool = False) -> ReleaseCheck:
 
 def write_reference(dataset: Any, progress: bool = True, known: dict[str, str] | None = None) -> Path:
     """Maintainer: commit the fingerprint of ``dataset`` as its release's reference (``imubench datasets
-    --write-fingerprint``). ``known`` adds other content hashes of the same release (machine -> sha256)."""
+    --write-fingerprints``). ``known`` adds other content hashes of the same release (sha256 -> where it was
+    computed). A file that matches the committed fingerprint within tolerance but not bit for bit (another CPU)
+    keeps the committed numbers and is added to ``known_sha256``, so a regeneration does not churn the file."""
     fp = cached_fingerprint(dataset, progress)
     old = reference_fingerprint(dataset.release) or {}
+    if old and old.get("sha256") != fp["sha256"] and not compare(fp, old)[2]:
+        # The same release computed on another CPU (last-bit rounding): keep the committed fingerprint and
+        # record this content hash as a known one, instead of rewriting every number.
+        from imubench.sysinfo import environment
+
+        known = {**(known or {}), fp["sha256"]: str(environment().get("cpu") or "another machine")}
+        fp = {**old, "sha256": old["sha256"]}
     fp = {**fp, "known_sha256": {**old.get("known_sha256", {}), **(known or {})}}
     path = reference_path(dataset.release)
     # One trial per line: compact, and a regenerated release shows up as a readable diff.
