@@ -6,6 +6,8 @@
   output) and ``lstm-mg-feedback``, ``tgcn-mg-feedback`` (the corrected orientation is the filter's next state),
   networks in :mod:`baselines.cff.networks`, trained by :func:`imubench.training.train`; shipped weights in
   ``baselines/weights/<name>/<dataset>.pt``. docs/cff.md has the figures and the feedback study.
+- ``lstm-mi-detach``, ``tgcn-mi-detach``: the detached hybrids on the IMU-only filter (``madgwick-imu``), the
+  magnetometer a network input, with optional parent-relative features and a slow per-trial offset path.
 """
 
 from importlib.util import find_spec
@@ -17,7 +19,14 @@ __all__ = ["const"]
 # The networks are built on the training pipeline (imubench.training, issue 14); until a checkout has it,
 # the constant-correction baselines still register and the networks are simply not offered.
 if find_spec("imubench.training") is not None:
-    from baselines.cff.estimators import LSTM_MG_DETACH, LSTM_MG_FEEDBACK, TGCN_MG_DETACH, TGCN_MG_FEEDBACK
+    from baselines.cff.estimators import (
+        LSTM_MG_DETACH,
+        LSTM_MG_FEEDBACK,
+        LSTM_MI_DETACH,
+        TGCN_MG_DETACH,
+        TGCN_MG_FEEDBACK,
+        TGCN_MI_DETACH,
+    )
     from imubench.estimators import register_estimator
 
     _PAPER = "Deep Inertial Pose (Sensors 2023), Sensor Fusion, Hybrid-CFF-NN: "
@@ -38,6 +47,18 @@ if find_spec("imubench.training") is not None:
             "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)",
             False,
         ),
+        (
+            LSTM_MI_DETACH,
+            "LSTM-MG-detach's design on Madgwick's IMU-only filter (this suite's variant; the magnetometer is a "
+            "network input, not a filter input)",
+            True,
+        ),
+        (
+            TGCN_MI_DETACH,
+            "TGCN-MG-detach's design on Madgwick's IMU-only filter (this suite's variant; the magnetometer is a "
+            "network input, not a filter input)",
+            True,
+        ),
     ):
         register_estimator(
             _cls.name,
@@ -48,4 +69,5 @@ if find_spec("imubench.training") is not None:
             trained_on=("synth-ergowear:train", "synth-mtwawinda:train") if _trained else (),
             baseline=True,
         )  # run-baselines skips a dataset it has no weights for
-    __all__ += ["LSTM_MG_DETACH", "LSTM_MG_FEEDBACK", "TGCN_MG_DETACH", "TGCN_MG_FEEDBACK"]
+    __all__ += ["LSTM_MG_DETACH", "LSTM_MG_FEEDBACK", "LSTM_MI_DETACH", "TGCN_MG_DETACH", "TGCN_MG_FEEDBACK",
+                "TGCN_MI_DETACH"]  # fmt: skip

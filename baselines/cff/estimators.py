@@ -17,9 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from torch import nn
 
-from baselines.cff.networks import DetachedLSTM, DetachedTGCN, FeedbackCFF
+from baselines.cff.networks import FEATURES, DetachedLSTM, DetachedTGCN, FeedbackCFF
 from baselines.filters.base import initial_orientation
-from baselines.filters.madgwick import MadgwickMARG, madgwick
+from baselines.filters.madgwick import MadgwickIMU, MadgwickMARG, madgwick
+from imubench.errors import ParameterError
 from imubench.estimators import TrialSpec
 from imubench.training import TorchEstimator, TrainConfig, positive_sizes, segment_set
 
@@ -119,4 +120,83 @@ class TGCN_MG_FEEDBACK(_Feedback):  # noqa: N801
     name, kind = "tgcn-mg-feedback", "tgcn"
 
 
+class _DetachedIMU(_Detached):
+    """The detached hybrid on Madgwick's IMU-only filter (``madgwick-imu``: gravity corrections only, TRIAD start
+    when the magnetometer is on), the magnetometer still an input of the network.
+
+    Options (constructor keywords): ``features`` ``"world"`` (the readings and the filter's orientation, as
+    ``lstm-mg-detach``) or ``"parent"`` (also each segment's filter orientation in its parent's frame, 6D);
+    ``offset_path`` adds the slow per-trial offset path, a running mean of per-sample offset proposals with time
+    constant ``offset_tau_s`` (s; ``inf``: the cumulative mean), applied as ``q_filter ⊗ exp(c + m_t) ⊗ exp(r_t)``
+    (docs/cff.md).
+    """
+
+    def _check_options(self) -> None:
+        if self.features not in FEATURES:
+            raise ParameterError(f"{self.name}: features must be one of {list(FEATURES)}, got {self.features!r}")
+        if not isinstance(self.offset_path, bool):
+            raise ParameterError(f"{self.name}: offset_path must be true or false, got {self.offset_path!r}")
+        tau = self.offset_tau_s
+        if isinstance(tau, bool) or not isinstance(tau, int | float) or not tau > 0:
+            raise ParameterError(f"{self.name}: offset_tau_s must be a number of seconds > 0 (inf: the cumulative "
+                                 f"mean), got {tau!r}")  # fmt: skip
+
+    def _tau(self) -> float | None:
+        return float(self.offset_tau_s) if self.offset_path else None
+
+    def prepare(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """``q_filter`` ``(T, S, 4)``: the numba Madgwick IMU filter over the trial, from its TRIAD start."""
+        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
+        q0 = initial_orientation(acc[0], mag[0], True)  # a zero field (magnetometer off) gives tilt only
+        return {"q_filter": madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta), use_mag=False)}
+
+    def reset(self, spec: TrialSpec) -> None:
+        TorchEstimator.reset(self, spec)
+        self._stream = MadgwickIMU(beta=float(self.filter_beta))
+        self._stream.reset(spec)
+
+
+class LSTM_MI_DETACH(_DetachedIMU):  # noqa: N801
+    """LSTM-MI-detach: the LSTM of ``lstm-mg-detach`` correcting Madgwick's IMU-only output."""
+
+    name = "lstm-mi-detach"
+
+    def __init__(self, hidden: int = 64, layers: int = 1, filter_beta: float = 0.033, features: str = "parent",
+                 offset_path: bool = True, offset_tau_s: float = 30.0, weights: str | None = None,
+                 allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, hidden=hidden, layers=layers)
+        self.hidden, self.layers, self.filter_beta = hidden, layers, filter_beta
+        self.features, self.offset_path, self.offset_tau_s = features, offset_path, offset_tau_s
+        self.weights, self.allow_other_dataset = weights, allow_other_dataset
+        self._check_options()
+
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        return DetachedLSTM(len(segments), int(self.hidden), int(self.layers), config.dropout,
+                            parents=segment_set(segments).parents, features=self.features,
+                            offset_tau=self._tau())  # fmt: skip
+
+
+class TGCN_MI_DETACH(_DetachedIMU):  # noqa: N801
+    """TGCN-MI-detach: the T-GCN of ``tgcn-mg-detach`` correcting Madgwick's IMU-only output."""
+
+    name = "tgcn-mi-detach"
+
+    def __init__(self, graph_hidden: int = 16, hidden: int = 16, filter_beta: float = 0.033,
+                 features: str = "parent", offset_path: bool = True, offset_tau_s: float = 30.0,
+                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+        positive_sizes(self.name, graph_hidden=graph_hidden, hidden=hidden)
+        self.graph_hidden, self.hidden, self.filter_beta = graph_hidden, hidden, filter_beta
+        self.features, self.offset_path, self.offset_tau_s = features, offset_path, offset_tau_s
+        self.weights, self.allow_other_dataset = weights, allow_other_dataset
+        self._check_options()
+
+    def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
+        return DetachedTGCN(segment_set(segments).parents, int(self.graph_hidden), int(self.hidden), config.dropout,
+                            features=self.features, offset_tau=self._tau())  # fmt: skip
+
+
 CFF = ("lstm-mg-detach", "tgcn-mg-detach", "lstm-mg-feedback", "tgcn-mg-feedback")
+#: The detached hybrids on the IMU-only filter (tested in tests/test_cff_mi.py: their untrained output is
+#: ``madgwick-imu``'s, not ``madgwick-marg``'s).
+CFF_MI = ("lstm-mi-detach", "tgcn-mi-detach")

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from baselines.cff import kernels as cff_kernels
 from baselines.filters.madgwick_torch import madgwick_step
 from imubench import rotations_torch as rt
 from imubench.training import kernels
@@ -48,10 +49,63 @@ from imubench.training.layers import (
 #: Per-segment input channels: acc, gyr, mag (9) and the filter's orientation as 6D (6).
 CHANNELS = 15
 
+#: Feature sets of the detached networks: per-segment channels of each.
+FEATURES = {"world": CHANNELS, "parent": CHANNELS + 6}
+
 
 def cff_features(inputs: dict[str, Tensor], q_filter: Tensor) -> Tensor:
     """``(..., S, 15)``: the MARG readings and the filter's orientation (6D) of each segment."""
     return torch.cat([inputs["acc"], inputs["gyr"], inputs["mag"], rt.to_6d(q_filter)], dim=-1)
+
+
+def parent_relative(q: Tensor, parents: tuple[int, ...]) -> Tensor:
+    """``(..., S, 4)``: each segment's orientation in its parent's frame, ``q_parent* ⊗ q_segment``; the root
+    (parent −1) gets the identity (its world orientation is already among the world features)."""
+    index = [p if p >= 0 else i for i, p in enumerate(parents)]
+    rel = rt.multiply(rt.conjugate(q[..., index, :]), q)
+    root = torch.tensor([p < 0 for p in parents], device=q.device)[:, None]
+    return torch.where(root, rt.identity(q.shape[:-1], dtype=q.dtype, device=q.device), rel)
+
+
+def hybrid_features(inputs: dict[str, Tensor], q_filter: Tensor, parents: tuple[int, ...] | None) -> Tensor:
+    """``(..., S, 15)`` (world: :func:`cff_features`) or, with ``parents``, ``(..., S, 21)``: the world features
+    and the 6D of :func:`parent_relative` of the filter's orientations."""
+    x = cff_features(inputs, q_filter)
+    if parents is None:
+        return x
+    return torch.cat([x, rt.to_6d(parent_relative(q_filter, parents))], dim=-1)
+
+
+#: Samples per block of :func:`running_mean`'s scan (bounds the exponents of its in-block weights).
+_BLOCK = 128
+
+
+def running_mean(p: Tensor, dt: Tensor, tau: float, state: tuple[Tensor, Tensor] | None = None
+                 ) -> tuple[Tensor, tuple[Tensor, Tensor]]:  # fmt: skip
+    """Causal exponentially weighted mean of proposals ``p`` ``(B, T, S, 3)`` over time, weights ``dt`` ``(B, T)``
+    (s) decaying with time constant ``tau`` (s; ``inf``: the cumulative mean of everything seen so far).
+
+    ``m_t = num_t / den_t`` with ``num_t = λ_t num_{t-1} + dt_t p_t``, ``den_t = λ_t den_{t-1} + dt_t``,
+    ``λ_t = exp(−dt_t / τ)``, from ``num = den = 0`` (or ``state``, carried on); the mean at ``t`` depends only on
+    samples up to ``t``. Computed in blocks of :data:`_BLOCK` samples, each a cumulative sum. Returns ``(m, state)``.
+    """
+    b, t, s, _ = p.shape
+    if state is None:
+        num, den = p.new_zeros(b, s, 3), p.new_zeros(b, 1, 1)
+    else:
+        num, den = state
+    log_lam = -dt / tau  # (B, T), <= 0
+    out = []
+    for a in range(0, t, _BLOCK):
+        lg = torch.cumsum(log_lam[:, a : a + _BLOCK], dim=1)  # (B, K): log decay from the block's start to t
+        grow = torch.exp(-lg)[..., None, None]  # (B, K, 1, 1), <= exp(K·dt/τ)
+        decay = torch.exp(lg)[..., None, None]
+        w = dt[:, a : a + _BLOCK, None, None] * grow  # (B, K, 1, 1)
+        nums = decay * (num[:, None] + torch.cumsum(w * p[:, a : a + _BLOCK], dim=1))
+        dens = decay * (den[:, None] + torch.cumsum(w, dim=1))
+        out.append(nums / dens)
+        num, den = nums[:, -1], dens[:, -1]
+    return torch.cat(out, dim=1), (num, den)
 
 
 def residual_head(n_in: int, n_out: int) -> nn.Linear:
@@ -93,69 +147,133 @@ def correct(q_filter: Tensor, r: Tensor) -> Tensor:
     return rt.multiply(q_filter, rt.from_rotvec(r))
 
 
-class DetachedLSTM(nn.Module):
-    """LSTM-MG-detach: all segments' readings and filter orientations in, one residual per segment out."""
+class _SlowOffset:
+    """Shared by the detached networks: optional parent-relative features and the slow per-trial offset path.
 
-    def __init__(self, n_segments: int, hidden: int, layers: int, dropout: float):
+    ``parents`` (the segment set's kinematic tree) adds the parent-relative features (:func:`hybrid_features`);
+    ``offset_tau`` (s, None: no slow path) makes the head emit a per-sample offset proposal beside the fast
+    residual, averaged causally over the trial (:func:`running_mean`), and the estimate
+    ``q_filter ⊗ exp(c + m_t) ⊗ exp(r_t)`` (``c`` the learned constant, ``m_t`` the running mean, ``r_t`` the
+    fast residual); without it the estimate is ``q_filter ⊗ exp(r_t + c)``, as before.
+    """
+
+    parents: tuple[int, ...] | None
+    offset_tau: float | None
+    offset: SegmentOffset
+
+    def _configure(self, parents: tuple[int, ...] | None, features: str, offset_tau: float | None) -> int:
+        """Store the options; the per-segment channel count of ``features``."""
+        if features not in FEATURES:
+            raise ValueError(f"features must be one of {tuple(FEATURES)}, got {features!r}")
+        if features == "parent" and parents is None:
+            raise ValueError("features='parent' needs the segment set's parents")
+        if offset_tau is not None and not offset_tau > 0:
+            raise ValueError(f"offset_tau must be > 0 seconds (inf: the cumulative mean), got {offset_tau!r}")
+        self.parents = tuple(int(p) for p in parents) if features == "parent" and parents is not None else None
+        self.offset_tau = None if offset_tau is None else float(offset_tau)
+        return FEATURES[features]
+
+    @property
+    def width(self) -> int:
+        """Head outputs per segment: the fast residual (3) and, with the slow path, the offset proposal (3)."""
+        return 3 if self.offset_tau is None else 6
+
+    def _estimate(self, q_f: Tensor, y: Tensor, dt: Tensor, slow_state: Any) -> tuple[Tensor, Any]:
+        """The corrected orientation from the head's output ``y`` ``(B, T, S, width)``."""
+        if self.offset_tau is None:
+            return correct(q_f, y + self.offset()), None
+        m, slow_state = running_mean(y[..., 3:], dt, self.offset_tau, slow_state)
+        return correct(correct(q_f, m + self.offset()), y[..., :3]), slow_state
+
+    def _pack(self, rnn_state: Any, slow_state: Any) -> Any:
+        return rnn_state if self.offset_tau is None else {"rnn": rnn_state, "slow": slow_state}
+
+    def _unpack(self, state: Any) -> tuple[Any, Any]:
+        if state is None:
+            return None, None
+        return (state, None) if self.offset_tau is None else (state["rnn"], state["slow"])
+
+    def _stepper(self, trunk: FlatRecurrentStep | GraphRecurrentStep) -> DetachedStepper:
+        return DetachedStepper(trunk, _offset(self.offset), self.parents, self.offset_tau)
+
+
+class DetachedLSTM(_SlowOffset, nn.Module):
+    """LSTM-MG-detach: all segments' readings and filter orientations in, one residual per segment out.
+
+    ``parents``, ``features`` (``"world"`` or ``"parent"``) and ``offset_tau`` (s) as in :class:`_SlowOffset`;
+    the defaults are the original network (same parameters, same output).
+    """
+
+    def __init__(self, n_segments: int, hidden: int, layers: int, dropout: float,
+                 parents: tuple[int, ...] | None = None, features: str = "world",
+                 offset_tau: float | None = None):  # fmt: skip
         super().__init__()
         self.n_segments = n_segments
-        self.input = Dense(n_segments * CHANNELS, hidden, dropout)
+        self.channels = self._configure(parents, features, offset_tau)
+        self.input = Dense(n_segments * self.channels, hidden, dropout)
         self.rnn = Recurrent("lstm", hidden, hidden, layers, dropout)
-        self.head = residual_head(hidden, n_segments * 3)
+        self.head = residual_head(hidden, n_segments * self.width)
         self.offset = SegmentOffset(n_segments)
 
     def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
         q_f = inputs["q_filter"]
-        x = cff_features(inputs, q_f)
-        b, t, s, _ = x.shape
+        x = hybrid_features(inputs, q_f, self.parents)
+        b, t, s, c = x.shape
         valid = inputs["valid"]
-        h, state = self.rnn(self.input(x.reshape(b, t, s * CHANNELS), valid), valid, state)
-        return correct(q_f, self.head(h).reshape(b, t, s, 3) + self.offset()), state
+        rnn_state, slow_state = self._unpack(state)
+        h, rnn_state = self.rnn(self.input(x.reshape(b, t, s * c), valid), valid, rnn_state)
+        q, slow_state = self._estimate(q_f, self.head(h).reshape(b, t, s, self.width), inputs["dt"], slow_state)
+        return q, self._pack(rnn_state, slow_state)
 
     def numpy_stepper(self) -> DetachedStepper | None:
         """The eval-mode streaming step in numpy (needs ``q_filter`` among the step's inputs)."""
         if not evaluating(self):
             return None
-        blocks = numpy_cached(self, lambda: (self.input.numpy(), self.rnn.numpy(), numpy_head(self.head),
-                                             _offset(self.offset)))  # fmt: skip
+        blocks = numpy_cached(self, lambda: (self.input.numpy(), self.rnn.numpy(), numpy_head(self.head)))
         if any(b is None for b in blocks):
             return None
-        dense, rnn, head, offset = blocks
-        return DetachedStepper(FlatRecurrentStep(dense, rnn, head, n_segments=self.n_segments), offset)
+        dense, rnn, head = blocks
+        return self._stepper(FlatRecurrentStep(dense, rnn, head, n_segments=self.n_segments))
 
 
-class DetachedTGCN(nn.Module):
-    """TGCN-MG-detach: two graph convolutions over the skeleton, a per-segment GRU (shared weights), a residual."""
+class DetachedTGCN(_SlowOffset, nn.Module):
+    """TGCN-MG-detach: two graph convolutions over the skeleton, a per-segment GRU (shared weights), a residual.
 
-    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float):
+    ``features`` and ``offset_tau`` as in :class:`_SlowOffset` (the defaults: the original network).
+    """
+
+    def __init__(self, parents: tuple[int, ...], graph_hidden: int, hidden: int, dropout: float,
+                 features: str = "world", offset_tau: float | None = None):  # fmt: skip
         super().__init__()
+        channels = self._configure(parents, features, offset_tau)
         adjacency = normalized_adjacency(parents)
-        self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
+        self.gc1 = GraphConv(adjacency, channels, graph_hidden, dropout)
         self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
         self.rnn = Recurrent("gru", graph_hidden, hidden, 1, dropout)
-        self.head = residual_head(hidden, 3)
+        self.head = residual_head(hidden, self.width)
         self.offset = SegmentOffset(len(parents))
 
     def forward(self, inputs: dict[str, Tensor], state: Any = None) -> tuple[Tensor, Any]:
         q_f = inputs["q_filter"]
         valid = inputs["valid"]
-        g = self.gc2(self.gc1(cff_features(inputs, q_f), valid), valid)  # (B, T, S, G)
+        rnn_state, slow_state = self._unpack(state)
+        g = self.gc2(self.gc1(hybrid_features(inputs, q_f, self.parents), valid), valid)  # (B, T, S, G)
         b, t, s, f = g.shape
         nodes = g.permute(0, 2, 1, 3).reshape(b * s, t, f)  # one sequence per (trial, segment)
-        h, state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), state)
-        r = self.head(h).reshape(b, s, t, 3).permute(0, 2, 1, 3) + self.offset()
-        return correct(q_f, r), state
+        h, rnn_state = self.rnn(nodes, valid.repeat_interleave(s, dim=0), rnn_state)
+        y = self.head(h).reshape(b, s, t, self.width).permute(0, 2, 1, 3)
+        q, slow_state = self._estimate(q_f, y, inputs["dt"], slow_state)
+        return q, self._pack(rnn_state, slow_state)
 
     def numpy_stepper(self) -> DetachedStepper | None:
         """The eval-mode streaming step in numpy (needs ``q_filter`` among the step's inputs)."""
         if not evaluating(self):
             return None
         blocks = numpy_cached(self, lambda: (self.gc1.numpy(), self.gc2.numpy(), self.rnn.numpy(),
-                                             numpy_head(self.head), _offset(self.offset)))  # fmt: skip
+                                             numpy_head(self.head)))  # fmt: skip
         if any(b is None for b in blocks):
             return None
-        *trunk, offset = blocks
-        return DetachedStepper(GraphRecurrentStep(*trunk), offset)
+        return self._stepper(GraphRecurrentStep(*blocks))
 
 
 def _offset(offset: SegmentOffset) -> np.ndarray:
@@ -165,18 +283,36 @@ def _offset(offset: SegmentOffset) -> np.ndarray:
 
 
 class DetachedStepper:
-    """Numpy streaming step of the detached networks: MARG + the filter's 6D in, ``q_filter ⊗ exp(r + offset)`` out."""
+    """Numpy streaming step of the detached networks: MARG + the filter's 6D (+ the parent-relative 6D) in,
+    ``q_filter ⊗ exp(r + offset)`` out, or with the slow path ``q_filter ⊗ exp(offset + m) ⊗ exp(r)`` (the
+    running mean ``m`` of the proposals is part of the stepper's state)."""
 
-    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep, offset: np.ndarray):
+    def __init__(self, trunk: FlatRecurrentStep | GraphRecurrentStep, offset: np.ndarray,
+                 parents: tuple[int, ...] | None = None, offset_tau: float | None = None):  # fmt: skip
         self.trunk, self.offset = trunk, offset
+        self.parents = None if parents is None else np.asarray(parents, dtype=np.int64)
+        self.tau = offset_tau
+        self.channels = FEATURES["world" if parents is None else "parent"]
+        s = offset.shape[0]
         self._r = kernels.empty(*offset.shape)
+        self._num, self._den = kernels.empty(s, 3), kernels.empty(1)
+        self._slow, self._tmp = kernels.empty(s, 3), kernels.empty(s, 4)
 
     def step(self, inputs: dict[str, Any]) -> np.ndarray:
         q_f = inputs["q_filter"]
-        kernels.cff_features(inputs["acc"], inputs["gyr"], inputs["mag"], q_f, self.trunk.features)
-        np.add(self.trunk(), self.offset, out=self._r)
+        features = self.trunk.features
+        kernels.cff_features(inputs["acc"], inputs["gyr"], inputs["mag"], q_f, features)
+        if self.parents is not None:
+            cff_kernels.parent_features(q_f, self.parents, features, CHANNELS)
+        y = self.trunk()
         q = np.empty_like(q_f)
-        kernels.correct(q_f, self._r, q)
+        if self.tau is None:
+            np.add(y, self.offset, out=self._r)
+            kernels.correct(q_f, self._r, q)
+            return q
+        cff_kernels.slow_offset(y, self.offset, float(inputs["dt"]), self.tau, self._num, self._den, self._slow)
+        kernels.correct(q_f, self._slow, self._tmp)
+        kernels.correct(self._tmp, np.ascontiguousarray(y[:, :3]), q)
         return q
 
     def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
@@ -185,12 +321,25 @@ class DetachedStepper:
         q_f = inputs["q_filter"]
         t, s, _ = q_f.shape
         rows = t * s
-        features = kernels.empty(rows, CHANNELS)
+        c = self.channels
+        features = kernels.empty(rows, c)
         kernels.cff_features(*(inputs[k].reshape(rows, 3) for k in ("acc", "gyr", "mag")), q_f.reshape(rows, 4),
                              features)  # fmt: skip
-        r = np.add(self.trunk.sequence(features.reshape(t, s, CHANNELS)), self.offset)
+        if self.parents is not None:
+            cff_kernels.parent_features_sequence(q_f, self.parents, features.reshape(t, s, c), CHANNELS)
+        y = self.trunk.sequence(features.reshape(t, s, c))
         q = np.empty((t, s, 4))
-        kernels.correct(q_f.reshape(rows, 4), np.ascontiguousarray(r).reshape(rows, 3), q.reshape(rows, 4))
+        if self.tau is None:
+            r = np.add(y, self.offset)
+            kernels.correct(q_f.reshape(rows, 4), np.ascontiguousarray(r).reshape(rows, 3), q.reshape(rows, 4))
+            return q
+        y = np.ascontiguousarray(y)
+        slow = kernels.empty(t, s, 3)
+        cff_kernels.slow_offset_sequence(y, self.offset, np.ascontiguousarray(inputs["dt"], dtype=np.float64),
+                                         self.tau, self._num, self._den, slow)  # fmt: skip
+        tmp = kernels.empty(rows, 4)
+        kernels.correct(q_f.reshape(rows, 4), slow.reshape(rows, 3), tmp)
+        kernels.correct(tmp, np.ascontiguousarray(y[..., :3]).reshape(rows, 3), q.reshape(rows, 4))
         return q
 
 
