@@ -111,18 +111,25 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
     n_probe = default_jobs(jobs) if backend == "local" and not strict else 1
     probes, failures = _probe_pairs(specs_and_datasets, split, n_probe, stream_check, cache, strict, progress)
     phases["stream check + latency"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
     stats = JobStats()
-    calls = [
-        (spec, ds, tid) for spec, ds in specs_and_datasets if (spec.key, ds.sha256) in probes for tid in ds.split(split)
-    ]
     local = dataclasses.replace(options, jobs=default_jobs(jobs)) if backend == "local" else options
-    done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
-    phases["jobs"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
     n_score = default_jobs(jobs) if backend == "local" else 1
-    results = _score_pairs(specs_and_datasets, split, probes, done, out_dir, n_score, t0, failures)
-    phases["scoring + files"] = time.perf_counter() - t2
+    phases["jobs"] = phases["scoring + files"] = 0.0
+    results: list[Result] = []
+    # One dataset file at a time: its jobs' predictions are held until scored, then let go, so memory stays
+    # bounded by the largest dataset (a run over ten fresh-subject files once held 10 GB of predictions).
+    by_dataset: dict[str, list[tuple[EstimatorSpec, Any]]] = {}
+    for spec, ds in specs_and_datasets:
+        by_dataset.setdefault(ds.sha256, []).append((spec, ds))
+    for pairs in by_dataset.values():
+        t1 = time.perf_counter()
+        calls = [(spec, ds, tid) for spec, ds in pairs if (spec.key, ds.sha256) in probes for tid in ds.split(split)]
+        done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
+        phases["jobs"] += time.perf_counter() - t1
+        t2 = time.perf_counter()
+        results += _score_pairs(pairs, split, probes, done, out_dir, n_score, t0, failures)
+        del done
+        phases["scoring + files"] += time.perf_counter() - t2
     if strict and failures:
         raise EvaluationError(failures)
     return results, failures, stats
