@@ -27,7 +27,7 @@ OPTIONS = [
     {"features": "world", "offset_path": False},
     {"features": "parent", "offset_path": False},
     {"features": "world", "offset_path": True},
-    {"features": "parent", "offset_path": True, "offset_tau_s": math.inf},
+    {"features": "parent", "offset_path": True, "offset_tau_s": 1e6},
 ]
 
 
@@ -75,6 +75,8 @@ def test_options_are_checked() -> None:
         make_estimator("lstm-mi-detach", features="local")
     with pytest.raises(ParameterError, match="offset_tau_s"):
         make_estimator("lstm-mi-detach", offset_tau_s=0.0)
+    with pytest.raises(ParameterError, match="offset_tau_s"):
+        make_estimator("lstm-mi-detach", offset_tau_s=math.inf)  # the provenance JSON holds no inf
 
 
 def test_mg_detach_network_is_unchanged() -> None:

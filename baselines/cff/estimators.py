@@ -5,6 +5,9 @@ first sample exactly as ``madgwick-marg``. The detached variants run the numba f
 trial, also what the training pipeline feeds them) and in :meth:`prepare_step` (streaming, one sample), so
 ``step`` equals ``estimate``. The feedback variants run the torch twin inside the network. Hidden sizes are
 small on purpose: the recipe has to train on 2 shared CPU cores (docs/learned.md has the timings).
+
+``lstm-mi-detach`` and ``tgcn-mi-detach`` are the detached design on Madgwick's IMU-only filter (``filter_beta``
+0.033, as ``madgwick-imu``), with parent-relative features and a slow per-trial offset path (docs/cff.md).
 """
 
 from __future__ import annotations
@@ -124,11 +127,11 @@ class _DetachedIMU(_Detached):
     """The detached hybrid on Madgwick's IMU-only filter (``madgwick-imu``: gravity corrections only, TRIAD start
     when the magnetometer is on), the magnetometer still an input of the network.
 
-    Options (constructor keywords): ``features`` ``"world"`` (the readings and the filter's orientation, as
-    ``lstm-mg-detach``) or ``"parent"`` (also each segment's filter orientation in its parent's frame, 6D);
-    ``offset_path`` adds the slow per-trial offset path, a running mean of per-sample offset proposals with time
-    constant ``offset_tau_s`` (s; ``inf``: the cumulative mean), applied as ``q_filter ⊗ exp(c + m_t) ⊗ exp(r_t)``
-    (docs/cff.md).
+    Options (constructor keywords): ``features`` ``"parent"`` (default: the readings, the filter's orientation and
+    each segment's filter orientation in its parent's frame, 6D) or ``"world"`` (``lstm-mg-detach``'s features);
+    ``offset_path`` (default on) adds the slow per-trial offset path, a causal running mean of per-sample offset
+    proposals with time constant ``offset_tau_s`` (s, finite; a very long one is the cumulative mean), applied as
+    ``q_filter ⊗ exp(c + m_t) ⊗ exp(r_t)``. The defaults measured best on validation (docs/cff.md).
     """
 
     def _check_options(self) -> None:
@@ -137,9 +140,10 @@ class _DetachedIMU(_Detached):
         if not isinstance(self.offset_path, bool):
             raise ParameterError(f"{self.name}: offset_path must be true or false, got {self.offset_path!r}")
         tau = self.offset_tau_s
-        if isinstance(tau, bool) or not isinstance(tau, int | float) or not tau > 0:
-            raise ParameterError(f"{self.name}: offset_tau_s must be a number of seconds > 0 (inf: the cumulative "
-                                 f"mean), got {tau!r}")  # fmt: skip
+        if isinstance(tau, bool) or not isinstance(tau, int | float) or not (0 < tau < math.inf):
+            # Finite: the provenance JSON holds no inf (a very long one, e.g. 1e6 s, is the cumulative mean).
+            raise ParameterError(f"{self.name}: offset_tau_s must be a finite number of seconds > 0 (1e6: the "
+                                 f"cumulative mean of the trial), got {tau!r}")  # fmt: skip
 
     def _tau(self) -> float | None:
         return float(self.offset_tau_s) if self.offset_path else None
