@@ -162,6 +162,14 @@ def _row(dataset: str, release: str, key: tuple[str, ...], p: dict[str, Any], se
                     extra_subjects(p))  # fmt: skip
 
 
+def fixed_index(rows: list[Any]) -> dict[tuple[str, str, str, str], Any]:
+    """The fixed-split board rows (:class:`~imubench.leaderboard.rows.Row`) by ``(release, name, version, board)``,
+    the ``fixed`` argument of :func:`fresh_markdown`."""
+    from imubench.data.release import FIXED_SECTION
+
+    return {(r.release, r.name, r.version, r.board): r for r in rows if r.section == FIXED_SECTION}
+
+
 def fixed_release(pooled: str) -> str:
     """The seed-0 release beside a pooled one: ``...:seeds-1-5:...`` → ``...:seed-0:...``."""
     import re

@@ -233,11 +233,10 @@ def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str
                    rows: list[Row] | None = None) -> str:  # fmt: skip
     """The markdown page plus the fresh-subject section (pooled from the fresh releases' entries, beside the
     fixed-split ``rows``) and the study sections stored beside the entries (robustness)."""
-    from imubench.leaderboard.fresh import fresh_markdown
+    from imubench.leaderboard.fresh import fixed_index, fresh_markdown
     from imubench.leaderboard.sections import robustness_markdown
 
-    fixed = {(r.release, r.name, r.version, r.board): r for r in rows or [] if r.section == FIXED_SECTION}
-    sections = (fresh_markdown(boards, datasets, fixed), robustness_markdown(boards, datasets))
+    sections = (fresh_markdown(boards, datasets, fixed_index(rows or [])), robustness_markdown(boards, datasets))
     extra = "\n\n".join(x for x in sections if x)
     return text if not extra else text.rstrip("\n") + "\n\n" + extra + "\n"
 

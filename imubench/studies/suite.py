@@ -145,9 +145,10 @@ def run_baselines(
     md = leaderboard.write_markdown(directory=lb_dir)
     shown = sorted({d.name for d in dsets})
     if section == FRESH_SECTION:
-        from imubench.leaderboard.fresh import boards_of, fresh_markdown
+        from imubench.leaderboard.fresh import boards_of, fixed_index, fresh_markdown
 
-        table = fresh_markdown(boards_of(lb_dir), shown) or "(no fresh-subject rows)"
+        fixed = fixed_index(leaderboard.load_rows(directory=lb_dir, datasets=shown))
+        table = fresh_markdown(boards_of(lb_dir), shown, fixed) or "(no fresh-subject rows)"
     else:
         table = leaderboard.format_table(leaderboard.load_rows(directory=lb_dir, datasets=shown))
     phases["leaderboard"] = time.perf_counter() - t2
