@@ -170,3 +170,18 @@ def test_the_site_shows_the_section_pooled(section_board: Path, tmp_path: Path) 
     index = (tmp_path / "site" / "index.html").read_text()
     assert 'id="fresh-subjects"' in index and index.count('<td class="name">madgwick-marg') == 1
     assert "seed-3" not in index  # no per-seed release tables
+
+
+def test_compare_by_name_matches_rows_by_release_not_content_hash(section_board: Path, tmp_path: Path) -> None:
+    """A board entry and a result computed on another CPU (same release, other last bits) are one release."""
+    import shutil
+
+    board = tmp_path / "board"
+    shutil.copytree(section_board, board)
+    for path in (board / "entries").glob("*/*seed-1*/*.json"):
+        d = json.loads(path.read_text())
+        d["dataset"]["sha256"] = "f" * 64  # as if generated on another CPU
+        d["dataset"]["release"] = d["dataset"]["release"].replace(":seed-1:", ":seed-0:")  # a fixed-split release
+        path.write_text(json.dumps(d))
+    c = cmp.compare("madgwick-marg", "madgwick-imu", dataset=NAME, directory=board, n_boot=200)
+    assert c.n_trials == 41 and c.resampling == "subject"

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from imubench.data.release import FIXED_SECTION, FRESH_SECTION, release_of_record, release_section
 from imubench.errors import InputError, UnknownNameError
 from imubench.leaderboard.fresh import check_section, fresh_pair
+from imubench.leaderboard.store import release_key
 from imubench.results import Result, jsonable, validate_result
 from imubench.results.uncertainty import (
     N_BOOT,
@@ -87,6 +88,8 @@ def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str
                 continue
             if d["estimator"]["name"] == est:
                 found.append(d)
+    # (the fresh seeds' loose results too: one seed of the section is not a comparison the suite offers by name)
+    found = [d for d in found if release_section(release_of_record(d["dataset"])) == FIXED_SECTION]
     return [d for d in found if not version or str(d["estimator"]["version"]) == version]
 
 
@@ -105,7 +108,8 @@ def _load(x: Any) -> dict[str, Any] | None:
 def resolve_pair(a: Any, b: Any, dataset: str | None = None,
                  directory: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
     """Result dicts for ``a`` and ``b``: Results, result/entry JSON paths, or names (``name`` or ``name@version``)
-    looked up in the leaderboard and in ``results_dir()``; the pair must share one dataset hash and split.
+    looked up in the leaderboard and in ``results_dir()``; the pair must share one dataset release and split (a
+    board entry is preferred to a loose result file).
     """
     da, db = _load(a), _load(b)
     ca = [da] if da is not None else _candidates(str(a), dataset, directory)
@@ -117,20 +121,22 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None,
                               f"--dataset ...` first or pass a result JSON file")  # fmt: skip
 
     def key(d: dict[str, Any]) -> tuple[str, str]:
-        return d["dataset"]["sha256"], d["split"]["trials_sha256"]
+        # By release, as the board ranks: the same release computed on another CPU differs in last bits only.
+        return release_key(d["dataset"])[0], d["split"]["trials_sha256"]
 
     common = sorted({key(d) for d in ca} & {key(d) for d in cb})
     if not common:
         raise InputError(
             f"{a!r} and {b!r} were not evaluated on the same dataset content and split: "
-            f"{sorted({k[0][:12] for k in map(key, ca)})} vs {sorted({k[0][:12] for k in map(key, cb)})}"
+            f"{sorted({k[0] for k in map(key, ca)})} vs {sorted({k[0] for k in map(key, cb)})}"
         )
     if len(common) > 1:
-        raise InputError(f"{a!r} and {b!r} share several dataset versions/scales ({[c[0][:12] for c in common]}); "
+        raise InputError(f"{a!r} and {b!r} share several dataset releases or splits ({[c[0] for c in common]}); "
                          "pass result JSON files to choose one")  # fmt: skip
 
     def latest(c: list[dict[str, Any]]) -> dict[str, Any]:
-        return max((d for d in c if key(d) == common[0]), key=lambda d: d.get("date", ""))
+        # A board entry (reference or local) before a loose result file, then the latest.
+        return max((d for d in c if key(d) == common[0]), key=lambda d: ("entry" in d, d.get("date", "")))
 
     return latest(ca), latest(cb)
 
