@@ -236,3 +236,23 @@ def test_leaderboard_shows_the_position_column(result, tmp_path: Path) -> None: 
     md = lb.render(rows, "md")
     assert "position (cm)" in md and f"{result.summary['pos_mean_cm']:.2f}" in md
     assert "pos_mean_cm" in lb.render(rows, "csv").splitlines()[0]
+
+
+def test_an_animation_keeps_its_frame_rate_and_its_frame_budget(result, ergo, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from PIL import Image
+
+    from imubench.plots.skeleton import gif_durations
+
+    # 66.7 ms frames: GIF centiseconds alternate so the running time never drifts (all-60 ms plays 11 % fast).
+    durations = gif_durations(30, 4 / 60)
+    assert set(durations) == {60, 70} and abs(sum(durations) - 30 * 4000 / 60) <= 5
+    trial = ergo.split("test")[0]
+    gif = animate(result, trial=trial, out=tmp_path / "b.gif", fps=15, dataset=ergo, max_frames=5)
+    assert "animating 5 frames" in capsys.readouterr().err
+    with Image.open(gif) as im:
+        assert im.n_frames == 5
+        total = 0
+        for k in range(im.n_frames):
+            im.seek(k)
+            total += im.info["duration"]
+    assert abs(total - 5 * 4000 / 60) <= 10

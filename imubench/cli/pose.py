@@ -21,6 +21,9 @@ def animate(
     start: float | None = typer.Option(None, help="first instant (s; default: the start of the trial)"),
     end: float | None = typer.Option(None, help="last instant (s; default: the end of the trial)"),
     dpi: int = typer.Option(80, help="resolution (80 gives about 860 x 460 pixels)"),
+    max_frames: int = typer.Option(
+        300, "--max-frames", help="without --end, draw at most this many frames (0: the whole trial)"
+    ),
 ) -> None:
     """Animate the estimated vs reference skeleton of one trial, with a QAD/position strip under it."""
     from imubench.plots.skeleton import animate as do_animate
@@ -29,7 +32,10 @@ def animate(
         raise InputError(f"--fps must be a positive number of frames per second, got {fps!r}")
     if not 1 <= dpi <= 600:
         raise InputError(f"--dpi must be between 1 and 600 dots per inch, got {dpi!r}")
-    typer.echo(str(do_animate(result, trial=trial, out=out, fps=fps, start=start, end=end, dpi=dpi)))
+    if max_frames < 0:
+        raise InputError(f"--max-frames must be 0 (no limit) or a positive number of frames, got {max_frames}")
+    typer.echo(str(do_animate(result, trial=trial, out=out, fps=fps, start=start, end=end, dpi=dpi,
+                              max_frames=max_frames or None, progress=True)))  # fmt: skip
 
 
 @app.command("kinematics-floor")

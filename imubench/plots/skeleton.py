@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -268,11 +269,25 @@ def _ffmpeg() -> str | None:
         return None
 
 
+#: Frames drawn when no ``end`` is given: 20 s at 15 fps (a whole 80 s trial took 3 minutes and 39 MB as a GIF).
+MAX_FRAMES = 300
+
+
+def gif_durations(n_frames: int, frame_s: float) -> list[int]:
+    """Per-frame GIF durations (ms, multiples of 10: GIF stores centiseconds) whose running sum stays within 5 ms of
+    ``k × frame_s``, so the animation plays at its frame rate (66.7 ms frames alternate 70/60/70 ms instead of all
+    being rounded to 60 ms, 11 % fast)."""
+    ends = [round(100.0 * frame_s * (k + 1)) * 10 for k in range(n_frames)]
+    return [b - a for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
 def write_animation(frames: TrialFrames, out: str | os.PathLike[str], fps: float = 15.0,
                     start: float | None = None, end: float | None = None, dpi: int = 80,
-                    views: Sequence[str] = ("front", "side", "top")) -> Path:  # fmt: skip
+                    views: Sequence[str] = ("front", "side", "top"), max_frames: int | None = MAX_FRAMES,
+                    progress: bool = False) -> Path:  # fmt: skip
     """Animate ``frames`` from ``start`` to ``end`` seconds at ``fps`` into ``out`` (``.gif`` with pillow,
-    ``.mp4`` with ffmpeg when one is found); returns the path. Written atomically."""
+    ``.mp4`` with ffmpeg when one is found); returns the path. Written atomically. Without ``end``, at most
+    ``max_frames`` frames are drawn (None: the whole trial), and a note says so; ``progress`` shows a bar."""
     from imubench.io import atomic_path
 
     out = Path(out)
@@ -290,7 +305,15 @@ def write_animation(frames: TrialFrames, out: str | os.PathLike[str], fps: float
     if k1 < k0:
         raise InputError(f"end ({end} s) is before start ({start} s)")
     step = max(1, round(frames.trial.fs / fps))
+    if max_frames is not None and end is None and (k1 - k0) // step + 1 > max_frames:
+        k1 = k0 + step * (max_frames - 1)
+        print(f"animating {max_frames} frames ({max_frames * step / frames.trial.fs:.1f} s of the trial); pass an "
+              "end time (--end) or --max-frames 0 for more", file=sys.stderr)  # fmt: skip
     ks = range(k0, k1 + 1, step)
+    if progress:
+        from tqdm import tqdm
+
+        ks = tqdm(ks, desc=f"animating {frames.trial.id}", unit="frame", leave=False)  # type: ignore[assignment]
     canvas = frames.canvas(views, dpi=dpi, animated=True)
     with atomic_path(out, suffix=suffix) as tmp:
         if suffix == ".gif":
@@ -300,11 +323,11 @@ def write_animation(frames: TrialFrames, out: str | os.PathLike[str], fps: float
             for k in ks:
                 frames.draw(canvas, k)
                 images.append(Image.fromarray(canvas.rgb()))
-            duration_ms = int(round(1000.0 * step / frames.trial.fs))
-            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms,
+            durations = gif_durations(len(images), step / frames.trial.fs)
+            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations,
                            loop=0)  # fmt: skip
         else:
-            frames.draw(canvas, ks[0])
+            frames.draw(canvas, k0)
             h, w, _ = canvas.rgb().shape
             cmd = [str(ffmpeg), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
                    "-s", f"{w}x{h}", "-r", f"{frames.trial.fs / step:.6g}", "-i", "-",
@@ -325,7 +348,7 @@ def write_animation(frames: TrialFrames, out: str | os.PathLike[str], fps: float
 
 def animate(result: Any, trial: str | None = None, out: str | os.PathLike[str] | None = None, fps: float = 15.0,
             start: float | None = None, end: float | None = None, dataset: Any = None, predictions: Any = None,
-            dpi: int = 80) -> Path:  # fmt: skip
+            dpi: int = 80, max_frames: int | None = MAX_FRAMES, progress: bool = False) -> Path:  # fmt: skip
     """Animate one trial of a result (estimate over reference, QAD strip under it); returns the file written.
 
     ``out`` defaults to ``<result folder>/<stem>__skeleton__<trial>.gif``.
@@ -333,7 +356,8 @@ def animate(result: Any, trial: str | None = None, out: str | os.PathLike[str] |
     frames = _frames_for(result, trial, dataset, predictions)
     if out is None:
         out = _default_path(result, frames, "skeleton", ".gif")
-    return write_animation(frames, out, fps=fps, start=start, end=end, dpi=dpi)
+    return write_animation(frames, out, fps=fps, start=start, end=end, dpi=dpi, max_frames=max_frames,
+                           progress=progress)  # fmt: skip
 
 
 def _default_path(result: Any, frames: TrialFrames, kind: str, suffix: str) -> Path:
