@@ -123,3 +123,16 @@ def test_hardware_variant_gets_its_own_block_and_ordering_key():
     assert text.count("### synth-mtwawinda") == 2
     assert "(scale 0.1, seed 0; noise-free hardware: every sensor, mounting and field error off)" in text
     assert "| Integral | 8.52 ± 17.79 | 17.03 ± 17.79 | -50 % | NO |" in text
+
+
+def test_a_rerun_of_reproduce_reuses_the_job_cache(isolated_home) -> None:  # type: ignore[no-untyped-def]
+    from imubench.paths import cache_dir
+    from imubench.studies.reproduce import reproduce
+
+    first = reproduce(seeds=[0], scale="small", progress=False)
+    cached = {p: p.stat().st_mtime_ns for p in (cache_dir() / "jobs").rglob("*.npz")}
+    assert cached  # every (filter, trial) job was stored
+    again = reproduce(seeds=[0], scale="small", progress=False)
+    # Nothing was computed again: the same job files, none rewritten, and the same table.
+    assert {p: p.stat().st_mtime_ns for p in (cache_dir() / "jobs").rglob("*.npz")} == cached
+    assert again.equals(first)

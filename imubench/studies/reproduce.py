@@ -192,7 +192,7 @@ def reproduce(
         for name in DATASET_FOR.values():
             ds = load_dataset(name, scale=scale, seed=int(seed), progress=progress, hardware=hardware)
             for _, est in PAPER_ESTIMATORS:
-                res = evaluate(est, ds, split="test", jobs=jobs, progress=progress)
+                res = evaluate(est, ds, split="test", jobs=jobs, progress=progress, cache=True)  # a rerun reuses jobs
                 s = res.summary
                 measured.append({"dataset": name, "seed": int(seed), "scale": res.dataset.get("scale"),
                                  "hardware": hardware, "estimator": est, "qad_mean": s["qad_mean_deg"],
@@ -303,7 +303,7 @@ def budget(
             f = error_floor(ds).median()
             floor.append({"dataset": name, "hardware": hw, **{k: float(v) for k, v in f.items()}})
             for est in names:
-                res = evaluate(est, ds, split="test", jobs=n_jobs, progress=progress)
+                res = evaluate(est, ds, split="test", jobs=n_jobs, progress=progress, cache=True)
                 qad.setdefault((name, est), {})[hw] = float(res.summary["qad_mean_deg"])
     rows = []
     for (name, est), q in qad.items():

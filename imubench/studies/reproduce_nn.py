@@ -72,7 +72,7 @@ def reproduce_nn(scale: float | str | None = None, seeds: Sequence[int] = (0,), 
                     rows.append(row)
                     continue
                 try:
-                    res = evaluate(est, ds, split="test", jobs=jobs, progress=progress)
+                    res = evaluate(est, ds, split="test", jobs=jobs, progress=progress, cache=True)
                 except ImubenchError as err:
                     row["status"] = str(err).splitlines()[0]
                 else:
