@@ -65,8 +65,8 @@ def test_a_partial_fingerprint_matches_on_the_trials_both_hold(tmp_path: Path, m
 
 
 def test_split_only_and_splits_are_checked() -> None:
-    with pytest.raises(InputError, match="single-split file holds one of test"):
-        dataset_path(NAME, "small", 1, split_only="train")
+    with pytest.raises(InputError, match="single-split file holds one of test, train"):
+        dataset_path(NAME, "small", 1, split_only="val")
     with pytest.raises(InputError, match="imported whole"):
         dataset_path("broad", split_only="test")
     from imubench.data.synth import generate_dataset

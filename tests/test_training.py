@@ -600,9 +600,17 @@ def test_shipped_weights_exist_load_and_say_how_they_were_trained(name, dataset)
     assert tuple(prov["segments"]) == SEGMENT_SETS[dataset.split("-")[1]].segments
     assert prov["dataset"]["scale"] == 1.0 and prov["dataset"]["seed"] == 0
     t = prov["training"]
-    # The named recipe exactly (the first shipped files predate recipe names: the paper's), at the shipped seed.
-    named = recipe(t.get("recipe_name", "paper"), seed=prov["recipe"]["seed"])
-    assert prov["recipe"] == named.to_dict()
-    assert t["epochs_run"] == len(t["history"]) and t["complete"] == (t["epochs_run"] == named.epochs)
+    # The named recipe (the first shipped files predate recipe names: the paper's), at the shipped seed; a field
+    # set for this model (e.g. tgcn's windows) differs only where the recorded command says so.
+    named = recipe(t.get("recipe_name", "paper"), seed=prov["recipe"]["seed"]).to_dict()
+    from imubench.training.command import OPTION_FIELDS
+
+    words = prov["command"].split()
+    for field in (f for f in named if prov["recipe"][f] != named[f]):
+        value = prov["recipe"][field]
+        option = OPTION_FIELDS.get(field)
+        recorded = words[words.index(option) + 1] if option in words else None
+        assert recorded == str(value) or f"--set {field}={value}" in prov["command"], (field, value)
+    assert t["epochs_run"] == len(t["history"]) and t["complete"] == (t["epochs_run"] == prov["recipe"]["epochs"])
     assert prov["trained_on"] == [f"{dataset}:train"] and prov["command"].startswith(f"imubench train {name}")
     est.reset(TrialSpec(tuple(prov["segments"]), 60.0, dataset))  # builds the network from the provenance
