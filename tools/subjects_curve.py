@@ -39,7 +39,7 @@ def main() -> None:
         f"[95 % CI] | fresh − `{args.against}` [95 % CI] |"
     )
     print("|---|---|---|---|---|---|")
-    base_subjects = len({tid.split("_")[0] for tid in load_dataset(args.dataset).split("train")})
+    base_subjects = load_dataset(args.dataset).split_summary()["train"]["subjects"]
     for weights in args.weights:
         prov = json.loads(weights.with_suffix(".json").read_text())
         t = prov["training"]

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from imubench.errors import InputError
 from imubench.io import atomic_write_json, atomic_write_text
 
 #: Absolute tolerance on every fingerprint number (units of the field: g, rad/s, field norm, quaternion, m).
@@ -73,6 +74,18 @@ def pooled_release(release: str) -> str:
     """The fresh-subject section's name for the releases it pools: ``...:seed-3:...`` → ``...:seeds-1-5:...``."""
     seeds = f"seeds-{FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]}"
     return re.sub(r":seed-\d+:", f":{seeds}:", release)
+
+
+def fixed_release(pooled: str) -> str:
+    """The seed-0 release beside a pooled one: ``...:seeds-1-5:...`` → ``...:seed-0:...``."""
+    return re.sub(r":seeds-\d+-\d+:", ":seed-0:", pooled)
+
+
+def check_section(section: str) -> str:
+    """``section`` when it is :data:`FIXED_SECTION` or :data:`FRESH_SECTION`; otherwise a clear error."""
+    if section not in (FIXED_SECTION, FRESH_SECTION):
+        raise InputError(f"section must be {FIXED_SECTION!r} or {FRESH_SECTION!r}, got {section!r}")
+    return section
 
 
 def release_folder(release: str) -> str:
@@ -301,7 +314,7 @@ def write_reference(dataset: Any, progress: bool = True, known: dict[str, str] |
         from imubench.sysinfo import environment
 
         known = {**(known or {}), fp["sha256"]: str(environment().get("cpu") or "another machine")}
-        fp = {**old, "sha256": old["sha256"]}
+        fp = dict(old)
     fp = {**fp, "known_sha256": {**old.get("known_sha256", {}), **(known or {})}}
     path = reference_path(dataset.release)
     # One trial per line: compact, and a regenerated release shows up as a readable diff.

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from imubench.data.release import FIXED_SECTION, FRESH_SECTION, release_of_record, release_section
+from imubench.data.release import FIXED_SECTION, FRESH_SECTION, check_section, release_of_record, release_section
 from imubench.errors import InputError, UnknownNameError
-from imubench.leaderboard.fresh import check_section, fresh_pair
+from imubench.leaderboard.fresh import fresh_pair
 from imubench.leaderboard.store import release_key
 from imubench.results import Result, jsonable, validate_result
 from imubench.results.uncertainty import (
@@ -74,10 +74,8 @@ def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str
     from imubench.paths import results_dir
 
     est, _, version = name.partition("@")
-    # The fresh-subject seeds' entries are compared pooled (section="fresh-subjects"), never one seed by name.
     found = [d for d in leaderboard.load_entries(directory, [dataset] if dataset else None)
-             if d["estimator"]["name"] == est
-             and release_section(release_of_record(d["dataset"])) == FIXED_SECTION]  # fmt: skip
+             if d["estimator"]["name"] == est]  # fmt: skip
     folders = [results_dir() / dataset] if dataset else [p for p in results_dir().iterdir() if p.is_dir()]
     for folder in folders:
         for path in sorted(folder.glob(f"{est}__*.json")) if folder.is_dir() else []:
@@ -88,7 +86,8 @@ def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str
                 continue
             if d["estimator"]["name"] == est:
                 found.append(d)
-    # (the fresh seeds' loose results too: one seed of the section is not a comparison the suite offers by name)
+    # The fresh-subject seeds' entries and results are compared pooled (section="fresh-subjects"), never one seed
+    # by name.
     found = [d for d in found if release_section(release_of_record(d["dataset"])) == FIXED_SECTION]
     return [d for d in found if not version or str(d["estimator"]["version"]) == version]
 

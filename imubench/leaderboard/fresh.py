@@ -15,16 +15,23 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
-from imubench.data.release import FRESH_SECTION, FRESH_SEEDS, pooled_release, release_section, release_seed
+from imubench.data.release import (
+    FIXED_SECTION,
+    FRESH_SECTION,
+    FRESH_SEEDS,
+    fixed_release,
+    pooled_release,
+    release_section,
+    release_seed,
+)
 from imubench.errors import InputError, UnknownNameError
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import board_dirs, extra_mark, extra_subjects, load_entries, trial_arrays
+from imubench.leaderboard.rows import Boards, boards_of, ci_cell, extra_mark, extra_subjects, load_entries, trial_arrays
 from imubench.leaderboard.store import LOCAL, release_key
 from imubench.results import jsonable
-from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, rank_groups
+from imubench.results.uncertainty import rank_groups
 
 
 @dataclass
@@ -77,14 +84,6 @@ def pooled_entry(entries: list[dict[str, Any]]) -> dict[str, Any]:
         "split": {**first["split"], "trials_sha256": digest, "n_trials": len(per_trial)},
         "per_trial": per_trial,
     }
-
-
-Boards = list[tuple[Path, str]]
-
-
-def boards_of(directory: str | os.PathLike[str] | None = None, reference: bool = True, local: bool = True) -> Boards:
-    """The ``(folder, board)`` pairs to pool: the reference board and the local one (``directory``)."""
-    return [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local]
 
 
 PoolKey = tuple[str, str, str, str, str]
@@ -165,16 +164,7 @@ def _row(dataset: str, release: str, key: tuple[str, ...], p: dict[str, Any], se
 def fixed_index(rows: list[Any]) -> dict[tuple[str, str, str, str], Any]:
     """The fixed-split board rows (:class:`~imubench.leaderboard.rows.Row`) by ``(release, name, version, board)``,
     the ``fixed`` argument of :func:`fresh_markdown`."""
-    from imubench.data.release import FIXED_SECTION
-
     return {(r.release, r.name, r.version, r.board): r for r in rows if r.section == FIXED_SECTION}
-
-
-def fixed_release(pooled: str) -> str:
-    """The seed-0 release beside a pooled one: ``...:seeds-1-5:...`` → ``...:seed-0:...``."""
-    import re
-
-    return re.sub(r":seeds-\d+-\d+:", ":seed-0:", pooled)
 
 
 def fresh_pair(a: str, b: str, dataset: str, directory: str | os.PathLike[str] | None = None
@@ -220,9 +210,6 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
     for (dataset, release), group in by_release.items():
         table = []
         for r in group:
-            ci = "—" if r.qad_ci95_low_deg is None else (
-                f"[{number_cell(r.qad_ci95_low_deg)}, {number_cell(r.qad_ci95_high_deg)}]"
-                + (" *" if r.ci_note == FEW_SUBJECTS_NOTE else ""))  # fmt: skip
             f = (fixed or {}).get((fixed_release(release), r.name, r.version, r.board))
             fixed_cell = "—" if f is None or f.qad_mean_deg is None else (
                 f"{number_cell(f.qad_mean_deg)}" + ("" if f.rank_group is None else f" (g{f.rank_group})"))  # fmt: skip
@@ -230,7 +217,7 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
                 "—" if r.rank_group is None else str(r.rank_group), "—" if r.rank is None else str(r.rank),
                 md_cell(r.name) + (" *(local)*" if r.board == LOCAL else "") + extra_mark(r.extra_training_subjects),
                 md_cell(r.version), md_cell(r.family),
-                number_cell(r.qad_mean_deg) if not r.incomplete else md_cell(r.incomplete), ci,
+                number_cell(r.qad_mean_deg) if not r.incomplete else md_cell(r.incomplete), ci_cell(r),
                 str(r.n_subjects or "—"), str(r.n_trials), fixed_cell,
             ])  # fmt: skip
         n = max((r.n_subjects for r in group), default=0)
@@ -254,12 +241,3 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
 def fresh_json(boards: Boards, datasets: list[str] | None = None) -> list[dict[str, Any]]:
     """The section's rows as JSON-ready dicts."""
     return [jsonable(asdict(r)) for r in fresh_rows(boards, datasets)]
-
-
-def check_section(section: str) -> str:
-    """``section`` when it is ``fixed-split`` or ``fresh-subjects``; otherwise a clear error."""
-    from imubench.data.release import FIXED_SECTION
-
-    if section not in (FIXED_SECTION, FRESH_SECTION):
-        raise InputError(f"section must be {FIXED_SECTION!r} or {FRESH_SECTION!r}, got {section!r}")
-    return section

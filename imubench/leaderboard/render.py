@@ -15,7 +15,7 @@ from imubench.data.release import FIXED_SECTION
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import Row, board_dirs, ci_cell, extra_mark, load_rows, rank_value, seeds_cell
+from imubench.leaderboard.rows import Row, board_dirs, boards_of, ci_cell, extra_mark, load_rows, rank_value, seeds_cell
 from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
 from imubench.results import (
     jsonable,
@@ -225,8 +225,7 @@ def leaderboard(dataset: str | list[str] | None = None, fmt: str = "md",
     text = render(rows, fmt)
     if fmt != "md":
         return text
-    return _with_sections(text, [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local], names,
-                          rows)  # fmt: skip
+    return _with_sections(text, boards_of(directory, reference, local), names, rows)
 
 
 def _with_sections(text: str, boards: list[tuple[Path, str]], datasets: list[str] | None = None,

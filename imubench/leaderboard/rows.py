@@ -241,6 +241,14 @@ def board_dirs(directory: str | os.PathLike[str] | None, reference: bool) -> lis
     return [*out, (local, LOCAL)]
 
 
+Boards = list[tuple[Path, str]]
+
+
+def boards_of(directory: str | os.PathLike[str] | None = None, reference: bool = True, local: bool = True) -> Boards:
+    """:func:`board_dirs` less the local board when ``local`` is False: the boards a page or a section reads."""
+    return [(p, b) for p, b in board_dirs(directory, reference) if b != LOCAL or local]
+
+
 def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[str] | None = None,
               reference: bool = True, local: bool = True, skipped: list[str] | None = None) -> list[Row]:  # fmt: skip
     """Deduplicated, ranked rows of the reference and local boards together (see the module docstring for

@@ -17,7 +17,7 @@ from typing import Any
 
 from imubench import leaderboard
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset, open_dataset
-from imubench.data.release import FIXED_SECTION, FRESH_SECTION, FRESH_SEEDS
+from imubench.data.release import FIXED_SECTION, FRESH_SECTION, FRESH_SEEDS, check_section
 from imubench.errors import ImubenchError, InputError
 from imubench.estimators import list_estimators
 from imubench.harness import JobFailure, RunOptions, default_jobs, resolve_estimator, run_pairs
@@ -108,14 +108,12 @@ def run_baselines(
     if not names:
         raise ImubenchError("no baseline estimators are registered (is the 'baselines' package installed?)")
     specs = [resolve_estimator(n) for n in names]
+    if check_section(section) == FRESH_SECTION and split != "test":
+        raise InputError(f"the {FRESH_SECTION} section holds the test split only, got split {split!r}")
     if section == FRESH_SECTION:
         dsets = fresh_datasets(datasets or DEFAULT_DATASETS, scale, n_workers, progress)
-    elif section == FIXED_SECTION:
-        dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
     else:
-        raise InputError(f"section must be {FIXED_SECTION!r} or {FRESH_SECTION!r}, got {section!r}")
-    if split != "test" and section == FRESH_SECTION:
-        raise InputError(f"the {FRESH_SECTION} section holds the test split only, got split {split!r}")
+        dsets = [_open_with_progress(d, scale, n_workers, progress) for d in (datasets or DEFAULT_DATASETS)]
     phases["datasets"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     for d in dsets:

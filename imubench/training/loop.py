@@ -268,16 +268,16 @@ def train(
     if extra_seeds:
         from imubench.data.catalog import load_dataset
 
-        base_subjects = len({t.split("_")[0] for t in ds.split("train")})
-        added, subjects = [], set()
-        for k in extra_seeds:
+        base_subjects = ds.split_summary()["train"]["subjects"]
+        added, n_subjects = [], 0
+        for k in extra_seeds:  # each seed's people are other people, so the counts add up
             other = load_dataset(ds.name, scale=ds.scale, seed=k, split_only="train", progress=log is not None)
             added += _split(other, "train", config.use_magnetometer)
-            subjects |= {f"seed-{k}/{t.split('_')[0]}" for t in other.split("train")}
+            n_subjects += other.split_summary()["train"]["subjects"]
         train_trials = [*train_trials, *added]
-        extra_training = {"seeds": list(extra_seeds), "n_subjects": len(subjects), "base_subjects": base_subjects,
+        extra_training = {"seeds": list(extra_seeds), "n_subjects": n_subjects, "base_subjects": base_subjects,
                           "n_trials": len(added)}  # fmt: skip
-        say(f"extra training data: {len(added)} trials of {len(subjects)} subjects from seeds {list(extra_seeds)} "
+        say(f"extra training data: {len(added)} trials of {n_subjects} subjects from seeds {list(extra_seeds)} "
             f"(train splits only) beside the {base_subjects} subjects of the fixed train split")  # fmt: skip
     val_items = [_with_extra(est, t) for t in _split(ds, "val", config.use_magnetometer)]
     say(f"loaded {len(train_trials)} train / {len(val_items)} val trials of {ds.name} in "
