@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +17,31 @@ from imubench.errors import ImubenchError, storage_error
 #: Every temporary file of an atomic write ends with this (``.gitignore`` ignores it; :func:`clean_stale_tmp`
 #: removes the ones an interrupted process left behind).
 TMP_SUFFIX = ".tmp"
+
+#: The exit status of a process stopped by SIGTERM (128 + 15, as a shell reports it).
+STOPPED_EXIT_CODE = 128 + signal.SIGTERM
+_stop_requested = False
+
+
+def _stop(signum: int, frame: object) -> None:
+    global _stop_requested
+    _stop_requested = True
+    sys.exit(STOPPED_EXIT_CODE)
+
+
+def install_stop_handler() -> None:
+    """Make SIGTERM (a scheduler, ``timeout``, ``kill``) unwind like Ctrl-C, so every atomic write removes its
+    partial file and every lock is released. The request is also remembered: Python drops an exception raised
+    while a destructor or callback runs, and a run that went on after such a drop must still neither commit a
+    file (:func:`atomic_path` refuses) nor exit 0 (:func:`raise_if_stopped` at the end of the command)."""
+    signal.signal(signal.SIGTERM, _stop)
+
+
+def raise_if_stopped() -> None:
+    """Raise ``SystemExit(143)`` if a stop was requested since :func:`install_stop_handler`; long loops call it
+    between steps so a stop takes effect even when its first exception was dropped."""
+    if _stop_requested:
+        raise SystemExit(STOPPED_EXIT_CODE)
 
 
 @contextlib.contextmanager
@@ -35,6 +62,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
     tmp = Path(tmp_name)
     try:
         yield tmp
+        raise_if_stopped()  # a stopped process never commits, even if its stop exception was dropped
         # mkstemp creates 0600 files; give the result the permissions a plain open() would (umask applied).
         umask = os.umask(0)
         os.umask(umask)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
 import sys
 
 import typer
@@ -23,10 +22,10 @@ def main() -> None:
     """Console entry point: an :class:`~imubench.errors.ImubenchError` (anything the user can cause) becomes
     one line on stderr and exit code 2; any other exception is a bug and keeps its traceback."""
     from imubench.errors import ImubenchError
+    from imubench.io import install_stop_handler, raise_if_stopped
 
-    # A stop request (SIGTERM: a scheduler, `timeout`, `kill`) unwinds like Ctrl-C, so every atomic write removes
-    # its partial file (a stopped generation left a 427 MB .h5.tmp) and every lock is released.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    # A stopped generation once left a 427 MB .h5.tmp behind; a stop now unwinds and removes it.
+    install_stop_handler()
     try:
         app()
     except ImubenchError as err:
@@ -34,6 +33,8 @@ def main() -> None:
             raise
         typer.echo(f"error: {err}", err=True)
         sys.exit(2)
+    finally:
+        raise_if_stopped()  # typer ends with sys.exit(0); a stopped command exits 143 whatever happened on the way
 
 
 __all__ = ["app", "main"]

@@ -27,7 +27,7 @@ import numpy as np
 
 from imubench.data.trial import Trial, TrialValidationError
 from imubench.errors import InputError, MissingFileError, UnknownNameError
-from imubench.io import atomic_path
+from imubench.io import atomic_path, raise_if_stopped
 
 FORMAT_VERSION = 1
 _VECTOR_FIELDS = ("acc", "gyr", "mag")
@@ -131,6 +131,7 @@ class DatasetWriter:
     def add(self, trial: Trial) -> None:
         """Validate and append one trial (its segments must match the dataset's)."""
         assert self._file is not None, "DatasetWriter must be used as a context manager"
+        raise_if_stopped()  # between trials, so a stop is prompt even if its first exception was dropped
         if tuple(trial.segments) != tuple(self.meta.segments):
             raise TrialValidationError(trial.id, "segments", f"expected {self.meta.segments}, got {trial.segments}")
         if trial.id in self._hashes:
