@@ -62,7 +62,9 @@ def test_evaluate_writes_result_and_predictions_that_rescore_identically(toy: Da
     assert again["per_trial"] == r.per_trial
     assert r.estimator["name"] == "ToyTilt" and r.estimator["params"] == {"yaw_deg": 5.0}
     assert r.provenance["stream_check"]["checked"] and r.provenance["stream_check"]["max_abs_diff"] <= 1e-6
-    assert r.summary["latency_ms_median"] > 0 and r.timing["latency_n_steps"] == harness.LATENCY_STEPS
+    assert r.summary["latency_ms_median"] > 0
+    assert harness.LATENCY_MIN_STEPS <= r.timing["latency_n_steps"] <= harness.LATENCY_STEPS  # a time budget
+    assert r.timing["latency_ms_q25"] <= r.summary["latency_ms_median"] <= r.timing["latency_ms_q75"]
     assert r.summary["throughput_samples_per_s"] > 0
     assert [p["trial"] for p in r.per_trial] == toy.split("test")
 

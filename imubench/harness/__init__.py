@@ -48,6 +48,8 @@ from imubench.harness.jobs import (
     trial_spec,
 )
 from imubench.harness.probe import (
+    LATENCY_BUDGET_S,
+    LATENCY_MIN_STEPS,
     LATENCY_STEPS,
     LATENCY_WARMUP,
     STREAM_CHECK_ATOL,
@@ -65,6 +67,8 @@ __all__ = [
     "JobFailure",
     "JobOutput",
     "JobStats",
+    "LATENCY_BUDGET_S",
+    "LATENCY_MIN_STEPS",
     "LATENCY_STEPS",
     "LATENCY_WARMUP",
     "RunOptions",

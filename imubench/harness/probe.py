@@ -29,10 +29,17 @@ STREAM_CHECK_SAMPLES: int | None = None
 STREAM_CHECK_ATOL = 1e-6
 
 
-LATENCY_WARMUP = 20
+#: Steps run before timing starts (numba/torch first calls, caches, branch predictors), at least this many and
+#: for at least :data:`LATENCY_WARMUP_S` seconds.
+LATENCY_WARMUP = 50
+LATENCY_WARMUP_S = 0.02
 
-
-LATENCY_STEPS = 200
+#: Timed steps: at most this many ...
+LATENCY_STEPS = 1000
+#: ... and at least this many; timing stops after :data:`LATENCY_BUDGET_S` seconds once the minimum is reached,
+#: so a slow (e.g. learned) estimator costs about max(LATENCY_MIN_STEPS steps, LATENCY_BUDGET_S) per probe.
+LATENCY_MIN_STEPS = 200
+LATENCY_BUDGET_S = 0.2
 
 
 class StreamMismatchError(ImubenchError, RuntimeError):
@@ -66,35 +73,59 @@ def check_stream(spec: EstimatorSpec, dataset: Any, trial: Any, n: int | None = 
 
 
 def measure_latency(spec: EstimatorSpec, dataset: Any, trial: Any, n_steps: int = LATENCY_STEPS,
-                    warmup: int = LATENCY_WARMUP) -> dict[str, Any]:  # fmt: skip
-    """Per-sample full-body ``step`` latency in ms (median, std, p95) over ``n_steps`` steps after ``warmup``.
+                    warmup: int = LATENCY_WARMUP, min_steps: int = LATENCY_MIN_STEPS,
+                    budget_s: float = LATENCY_BUDGET_S,
+                    warmup_s: float = LATENCY_WARMUP_S) -> dict[str, Any]:  # fmt: skip
+    """Per-sample full-body ``step`` latency in ms: median and interquartile range (25th, 75th percentile), which a
+    few slow steps (a context switch, a page fault) do not move, beside the std and p95 kept for old readers.
 
-    The steps are the first samples of ``trial``; a shorter trial starts again with a fresh ``reset`` (outside
-    the timing), so the estimator never steps past the end of a trial. Garbage collection is paused while timing.
+    At least ``warmup`` steps and ``warmup_s`` seconds run untimed first; then up to ``n_steps`` steps are timed
+    one by one, stopping once ``min_steps`` are timed and ``budget_s`` seconds have passed (the probe's cost stays
+    bounded for slow estimators; the count is recorded as ``latency_n_steps``). The steps are the samples of
+    ``trial`` in order; at its end the estimator is ``reset`` (outside the timing) and starts again, so it never
+    steps past the end of a trial. Garbage collection is paused while timing.
     """
+    if not 1 <= min_steps <= n_steps:
+        raise ValueError(f"need 1 <= min_steps <= n_steps, got {min_steps} and {n_steps}")
     est = spec.build()
-    est.reset(trial_spec(dataset, trial))
+    ts = trial_spec(dataset, trial)
+    est.reset(ts)
     acc, gyr, mag, dt = trial_inputs(trial)
     t = trial.n_samples
     times = np.empty(n_steps)
+    clock = time.perf_counter_ns
+    i = n_warm = n = 0
+    warm = False
     was_enabled = gc.isenabled()
     gc.disable()  # as timeit does: a collector pause is not the estimator's latency
     try:
-        for i in range(warmup + n_steps):
+        start = clock()
+        while n < n_steps:
             k = i % t
             if k == 0 and i:
-                est.reset(trial_spec(dataset, trial))
+                est.reset(ts)
             a, g, m, d = acc[k], gyr[k], mag[k], float(dt[k])
-            t0 = time.perf_counter_ns()
+            t0 = clock()
             est.step(a, g, m, d)
-            if i >= warmup:
-                times[i - warmup] = (time.perf_counter_ns() - t0) / 1e6
+            t1 = clock()
+            i += 1
+            if not warm:
+                n_warm += 1
+                if n_warm >= warmup and t1 - start >= warmup_s * 1e9:
+                    warm, start = True, t1  # the timed phase's budget starts now
+                continue
+            times[n] = (t1 - t0) / 1e6
+            n += 1
+            if n >= min_steps and t1 - start >= budget_s * 1e9:
+                break
     finally:
         if was_enabled:
             gc.enable()
-    return {"latency_ms_median": float(np.median(times)), "latency_ms_std": float(np.std(times)),
-            "latency_ms_p95": float(np.percentile(times, 95)), "latency_n_steps": n_steps,
-            "latency_warmup_steps": warmup, "latency_trial": trial.id}  # fmt: skip
+    times = times[:n]
+    q25, median, q75, p95 = np.percentile(times, [25, 50, 75, 95])
+    return {"latency_ms_median": float(median), "latency_ms_q25": float(q25), "latency_ms_q75": float(q75),
+            "latency_ms_std": float(np.std(times)), "latency_ms_p95": float(p95), "latency_n_steps": n,
+            "latency_warmup_steps": n_warm, "latency_trial": trial.id}  # fmt: skip
 
 
 def probe(spec: EstimatorSpec, dataset: Any, split: str, *, stream_check: bool, cache: bool) -> dict[str, Any]:
@@ -105,7 +136,9 @@ def probe(spec: EstimatorSpec, dataset: Any, split: str, *, stream_check: bool, 
         try:
             stored = json.loads(path.read_text())
             lat, stream = stored["latency"], stored["stream"]
-            ok = isinstance(lat.get("latency_ms_median"), float) and isinstance(stream.get("checked"), bool)
+            # a probe cached before the interquartile range was measured is measured again
+            ok = isinstance(lat.get("latency_ms_median"), float) and isinstance(lat.get("latency_ms_q25"), float)
+            ok = ok and isinstance(stream.get("checked"), bool)
             if ok and (stream["checked"] or not stream_check):
                 return stored
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
