@@ -1,6 +1,6 @@
 """An estimator's recipe: a picklable :class:`EstimatorSpec` (registry metadata plus a factory and
 parameters, or an instance) that a worker builds, and :func:`resolve_estimator`, which makes one from a
-registered name or an instance.
+registered name, a ``module:Class`` or ``path/to/file.py:Class`` spec, or an instance.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from typing import Any
 from imubench.errors import InputError, ParameterError
 from imubench.estimators.contract import constructor_parameters, get_params
 from imubench.estimators.registry import estimator_info, make_estimator, typed_params
+from imubench.estimators.sources import load_source
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class EstimatorSpec:
     weights_sha256: str | None = None
     factory: Any = None
     instance: Any = None
+    source: dict[str, Any] | None = None  # the code of a spec's class (imubench.estimators.sources.Source)
 
     def build(self) -> Any:
         """A fresh estimator (a copy of the instance, or ``factory(**params)``)."""
@@ -43,23 +45,40 @@ class EstimatorSpec:
         """The ``estimator`` block of a result file."""
         return {"name": self.name, "version": self.version, "family": self.family, "params": self.params,
                 "trained_on": list(self.trained_on), "tuned_on": list(self.tuned_on),
-                "reference": self.reference, "target": self.target}  # fmt: skip
+                "reference": self.reference, "target": self.target,
+                **({"source": dict(self.source)} if self.source else {})}  # fmt: skip
 
     @property
     def key(self) -> str:
         """Cache key of the estimator: name, version, parameters (JSON, sorted) and its weights' hash, if any.
 
-        The weights hash keeps cached jobs of a learned estimator from outliving retrained weights.
+        The weights hash keeps cached jobs of a learned estimator from outliving retrained weights; the code's
+        hash (an estimator named by a spec) keeps them from outliving an edit of the user's file.
         """
         parts: list[Any] = [self.name, self.version, self.params]
         if self.weights_sha256:
             parts.append(self.weights_sha256)
+        if self.source and self.source.get("sha256"):
+            parts.append({"source_sha256": self.source["sha256"]})
         blob = json.dumps(parts, sort_keys=True, default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The class of a user's file lives in a module only this process has: a worker loads it again.
+        state = dict(self.__dict__)
+        if self.source is not None:
+            state["factory"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.source is not None and self.factory is None and self.instance is None:
+            object.__setattr__(self, "factory", load_source(self.source))
+
 
 def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = None) -> EstimatorSpec:
-    """An :class:`EstimatorSpec` from a registered name (plus ``params``) or an estimator instance."""
+    """An :class:`EstimatorSpec` from a registered name, a ``module:Class`` / ``path/to/file.py:Class`` spec
+    (both plus ``params``, read by the constructor's types) or an estimator instance."""
     params = dict(params or {})
     if isinstance(estimator_or_name, EstimatorSpec):
         if params:
@@ -75,11 +94,15 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
             full = {**full, **get_params(est)}
         factory = info.load()
         rec = info.to_dict()
+        if info.source is not None and not _accepts(factory, full):  # a worker rebuilds it from its code
+            names = {p.name for p in constructor_parameters(factory)}
+            full = {k: v for k, v in full.items() if k in names}
         return EstimatorSpec(
             name=info.name, version=info.version, family=info.family, params=full, trained_on=info.trained_on,
             tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=info.reference, target=rec["target"],
             weights_sha256=getattr(est, "weights_sha256", None),
             factory=factory if _accepts(factory, full) else None, instance=None if _accepts(factory, full) else est,
+            source=info.source,
         )  # fmt: skip
     if params:
         raise InputError("params can only be given with a registered estimator name, not with an instance")

@@ -1,13 +1,21 @@
 """The estimator registry: :func:`register_estimator` (decorator or ``"module:attr"`` string), lazy loading,
 :func:`make_estimator`, :func:`estimator_info`, :func:`list_estimators`, and third-party registration through
 the ``imubench.estimators`` entry-point group (:func:`load_plugins`).
+
+Where a name is accepted, so is gymnasium's entry-point convention (:mod:`imubench.estimators.sources`):
+``module:Class`` or ``path/to/file.py:Class``. :func:`estimator_info` resolves such a spec in every process
+that asks (a worker included): a class the loaded code registers itself keeps its registered name and metadata;
+any other class is registered under its own name (family ``user``). Either way the entry carries the code's
+``source`` (spec, path, SHA-256).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib
 import inspect
+import sys
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,6 +25,13 @@ from typing import Any, TypeVar
 from imubench.errors import ImubenchError, InputError, ParameterError, UnknownNameError
 from imubench.estimators.contract import constructor_parameters
 from imubench.estimators.parameters import coerce_parameters
+from imubench.estimators.sources import (
+    USER_MODULE_PREFIX,
+    check_estimator_class,
+    check_instance,
+    is_spec,
+    load_spec,
+)
 
 ENTRY_POINT_GROUP = "imubench.estimators"
 
@@ -46,6 +61,7 @@ class EstimatorInfo:
     trained_on: tuple[str, ...] = ()  # "dataset:split" entries the estimator was trained or tuned on
     params: dict[str, Any] = field(default_factory=dict)
     baseline: bool = False  # run by `imubench run-baselines` (and the reference board)
+    source: dict[str, Any] | None = None  # where a spec's code is (sources.Source.to_dict()), else None
 
     def load(self) -> Callable[..., Any]:
         """The factory (class or function); lazy string targets are imported now."""
@@ -66,8 +82,13 @@ class EstimatorInfo:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        target = self.target if isinstance(self.target, str) else f"{self.target.__module__}:{self.target.__qualname__}"
-        return {
+        if self.source is not None:
+            target = str(self.source["spec"])
+        elif isinstance(self.target, str):
+            target = self.target
+        else:
+            target = f"{self.target.__module__}:{self.target.__qualname__}"
+        out = {
             "name": self.name,
             "version": self.version,
             "family": self.family,
@@ -76,6 +97,9 @@ class EstimatorInfo:
             "trained_on": list(self.trained_on),
             "target": target,
         }
+        if self.source is not None:
+            out["source"] = dict(self.source)
+        return out
 
     as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
@@ -94,6 +118,19 @@ def _same_target(a: str | Callable[..., Any], b: str | Callable[..., Any]) -> bo
         return t if isinstance(t, str) else f"{t.__module__}:{t.__qualname__}"
 
     return key(a) == key(b)
+
+
+def _same_user_file(a: Any, b: Any) -> bool:
+    """Both targets come from one user file loaded by a spec (an edited file loaded again replaces its entries)."""
+
+    def file_of(t: Any) -> str | None:
+        module = getattr(t, "__module__", None)
+        if isinstance(t, str) or not isinstance(module, str) or not module.startswith(USER_MODULE_PREFIX):
+            return None
+        return getattr(sys.modules.get(module), "__file__", None)
+
+    fa = file_of(a)
+    return fa is not None and fa == file_of(b)
 
 
 def register_estimator(
@@ -132,7 +169,7 @@ def register_estimator(
             baseline=family in BASELINE_FAMILIES if baseline is None else bool(baseline),
         )  # fmt: skip
         old = _REGISTRY.get(name)
-        if old is not None and not overwrite:
+        if old is not None and not overwrite and not _same_user_file(old.target, obj):
             if _same_target(old.target, obj) and old.params == info.params and old.version == info.version:
                 return obj
             raise InputError(
@@ -176,12 +213,46 @@ def load_plugins(force: bool = False) -> list[str]:
 
 
 def estimator_info(name: str) -> EstimatorInfo:
-    """Registry entry for ``name``; unknown names get close-match suggestions."""
+    """Registry entry for ``name``, or for a ``module:Class`` / ``path/to/file.py:Class`` spec (its code is
+    imported or run now; see :func:`spec_info`); unknown names get close-match suggestions."""
     if name not in _REGISTRY:
         load_plugins()
+    if name not in _REGISTRY and is_spec(name):
+        return spec_info(name)
     if name not in _REGISTRY:
-        raise UnknownNameError.of("estimator", name, _REGISTRY, hint="Run `imubench estimators` to list them.")
+        raise UnknownNameError.of("estimator", name, _REGISTRY,
+                                  hint="Run `imubench estimators` to list them, or name your own class as "
+                                  "'module:Class' or 'path/to/file.py:Class'.")  # fmt: skip
     return _REGISTRY[name]
+
+
+def spec_info(spec: str) -> EstimatorInfo:
+    """The registry entry of the class (or factory) a ``module:Class`` or ``path/to/file.py:Class`` spec names.
+
+    The code is imported (a file is run, once per content). A class the code registers itself keeps its
+    registered name and metadata; another is registered under its ``__qualname__`` (family ``user``, version
+    its ``version`` attribute or ``"0"``). The entry's ``source`` records the spec, path and SHA-256.
+    """
+    obj, src = load_spec(spec)
+    check_estimator_class(spec, obj)
+    mine = [i for i in _REGISTRY.values() if not isinstance(i.target, str) and i.target is obj]
+    if mine:  # registered by the loaded code itself: its name, version and family (the plain one first)
+        info = dataclasses.replace(min(mine, key=lambda i: (bool(i.params), i.name)), source=src.to_dict())
+        _REGISTRY[info.name] = info
+        return info
+    name = getattr(obj, "__qualname__", None) or getattr(obj, "__name__", "") or src.attr
+    version = getattr(obj, "version", "0")
+    old = _REGISTRY.get(name)
+    if old is not None and not (old.source and old.source.get("path") == src.path):
+        raise InputError(f"estimator {spec!r}: its name {name!r} is already taken by {old.to_dict()['target']}; "
+                         f"register yours under another name (imubench.register_estimator('my-name')) in "
+                         f"{src.path or src.module}")  # fmt: skip
+    info = EstimatorInfo(
+        name=name, target=obj, version=str(version) if isinstance(version, str | int | float) else "0",
+        family="user", reference=spec, description=(inspect.getdoc(obj) or "").split("\n")[0], source=src.to_dict(),
+    )  # fmt: skip
+    _REGISTRY[name] = info  # an edited file (same path, new content) replaces its earlier entry
+    return info
 
 
 def typed_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
@@ -214,9 +285,11 @@ def make_estimator(name: str, **params: Any) -> Any:
             raise
         # A constructor that refuses a value is refusing the user's parameter, not failing.
         raise ParameterError(f"estimator {name!r} refused its parameters {params}: {err}") from err
+    if info.source is not None:
+        check_instance(name, est)
     # Tag the instance so results can name it without guessing.
     with contextlib.suppress(AttributeError):
-        est.registry_name = name
+        est.registry_name = info.name
     return est
 
 

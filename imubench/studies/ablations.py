@@ -374,12 +374,15 @@ def run_ablations(
     from imubench import harness
     from imubench.data.catalog import open_dataset
     from imubench.estimators import estimator_info
+    from imubench.estimators.sources import is_spec
     from imubench.paper import DEFAULT_DATASETS
 
     t0 = time.perf_counter()
     b = get_budget(budget)
     names = list(datasets or DEFAULT_DATASETS)
-    ms = [estimator_info(m).name for m in (models or PAPER_MODELS)]  # unknown names fail now, with a hint
+    # Unknown names fail now, with a hint; a 'module:Class' or 'file.py:Class' spec stays as written, so every
+    # worker process resolves it itself.
+    ms = [m if is_spec(m) else estimator_info(m).name for m in (models or PAPER_MODELS) if estimator_info(m)]
     cells = plan_cells(names, ms, variants, all_cells)
     dsets = {n: open_dataset(n, scale=b.scale) for n in names}
     folder = Path(root) if root is not None else default_root()
