@@ -53,7 +53,7 @@ def _value(v: object) -> str:
 
 @app.command()
 def check(
-    estimator: str = typer.Argument(..., help="registered estimator name"),
+    estimator: str = typer.Argument(..., help="registered estimator name, module:Class or path/to/file.py:Class"),
     dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset to check on (default: built-in)"),
     param: list[str] = typer.Option(None, "--param", "-p", help="estimator parameter name=value (repeatable)"),
     fmt: Format = FORMAT_OPTION,

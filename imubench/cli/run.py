@@ -18,7 +18,11 @@ JOBS_HELP = "parallel worker processes (default: the available CPU cores; the re
 
 @app.command()
 def evaluate(
-    estimator: str = typer.Argument(..., help="registered estimator name (see `imubench estimators`)"),
+    estimator: str = typer.Argument(
+        ...,
+        help="registered estimator name (see `imubench estimators`), or your own class as module:Class or "
+        "path/to/file.py:Class (the file is run, as python would run it)",
+    ),
     dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name, e.g. synth-mtwawinda"),
     split: str = typer.Option("test", help="split to evaluate"),
     param: list[str] = typer.Option(None, "--param", "-p", help="estimator parameter name=value (repeatable)"),
@@ -67,7 +71,13 @@ def evaluate(
 def run_baselines(
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
     scale: str | None = typer.Option(None, help="synthetic dataset scale (default: the suite default)"),
-    estimator: list[str] = typer.Option(None, "--estimator", "-e", help="only these baselines (repeatable)"),
+    estimator: list[str] = typer.Option(
+        None,
+        "--estimator",
+        "-e",
+        help="only these estimators (repeatable): baseline names, or your own as module:Class or "
+        "path/to/file.py:Class, ranked among the baselines of the same release",
+    ),
     jobs: int | None = typer.Option(None, "--jobs", "-j", help=JOBS_HELP),
     backend: str = typer.Option("local", help=BACKEND_HELP),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address with --backend dask"),
@@ -190,7 +200,7 @@ def reproduce(
 
 @app.command()
 def tune(
-    estimator: str = typer.Argument(..., help="registered estimator name"),
+    estimator: str = typer.Argument(..., help="registered estimator name, module:Class or path/to/file.py:Class"),
     dataset: str = typer.Option(..., "--dataset", "-d", help="dataset name"),
     split: str = typer.Option("val", help="split to tune on (test is refused unless it is the only split)"),
     grid: list[str] = typer.Option(..., "--grid", "-g", help="name=start:stop:n (repeatable)"),

@@ -28,8 +28,8 @@ def robustness(
         "--estimators",
         "--estimator",
         "-e",
-        help="estimator names or families (repeatable or comma-separated); "
-        "default every registered estimator but family 'user'",
+        help="estimator names or families (repeatable or comma-separated), or your own as module:Class or "
+        "path/to/file.py:Class; default every registered estimator but family 'user'",
     ),
     dataset: list[str] = typer.Option(None, "--dataset", "-d", help="dataset(s); default both synthetic ones"),
     kind: list[str] = typer.Option(
