@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from imubench.cli._common import FORMAT_OPTION, Format, emit_json
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, info
 from imubench.cli.app import app
 
 
@@ -15,6 +15,9 @@ def submit(
     predictions: Path = typer.Argument(..., help="predictions HDF5 file (one (T,S,4) array per trial)"),
     name: str = typer.Option(..., "--name", "-n", help="leaderboard name of the estimator"),
     meta: Path | None = typer.Option(None, help="JSON file with metadata (version, family, reference, ...)"),
+    version: str | None = typer.Option(
+        None, "--version", "-V", help="the entry's version (else the metadata's \"version\"; else '0', stated)"
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Score a predictions file with the suite's own scorer and add it to the leaderboard."""
@@ -23,13 +26,16 @@ def submit(
     from imubench.results import format_result
 
     try:
-        outcome = do_submit(predictions, name, meta=str(meta) if meta else None)
+        outcome = do_submit(predictions, name, meta=str(meta) if meta else None, version=version)
     except SubmissionError as err:
         typer.echo(f"error: {err}", err=True)  # the message starts with "submission rejected"
         raise typer.Exit(2) from None
     if fmt is Format.json:
-        emit_json({"entry": str(outcome.path), "created": outcome.created, "result": outcome.result.to_dict()})
+        emit_json({"entry": str(outcome.path), "created": outcome.created, "notes": outcome.notes,
+                   "result": outcome.result.to_dict()})  # fmt: skip
     else:
+        for note in outcome.notes:
+            info(f"note: {note}")
         typer.echo(format_result(outcome.result))
         typer.echo(f"\n{'added' if outcome.created else 'unchanged (identical entry)'}: {outcome.path}")
 
@@ -97,8 +103,16 @@ def leaderboard(
 
 @app.command()
 def compare(
-    a: str = typer.Argument(..., help="estimator name (its latest result) or a result JSON file"),
-    b: str = typer.Argument(..., help="estimator name or result JSON file"),
+    a: str = typer.Argument(
+        ...,
+        help="estimator name (name@version; or module:Class, path/to/file.py:Class) or a result JSON file; of "
+        "several parameter sets, the registered defaults unless --a-param says otherwise",
+    ),
+    b: str = typer.Argument(..., help="estimator name or result JSON file (as A)"),
+    a_param: list[str] = typer.Option(
+        None, "--a-param", help="A's parameter name=value (repeatable): which of A's parameter sets to compare"
+    ),
+    b_param: list[str] = typer.Option(None, "--b-param", help="B's parameter name=value (repeatable), as --a-param"),
     dataset: str | None = typer.Option(None, "--dataset", "-d", help="dataset the results are on"),
     n_boot: int = typer.Option(10000, help="bootstrap resamples"),
     seed: int = typer.Option(0, help="bootstrap seed"),
@@ -118,11 +132,13 @@ def compare(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI (subject-level by default)."""
+    from imubench.cli._common import parse_params
     from imubench.leaderboard.compare import compare as do_compare
     from imubench.leaderboard.compare import format_comparison
 
     result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed, resampling=resampling,  # type: ignore[arg-type]
-                        section=section)  # fmt: skip
+                        section=section, params_a=parse_params(a_param) or None,
+                        params_b=parse_params(b_param) or None)  # fmt: skip
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:

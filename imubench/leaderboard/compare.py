@@ -8,6 +8,11 @@ resamples trials as if they were, and is labelled so. Each trial's mean QAD is w
 samples, so the point estimate equals the difference of the pooled means (the paper's figure). A gain is "real"
 at the 95 % level when the interval excludes zero; with fewer than 5 subjects the interval is marked "few
 subjects", and with one subject there is none.
+
+A name may have results with several parameter sets (``imubench evaluate madgwick-marg -p beta=0.3``): the
+comparison then uses the registered defaults unless told otherwise (``params_a``/``params_b``; on the command
+line ``--a-param``/``--b-param name=value``), says so in ``notes``, and names every side's parameters in the
+header. A name may also be a ``module:Class`` or ``path/to/file.py:Class`` spec (its results' name is used).
 """
 
 from __future__ import annotations
@@ -56,6 +61,9 @@ class Comparison:
     resampling: str = "subject"
     n_subjects: int = 0
     note: str = ""
+    a_params: dict[str, Any] = field(default_factory=dict)
+    b_params: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # how each side's parameter set was chosen, where it mattered
 
     def to_dict(self) -> dict[str, Any]:
         """The record, with the overall figures on top: ``difference_deg``, ``ci95``, ``resampling``,
@@ -69,11 +77,25 @@ class Comparison:
     as_dict = to_dict  # deprecated name (one verb for records: to_dict)
 
 
+def split_name(name: str) -> tuple[str, str]:
+    """``name`` or ``name@version`` -> (estimator name, version or ""); a ``module:Class`` /
+    ``path/to/file.py:Class`` spec becomes the name its results carry (its code is loaded now)."""
+    from imubench.estimators import estimator_info
+    from imubench.estimators.sources import is_spec
+
+    est, at, version = name.rpartition("@")
+    if not at or "/" in version or ":" in version:
+        est, version = name, ""
+    if is_spec(est):
+        est = estimator_info(est).name
+    return est, version
+
+
 def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str, Any]]:
     from imubench import leaderboard
     from imubench.paths import results_dir
 
-    est, _, version = name.partition("@")
+    est, version = split_name(name)
     found = [d for d in leaderboard.load_entries(directory, [dataset] if dataset else None)
              if d["estimator"]["name"] == est]  # fmt: skip
     folders = [results_dir() / dataset] if dataset else [p for p in results_dir().iterdir() if p.is_dir()]
@@ -104,11 +126,80 @@ def _load(x: Any) -> dict[str, Any] | None:
     return None
 
 
-def resolve_pair(a: Any, b: Any, dataset: str | None = None,
-                 directory: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
-    """Result dicts for ``a`` and ``b``: Results, result/entry JSON paths, or names (``name`` or ``name@version``)
-    looked up in the leaderboard and in ``results_dir()``; the pair must share one dataset release and split (a
-    board entry is preferred to a loose result file).
+def _params_key(params: Any) -> str:
+    return json.dumps(jsonable(params or {}), sort_keys=True)
+
+
+def params_text(params: dict[str, Any]) -> str:
+    """``beta=0.041, broad_compat=False`` (sorted; ``no parameters`` when empty)."""
+    return ", ".join(f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}" for k, v in sorted(params.items())) or \
+        "no parameters"  # fmt: skip
+
+
+def registered_defaults(name: str) -> dict[str, Any] | None:
+    """The parameters a registered ``name`` runs with by default (as results record them), or None when ``name``
+    is not registered (e.g. a submission) or cannot be built here."""
+    from imubench.errors import ImubenchError
+    from imubench.estimators.recipe import resolve_estimator
+
+    try:
+        return resolve_estimator(name).params
+    except (ImubenchError, ImportError):
+        return None
+
+
+def choose_params(cands: list[dict[str, Any]], name: str, wanted: dict[str, Any] | None,
+                  side: str) -> tuple[list[dict[str, Any]], str]:  # fmt: skip
+    """The candidates of one parameter set and a note saying how it was chosen ("" when there was no choice).
+
+    ``wanted`` (text or values, read by the registered constructor's types) picks the set that has them, on top of
+    the registered defaults; without it, one set is used as it is and several mean the registered defaults.
+    """
+    from imubench.estimators.registry import typed_params
+
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for d in cands:
+        groups.setdefault(_params_key(d["estimator"].get("params")), []).append(d)
+    listed = "; ".join(f"({params_text(json.loads(k))})" for k in sorted(groups))
+    est = cands[0]["estimator"]["name"]
+    option = f"--{side.lower()}-param NAME=VALUE"
+    if wanted:
+        try:
+            typed, defaults = typed_params(est, dict(wanted)), registered_defaults(est) or {}
+        except KeyError:  # not registered (a submission): the recorded values, compared as text too
+            typed, defaults = dict(wanted), {}
+        target = jsonable({**defaults, **typed})
+
+        def matches(p: dict[str, Any]) -> bool:
+            return all(k in p and (p[k] == v or str(p[k]) == str(v)) for k, v in target.items())
+
+        hits = [k for k in groups if matches(json.loads(k))]
+        if len(hits) != 1:
+            what = "no result" if not hits else f"{len(hits)} results"
+            raise InputError(f"{what} of {name!r} with {params_text(dict(wanted))} on this dataset release; its "
+                             f"parameter sets: {listed}")  # fmt: skip
+        return groups[hits[0]], f"{side} = {est}: the parameter set asked for ({params_text(dict(wanted))})"
+    if len(groups) == 1:
+        return cands, ""
+    defaults = registered_defaults(est)
+    key = None if defaults is None else _params_key(defaults)
+    if key not in groups:
+        raise InputError(f"{name!r} has {len(groups)} parameter sets on this dataset release and none is the "
+                         f"registered default: {listed}; choose one with {option}")  # fmt: skip
+    return groups[key], (f"{side} = {est}: {len(groups)} parameter sets found; using the registered defaults "
+                         f"(others: {'; '.join(f'({params_text(json.loads(k))})' for k in sorted(groups) if k != key)}"
+                         f"); choose another with {option}")  # fmt: skip
+
+
+def resolve_pair(a: Any, b: Any, dataset: str | None = None, directory: str | os.PathLike[str] | None = None,
+                 params_a: dict[str, Any] | None = None, params_b: dict[str, Any] | None = None,
+                 notes: list[str] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+    """Result dicts for ``a`` and ``b``: Results, result/entry JSON paths, or names (``name``, ``name@version`` or a
+    ``module:Class`` / ``file.py:Class`` spec) looked up in the leaderboard and in ``results_dir()``; the pair must
+    share one dataset release and split (a board entry is preferred to a loose result file).
+
+    Of a name with several parameter sets the registered defaults are used, or the set ``params_a``/``params_b``
+    names (:func:`choose_params`); how each was chosen is appended to ``notes``.
     """
     da, db = _load(a), _load(b)
     ca = [da] if da is not None else _candidates(str(a), dataset, directory)
@@ -133,11 +224,20 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None,
         raise InputError(f"{a!r} and {b!r} share several dataset releases or splits ({[c[0] for c in common]}); "
                          "pass result JSON files to choose one")  # fmt: skip
 
-    def latest(c: list[dict[str, Any]]) -> dict[str, Any]:
+    def latest(x: Any, c: list[dict[str, Any]], given: bool, wanted: dict[str, Any] | None,
+               side: str) -> dict[str, Any]:  # fmt: skip
+        c = [d for d in c if key(d) == common[0]]
+        if not given:  # a name: of several parameter sets, the defaults or the one asked for
+            c, note = choose_params(c, str(x), wanted, side)
+            if note and notes is not None:
+                notes.append(note)
+        elif wanted:
+            raise InputError(f"parameters for {side} ({params_text(dict(wanted))}) choose among a name's results; "
+                             f"{x!r} is one result already")  # fmt: skip
         # A board entry (reference or local) before a loose result file, then the latest.
-        return max((d for d in c if key(d) == common[0]), key=lambda d: ("entry" in d, d.get("date", "")))
+        return max(c, key=lambda d: ("entry" in d, d.get("date", "")))
 
-    return latest(ca), latest(cb)
+    return latest(a, ca, da is not None, params_a, "A"), latest(b, cb, db is not None, params_b, "B")
 
 
 def _matrix(d: dict[str, Any], trials: list[str]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -158,8 +258,10 @@ def _subjects(d: dict[str, Any], trials: list[str]) -> list[str]:
 
 def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, seed: int = 0,
             directory: str | os.PathLike[str] | None = None, resampling: Resampling = "subject",
-            section: str = FIXED_SECTION) -> Comparison:  # fmt: skip
-    """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be).
+            section: str = FIXED_SECTION, params_a: dict[str, Any] | None = None,
+            params_b: dict[str, Any] | None = None) -> Comparison:  # fmt: skip
+    """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be, and how
+    ``params_a``/``params_b`` choose among a name's parameter sets).
 
     Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` replicates (seeded) that resample
     subjects and their trials (``resampling="subject"``, the default) or trials alone (``"trial"``).
@@ -167,12 +269,16 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     (:mod:`imubench.leaderboard.fresh`; ``a`` and ``b`` are names, ``dataset`` is required).
     """
     check_options(resampling, n_boot)
+    notes: list[str] = []
     if check_section(section) == FRESH_SECTION:
+        if params_a or params_b:
+            raise InputError(f"the {FRESH_SECTION} section compares the board's baseline rows; drop "
+                             "--a-param/--b-param")  # fmt: skip
         if not dataset:
             raise InputError(f"comparing on the {FRESH_SECTION} section needs the dataset (--dataset NAME)")
         ra, rb = fresh_pair(str(a), str(b), dataset, directory)
     else:
-        ra, rb = resolve_pair(a, b, dataset, directory)
+        ra, rb = resolve_pair(a, b, dataset, directory, params_a, params_b, notes)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
     if ta != tb:
@@ -210,7 +316,8 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     name_a = f"{ra['estimator']['name']}@{ra['estimator']['version']}"
     name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
     return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows, resampling,
-                      n_subjects, note)  # fmt: skip
+                      n_subjects, note, dict(ra["estimator"].get("params") or {}),
+                      dict(rb["estimator"].get("params") or {}), notes)  # fmt: skip
 
 
 def p_cell(p: float | None, n_boot: int) -> str:
@@ -230,10 +337,12 @@ def format_comparison(c: Comparison) -> str:
     where = (f"release {c.dataset['release']} (the {FRESH_SECTION} section: test subjects of seeds "
              f"{', '.join(map(str, c.dataset['seeds']))}, pooled)" if c.dataset.get("seeds") else
              f"(sha256 {c.dataset['sha256'][:12]})")  # fmt: skip
-    head = (f"A = {c.a}, B = {c.b} on {c.dataset['name']} {where} split "
+    head = (f"A = {c.a} ({params_text(c.a_params)}), B = {c.b} ({params_text(c.b_params)}) on "
+            f"{c.dataset['name']} {where} split "
             f"{c.split['name']}: {c.n_trials} trials; {what}, {c.n_boot} resamples, seed {c.seed}"
             f"{' [' + c.note + ']' if c.note else ''}; diff = A - B in degrees, negative means A is better"
             )  # fmt: skip
+    head += "".join(f"\nnote: {n}" for n in c.notes)
 
     def ci(r: dict[str, Any]) -> str:
         return "-" if r["ci_low_deg"] is None else f"[{r['ci_low_deg']:+.2f}, {r['ci_high_deg']:+.2f}]"
