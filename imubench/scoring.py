@@ -10,6 +10,13 @@ segment of the split (the paper's figure). ``rmse_*`` are per trial, RMS over th
 (all samples when it has none, BROAD's definition); ``summary.rmse_total_deg/heading_rmse_deg/
 inclination_rmse_deg`` are their mean over trials. Reference samples that are NaN are skipped.
 
+Heading-aligned QAD (:func:`fit_yaw`, :func:`yaw_aligned_errors`): per trial, one rotation about the world
+vertical (NWU z) is applied to every estimate of every segment, ``q_z(ψ) ⊗ q_est``, with ψ fitted to the
+reference in closed form (least squares on ``sin²(QAD/2)``), then QAD as above. It removes the one error a
+6D (no magnetometer) estimator cannot avoid, an arbitrary constant heading, and nothing else. ``summary.
+qad_aligned_mean_deg/qad_aligned_std_deg/qad_aligned_rmse_deg`` are pooled like the headline, ``per_trial[].
+qad_aligned_mean_deg`` and ``aligned_yaw_deg`` (ψ, degrees) per trial. Never above the unaligned QAD.
+
 Position rules (segment sets with a kinematic model, :mod:`imubench.body.kinematics`): both poses go through the
 same model with its default lengths and the root (pelvis) at the origin; ``summary.pos_*_cm`` are pooled over
 every valid sample and non-root keypoint of the split (the root is 0 by construction), ``per_trial[].pos_mean_cm``
@@ -31,6 +38,7 @@ from imubench import rotations as rot
 from imubench.body import kinematics
 from imubench.errors import ProblemsError
 from imubench.memo import BytesBoundedCache
+from imubench.rotations_numba import qmul
 
 #: Storage precision of estimates: they are cast to it before scoring.
 PREDICTIONS_DTYPE = np.float32
@@ -151,6 +159,7 @@ class SplitScorer:
         self.errors: list[NDArray[np.float64]] = []  # (S, T) per trial (by segment), for the percentiles
         self.per_trial: list[dict[str, Any]] = []
         self.split_sq = np.zeros((3, s))  # Σ heading², Σ inclination², count, over the motion masks
+        self.aligned_pooled = metrics.PooledStats(n_segments=s)  # heading-aligned QAD (one yaw per trial)
         self.n_samples = 0
         try:
             self.skeleton: kinematics.Skeleton | None = kinematics.skeleton_for(self.segments)
@@ -179,6 +188,9 @@ class SplitScorer:
         self.split_sq += [np.where(use, head * head, 0.0).sum(0), np.where(use, incl * incl, 0.0).sum(0), use.sum(0)]
         self.n_samples += t
         s = pooled_summary(err)
+        aligned, yaw = yaw_aligned_errors(q, ref, err)
+        self.aligned_pooled.add(aligned)
+        finite = np.isfinite(aligned)
         seg_n = np.isfinite(err).sum(axis=0)
         with np.errstate(invalid="ignore"):
             seg_mean = np.where(np.isfinite(err), err, 0.0).sum(axis=0) / seg_n
@@ -191,6 +203,8 @@ class SplitScorer:
             "rmse_heading_deg": float(metrics.rms(head, mask[:, None])),
             "rmse_inclination_deg": float(metrics.rms(incl, mask[:, None])),
             "per_segment_qad_mean_deg": seg_mean.tolist(), "per_segment_n": seg_n.tolist(),
+            "qad_aligned_mean_deg": float(aligned[finite].mean()) if finite.any() else float("nan"),
+            "aligned_yaw_deg": math.degrees(yaw),
         }  # fmt: skip
         if self.skeleton is not None:
             perr = kinematics.keypoint_errors(q, ref, self.skeleton, ref_positions=ref_positions)[:, self.keypoints]
@@ -279,12 +293,91 @@ class SplitScorer:
             "heading_rmse_deg": trial_mean("rmse_heading_deg"),
             "inclination_rmse_deg": trial_mean("rmse_inclination_deg"),
             "n_trials": len(self.per_trial), "n_samples": self.n_samples, "n_values": p.count, "n_nan": p.n_nan,
+            "qad_aligned_mean_deg": self.aligned_pooled.mean, "qad_aligned_std_deg": self.aligned_pooled.std,
+            "qad_aligned_rmse_deg": self.aligned_pooled.rmse,
         }  # fmt: skip
         pos_summary, per_keypoint = self._position()
         joint_summary, per_joint = self._joint_rows()
         return {"summary": {**summary, **pos_summary, **joint_summary}, "per_trial": self.per_trial,
                 "per_segment": self._segment_rows(cols), "per_keypoint": per_keypoint,
                 "per_joint": per_joint}  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _world_errors(e, r, out):  # pragma: no cover - compiled
+    """``d = r̂ ⊗ ê*`` (the error in the world frame) of the rows of ``(N, 4)`` ``e``, ``r`` into ``out`` ``(N, 4)``;
+    returns ``(Σ d_w², Σ d_w d_z, Σ d_z²)`` over the finite rows (NaN: no reference, skipped)."""
+    aa = ab = bb = 0.0
+    for i in range(e.shape[0]):
+        ew, ex, ey, ez = metrics._unit4(e[i, 0], e[i, 1], e[i, 2], e[i, 3])
+        rw, rx, ry, rz = metrics._unit4(r[i, 0], r[i, 1], r[i, 2], r[i, 3])
+        dw, dx, dy, dz = qmul(rw, rx, ry, rz, ew, -ex, -ey, -ez)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = dw, dx, dy, dz
+        if math.isfinite(dw) and math.isfinite(dz):
+            aa += dw * dw
+            ab += dw * dz
+            bb += dz * dz
+    return aa, ab, bb
+
+
+@njit(cache=True, error_model="numpy")
+def _turned_qad(d, c, s, out):  # pragma: no cover - compiled
+    """QAD (degrees) after turning the estimates by ``q_z = (c, 0, 0, s)``: the angle ``2·atan2(|v|, |w|)`` of each
+    ``d ⊗ q_z*`` (``d`` from :func:`_world_errors`, rows of ``(N, 4)``) into ``out`` ``(N,)``, exact near 0 and
+    π as :func:`metrics.qad`; returns the sum of the finite values."""
+    total = 0.0
+    for i in range(d.shape[0]):
+        dw, dx, dy, dz = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
+        w, x, y, z = c * dw + s * dz, c * dx - s * dy, c * dy + s * dx, c * dz - s * dw
+        out[i] = math.degrees(2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w)))
+        if math.isfinite(out[i]):
+            total += out[i]
+    return total
+
+
+def _rows4(q: ArrayLike) -> NDArray[np.float64]:
+    return np.ascontiguousarray(np.asarray(q, np.float64).reshape(-1, 4))
+
+
+def fit_yaw(q_est: ArrayLike, q_ref: ArrayLike) -> float:
+    """The yaw ψ (radians, in (-π, π]) about the world vertical (NWU z) that best aligns ``q_z(ψ) ⊗ q_est`` with
+    ``q_ref``: both ``(..., 4)`` quaternions (w, x, y, z), segment -> world; pairs with a NaN are skipped.
+
+    Closed form. With ``d = q_ref ⊗ q_est*`` (the error in the world frame) and ``q_z(ψ) = (cos ψ/2, 0, 0, sin
+    ψ/2)``, ``⟨q_z(ψ) ⊗ q_est, q_ref⟩ = ⟨q_z(ψ), d⟩ = cos(ψ/2) d_w + sin(ψ/2) d_z``. Maximising the sum of its
+    squares, i.e. minimising ``Σ sin²(QAD/2)`` (the chordal least squares of quaternion averaging, sign-free), is
+    the principal eigenvector of the 2×2 matrix ``Σ [d_w, d_z]ᵀ[d_w, d_z]``: ``ψ = atan2(2 Σ d_w d_z, Σ d_w² −
+    Σ d_z²)``. A pure heading offset ψ₀ of every estimate gives exactly ψ = −ψ₀; no data (or no preferred yaw)
+    gives 0.
+    """
+    e = _rows4(q_est)
+    aa, ab, bb = _world_errors(e, _rows4(q_ref), np.empty_like(e))
+    return float(math.atan2(2.0 * ab, aa - bb))
+
+
+def yaw_aligned_errors(q_est: ArrayLike, q_ref: ArrayLike,
+                       err_deg: ArrayLike | None = None) -> tuple[NDArray[np.float64], float]:  # fmt: skip
+    """Heading-aligned QAD ``(T, S)`` in degrees of ``(T, S, 4)`` estimates against the reference, and the yaw ψ
+    (radians) applied: one rotation about the world vertical for the whole trial, ``q_z(ψ) ⊗ q_est``, ψ from
+    :func:`fit_yaw`. ``err_deg``: the unaligned QAD ``(T, S)``, when already known.
+
+    ψ minimises ``Σ sin²(QAD/2)``, not the mean QAD itself; where it would give a larger mean than no rotation (it
+    can, when a few large errors dominate the squares) no rotation is applied, so the aligned mean QAD of a trial
+    never exceeds the unaligned one.
+    """
+    est, ref = _rows4(q_est), _rows4(q_ref)
+    shape = np.shape(q_est)[:-1]
+    err = metrics.qad(q_est, q_ref, degrees=True) if err_deg is None else np.asarray(err_deg, np.float64)
+    d = np.empty_like(est)
+    aa, ab, bb = _world_errors(est, ref, d)
+    yaw = float(math.atan2(2.0 * ab, aa - bb))
+    if yaw == 0.0:
+        return err, 0.0
+    aligned = np.empty(est.shape[0])
+    total = _turned_qad(d, math.cos(yaw / 2), math.sin(yaw / 2), aligned)
+    if total > float(np.sum(err, where=np.isfinite(err))):
+        return err, 0.0
+    return aligned.reshape(shape), yaw
 
 
 def joints_of(segments: tuple[str, ...]) -> list[tuple[int, int]]:

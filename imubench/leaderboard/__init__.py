@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from imubench.leaderboard.markdown import md_cell, number_cell
 from imubench.leaderboard.render import (
+    APART_TITLE,
     FORMATS,
     HEADER,
     MD_HEADERS,
@@ -44,8 +45,10 @@ from imubench.leaderboard.render import (
     format_overview,
     format_table,
     leaderboard,
+    overview_apart,
     overview_key,
     overview_order,
+    ranked_groups,
     render,
     write_markdown,
     write_markdown_locked,
@@ -87,6 +90,7 @@ from imubench.leaderboard.submit import (
 )
 
 __all__ = [
+    "APART_TITLE",
     "ENTRY_SCHEMA_VERSION",
     "ENV_VAR",
     "FORMATS",
@@ -114,10 +118,12 @@ __all__ = [
     "load_rows",
     "md_cell",
     "number_cell",
+    "overview_apart",
     "overview_key",
     "overview_order",
     "prune_superseded",
     "rank_value",
+    "ranked_groups",
     "read_entry",
     "reference_dir",
     "release_key",

@@ -15,7 +15,17 @@ from imubench.data.release import FIXED_SECTION
 from imubench.errors import InputError
 from imubench.io import atomic_write_text
 from imubench.leaderboard.markdown import md_cell, number_cell
-from imubench.leaderboard.rows import Row, board_dirs, boards_of, ci_cell, extra_mark, load_rows, rank_value, seeds_cell
+from imubench.leaderboard.rows import (
+    Row,
+    board_dirs,
+    boards_of,
+    ci_cell,
+    extra_mark,
+    latency_cell,
+    load_rows,
+    rank_value,
+    seeds_cell,
+)
 from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard_dir, reference_dir
 from imubench.results import (
     jsonable,
@@ -29,11 +39,18 @@ HEADER = """# imubench leaderboard
 Rendered by `imubench leaderboard` from `entries/`; do not edit by hand. QAD in degrees: pooled mean ± std
 over every sample and segment of the split (lower is better). Heading/inclination: BROAD's split, RMS per
 trial over the motion mask, averaged over trials. Position: mean keypoint error in cm, root-relative, both
-poses through the suite's kinematic model (— where an entry predates it). Latency: median ± std of one
-full-body streaming `step`, in ms, on the machine named in the entry (— for submissions: the suite does not
-time what it did not run). Rows are ranked only within one dataset release (name, generator version, scale,
-seed, hardware variant: the same on every machine; content hashes differ between CPUs in last bits only and
-are kept as provenance). Reference rows are the committed board; rows marked *local* are your own runs and
+poses through the suite's kinematic model (— where an entry predates it). Heading-aligned QAD: the same
+pooled QAD after one rotation about the world vertical per trial, fitted to the reference (closed-form least
+squares; never above the QAD): what a 6D estimator without a magnetometer is worth once its arbitrary heading is
+removed. Latency: median [25th, 75th percentile] of one full-body streaming `step`, in ms, on the machine named in
+the entry (— for submissions: the suite does not time what it did not run; the median alone for entries timed
+before the quartiles). Latency tiers (t1 the fastest): rows sorted by median; each next row joins the current tier
+while its interquartile range overlaps that of the tier's fastest row: latencies in one tier are not told apart by
+the measurement (nor are figures from different machines or loads). Rows are ranked only within one dataset
+release (name, generator version, scale, seed, hardware variant: the same on every machine; content hashes differ
+between CPUs in last bits only and are kept as provenance). The overview orders estimators by their mean rank over
+the releases that hold reference rows; rows of other releases (a run at another scale or length) are listed apart
+below it. Reference rows are the committed board; rows marked *local* are your own runs and
 submissions (data home). Duplicates: one row per estimator, version and board; the latest entry date wins. A local
 run that gives exactly the reference row's scores is folded into it (✓ reproduced locally); one that differs keeps
 its own row and both are marked (≠).
@@ -76,17 +93,15 @@ CHECK_MARKS = {"reproduced": " ✓ reproduced locally", "differs": " ≠ local r
 def _md_rows(rows: list[Row]) -> list[list[str]]:
     return [["—" if r.rank_group is None else str(r.rank_group), "—" if r.rank is None else str(r.rank), _label(r),
              md_cell(r.version), md_cell(r.family), f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}",
-             ci_cell(r), number_cell(r.joint_qad_mean_deg), number_cell(r.heading_rmse_deg),
-             number_cell(r.inclination_rmse_deg), number_cell(r.pos_mean_cm),
-             "—" if r.latency_ms_median is None
-             else f"{number_cell(r.latency_ms_median, 4)} ± {number_cell(r.latency_ms_std, 4)}",
-             seeds_cell(r), md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
+             ci_cell(r), number_cell(r.qad_aligned_mean_deg), number_cell(r.joint_qad_mean_deg),
+             number_cell(r.heading_rmse_deg), number_cell(r.inclination_rmse_deg), number_cell(r.pos_mean_cm),
+             latency_cell(r), seeds_cell(r), md_cell(r.kind), md_cell(r.board)] for r in rows]  # fmt: skip
 
 
 MD_HEADERS = ["group", "rank", "estimator", "version", "family", "QAD (°) mean ± std", "95 % CI (subjects)",
-              "joint-angle QAD (°)", "heading RMSE (°)",
-              "inclination RMSE (°)", "position (cm)", "latency (ms)", "training seeds: test QAD (°) mean ± sd",
-              "source", "board"]  # fmt: skip
+              "heading-aligned QAD (°)", "joint-angle QAD (°)", "heading RMSE (°)",
+              "inclination RMSE (°)", "position (cm)", "latency (ms) median [IQR] tier",
+              "training seeds: test QAD (°) mean ± sd", "source", "board"]  # fmt: skip
 
 
 def format_table(rows: list[Row]) -> str:
@@ -143,37 +158,68 @@ def overview_key(r: Row) -> tuple[str, ...]:
     return (r.name, r.version, r.board)
 
 
+def group_of(r: Row) -> tuple[str, ...]:
+    """The table a row is ranked in: ``(dataset, release, split, split hash)``."""
+    return (r.dataset, r.release, r.split, r.split_sha256)
+
+
+def ranked_groups(rows: list[Row]) -> list[tuple[str, ...]]:
+    """The groups (:func:`group_of`) the overview ranks: those holding a reference-board row, in board order (every
+    group when no row is from the reference board, e.g. a local board rendered alone). A release of one's own (a
+    scale-0.1 or 2-second run) has no reference row, so a "rank 1 of 1" there never sits above the baselines."""
+    groups = list(dict.fromkeys(group_of(r) for r in rows))
+    with_reference = {group_of(r) for r in rows if r.board == REFERENCE}
+    return [g for g in groups if g in with_reference] or groups
+
+
 def overview_order(rows: list[Row]) -> list[tuple[str, ...]]:
-    """:func:`overview_key` of every estimator, ordered by its mean rank across the groups it appears in."""
+    """:func:`overview_key` of every estimator with a row in a :func:`ranked_groups` group, ordered by its mean
+    rank across those groups (ties by the key)."""
+    ranked = set(ranked_groups(rows))
     ranks: dict[tuple[str, ...], list[float]] = {}
     for r in rows:
-        ranks.setdefault(overview_key(r), []).append(rank_value(r))
+        if group_of(r) in ranked:
+            ranks.setdefault(overview_key(r), []).append(rank_value(r))
     return sorted(ranks, key=lambda n: (sum(ranks[n]) / len(ranks[n]), n))
 
 
-def format_overview(rows: list[Row]) -> str:
-    """The paper's table shape: one row per estimator, per dataset group a QAD (°) (with its rank group, ``g1``
-    the best) and an inference-time column.
+def overview_apart(rows: list[Row]) -> list[Row]:
+    """The rows the overview does not rank (groups outside :func:`ranked_groups`), in board order."""
+    ranked = set(ranked_groups(rows))
+    return [r for r in rows if group_of(r) not in ranked]
 
-    Estimators are ordered by their mean rank across the groups they appear in; a missing cell is "—".
+
+#: The heading of the overview's list of rows it does not rank.
+APART_TITLE = "Not ranked in the overview: releases without a reference row"
+
+
+def _overview_name(n: tuple[str, ...]) -> str:
+    return md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}") + (" *(local)*" if n[2] == LOCAL else "")
+
+
+def format_overview(rows: list[Row]) -> str:
+    """The paper's table shape: one row per estimator, per ranked dataset group a QAD (°) (with its rank group,
+    ``g1`` the best) and an inference-time column (median, ms).
+
+    Only groups that share a release with the reference board are ranked (:func:`ranked_groups`); estimators are
+    ordered by their mean rank across those; a missing cell is "—". Rows of other releases (one's own scale or
+    length) follow in a list of their own, with their rank within their own release ("1 of 1").
     """
     from tabulate import tabulate
 
     if not rows:
         return ""
-    groups: dict[tuple[str, ...], dict[tuple[str, str, str], Row]] = {}
+    ranked = ranked_groups(rows)
+    groups: dict[tuple[str, ...], dict[tuple[str, ...], Row]] = {g: {} for g in ranked}
     for r in rows:
-        key = (r.dataset, r.release, r.split, r.split_sha256)
-        groups.setdefault(key, {})[overview_key(r)] = r
-    names = overview_order(rows)
+        if group_of(r) in groups:
+            groups[group_of(r)][overview_key(r)] = r
     headers = ["estimator"]
     for ds, rel, split, _ in groups:
         headers += [f"{md_cell(ds)} `{md_cell(rel.split('@', 1)[-1])}` {md_cell(split)}: QAD (°)", "time (ms)"]
     table = []
-    for n in names:
-        line = [
-            md_cell(n[0]) + ("" if n[1] in ("", "0") else f" {md_cell(n[1])}") + (" *(local)*" if n[2] == LOCAL else "")
-        ]
+    for n in overview_order(rows):
+        line = [_overview_name(n)]
         for g in groups.values():
             r = g.get(n)
             if r is None:
@@ -186,7 +232,21 @@ def format_overview(rows: list[Row]) -> str:
                 "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4),
             ]
         table.append(line)
-    return tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)
+    text = tabulate(table, headers=headers, tablefmt="github", disable_numparse=True)
+    apart = overview_apart(rows)
+    if not apart:
+        return text
+    sizes: dict[tuple[str, ...], int] = {}
+    for r in apart:
+        sizes[group_of(r)] = sizes.get(group_of(r), 0) + 1
+    lines = [[_overview_name(overview_key(r)), f"{md_cell(r.dataset)} `{md_cell(r.release)}` {md_cell(r.split)}",
+              f"{'—' if r.rank is None else r.rank} of {sizes[group_of(r)]}",
+              f"{number_cell(r.qad_mean_deg)} ± {number_cell(r.qad_std_deg)}",
+              "—" if r.latency_ms_median is None else number_cell(r.latency_ms_median, 4)] for r in apart]  # fmt: skip
+    return (text + f"\n\n**{APART_TITLE}** (their rank is among the rows of that release only; its scores are not "
+            "comparable with the ranked releases'):\n\n"
+            + tabulate(lines, headers=["estimator", "release", "rank in its release", "QAD (°)", "time (ms)"],
+                       tablefmt="github", disable_numparse=True))  # fmt: skip
 
 
 def render(rows: list[Row], fmt: str = "md") -> str:

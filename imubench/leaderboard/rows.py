@@ -87,6 +87,16 @@ class Row:
     #: Training subjects added from other simulated seeds (``provenance.training.extra_training``); None for rows
     #: trained on the fixed train split alone (the default comparison). Marked ‡ on the board.
     extra_training_subjects: int | None = None
+    #: Heading-aligned QAD (degrees): the pooled QAD after one yaw per trial fitted to the reference
+    #: (:func:`imubench.scoring.yaw_aligned_errors`); None for entries scored before it.
+    qad_aligned_mean_deg: float | None = None
+    #: Latency quartiles (ms; 25th and 75th percentile of the timed steps); None for entries measured before them.
+    latency_ms_q25: float | None = None
+    latency_ms_q75: float | None = None
+    #: Rows of one group ordered by latency median: the fastest opens tier 1, each next row joins the current tier
+    #: while its interquartile range overlaps the tier's first row's, else opens the next (:func:`latency_tiers`).
+    #: Rows of one tier are not told apart by the measurement. None without quartiles.
+    latency_tier: int | None = None
 
 
 def extra_subjects(d: dict[str, Any]) -> int | None:
@@ -190,6 +200,52 @@ def _merge_reproduced(entries: list[dict[str, Any]]) -> tuple[list[dict[str, Any
     return [d for d in entries if id(d) not in dropped], checks
 
 
+def _number(x: Any) -> float | None:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) and x == x else None
+
+
+def latency_quartiles(d: dict[str, Any]) -> tuple[float | None, float | None]:
+    """``(q25, q75)`` of an entry's streaming latency in ms (its summary, else its probe timing; None before the
+    probe measured them)."""
+    for block in (d.get("summary") or {}, d.get("timing") or {}):
+        lo, hi = _number(block.get("latency_ms_q25")), _number(block.get("latency_ms_q75"))
+        if lo is not None and hi is not None:
+            return lo, hi
+    return None, None
+
+
+def latency_resolved(a: Row, b: Row) -> bool | None:
+    """Whether the latency measurement tells ``a`` and ``b`` apart: their interquartile ranges do not overlap.
+    None when either has no quartiles (measured before them, or not timed)."""
+    if None in (a.latency_ms_q25, a.latency_ms_q75, b.latency_ms_q25, b.latency_ms_q75):
+        return None
+    return a.latency_ms_q75 < b.latency_ms_q25 or b.latency_ms_q75 < a.latency_ms_q25  # type: ignore[operator]
+
+
+def latency_tiers(rows: list[Row]) -> dict[int, int]:
+    """``{id(row): tier}`` of the rows with latency quartiles (see :attr:`Row.latency_tier`), tier 1 the fastest."""
+    timed = sorted((r for r in rows if r.latency_ms_median is not None and r.latency_ms_q25 is not None),
+                   key=lambda r: (r.latency_ms_median, r.name, r.version, r.board))  # fmt: skip
+    out: dict[int, int] = {}
+    tier, first = 0, None
+    for r in timed:
+        if first is None or latency_resolved(first, r):
+            tier, first = tier + 1, r
+        out[id(r)] = tier
+    return out
+
+
+def latency_cell(r: Row) -> str:
+    """``median [q25, q75] (tier)`` in ms; the median alone for an entry measured before the quartiles; ``—``."""
+    if r.latency_ms_median is None:
+        return "—"
+    if r.latency_ms_q25 is None:
+        return number_cell(r.latency_ms_median, 4)
+    tier = "" if r.latency_tier is None else f" t{r.latency_tier}"
+    return f"{number_cell(r.latency_ms_median, 4)} [{number_cell(r.latency_ms_q25, 4)}, " \
+           f"{number_cell(r.latency_ms_q75, 4)}]{tier}"  # fmt: skip
+
+
 def _flagged(d: dict[str, Any]) -> bool:
     ds, split = d["dataset"]["name"], d["split"]["name"]
     marks = {f"{ds}:{split}", ds, f"{ds}:*"}
@@ -269,8 +325,9 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
     for d in best.values():
         g = (d["dataset"]["name"], release_key(d["dataset"])[0], d["split"]["name"], d["split"]["trials_sha256"])
         groups.setdefault(g, []).append(d)
-    rows = []
+    rows: list[Row] = []
     for g in sorted(groups):
+        start = len(rows)
         kept, checks = _merge_reproduced(groups[g])
         ds = sorted(kept, key=lambda d: (_num(d["summary"].get("qad_mean_deg")), d["estimator"]["name"],
                                          d["estimator"]["version"], d["entry"]["board"]))  # fmt: skip
@@ -296,7 +353,12 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 **uncertainty.get(i - 1, {}),
                 local_check=checks.get(id(d), ""), section=release_section(g[1]),
                 extra_training_subjects=extra_subjects(d),
+                qad_aligned_mean_deg=_number(s.get("qad_aligned_mean_deg")),
+                **dict(zip(("latency_ms_q25", "latency_ms_q75"), latency_quartiles(d), strict=True)),
             ))  # fmt: skip
+        tiers = latency_tiers(rows[start:])
+        for r in rows[start:]:
+            r.latency_tier = tiers.get(id(r))
     return rows
 
 
