@@ -98,6 +98,7 @@ class SiteRow:
     paper: Any = None  # PaperRow or None
     position: float | None = None
     qad_time: str | None = None  # file of the QAD-over-time figure, relative to the site root
+    group_slug: str = ""  # the id of its release table on the index
 
     @property
     def label(self) -> str:
@@ -140,6 +141,16 @@ class Group:
     def has_position(self) -> bool:
         return any(r.position is not None for r in self.rows)
 
+    @property
+    def has_aligned(self) -> bool:
+        return any(r.row.qad_aligned_mean_deg is not None for r in self.rows)
+
+    @property
+    def joint_rows(self) -> list[SiteRow]:
+        """Rows with a joint-angle QAD, ranked by it (the board's joint-angle section)."""
+        rows = [r for r in self.rows if r.row.joint_qad_mean_deg is not None]
+        return sorted(rows, key=lambda r: (r.row.joint_qad_mean_deg, r.row.name, r.row.version, r.row.board))
+
 
 def order_families(families: set[str]) -> list[str]:
     """Families in the DESIGN's order, unknown ones after it, sorted."""
@@ -177,10 +188,21 @@ class Board:
     skipped: list[str] = field(default_factory=list)  # one line per malformed entry file left out
     #: The fresh-subjects section's rows (:func:`imubench.leaderboard.fresh.fresh_rows`), shown pooled.
     fresh: list[Any] = field(default_factory=list)
+    #: The groups the overview ranks (:func:`imubench.leaderboard.ranked_groups`: those sharing a release with the
+    #: reference board) and the rows of the others, listed apart from the ranking.
+    overview_groups: list[Group] = field(default_factory=list)
+    apart: list[SiteRow] = field(default_factory=list)
+    #: The robustness section (:func:`imubench.leaderboard.sections.robustness_tables`) and its skipped files.
+    robustness: list[Any] = field(default_factory=list)
+    robustness_skipped: list[tuple[str, str, str]] = field(default_factory=list)
 
     @property
     def rows(self) -> list[SiteRow]:
         return [r for g in self.groups for r in g.rows]
+
+    def group_size(self, r: SiteRow) -> int:
+        """How many rows the release table of ``r`` holds."""
+        return next(len(g.rows) for g in self.groups if g.slug == r.group_slug)
 
 
 def _entries(directory: str | Path | None, datasets: list[str] | None) -> dict[tuple[str, str], dict[str, Any]]:
@@ -230,5 +252,14 @@ def collect(directory: str | Path | None = None, datasets: list[str] | None = No
         g.rows.append(SiteRow(
             row=r, entry=e, row_id=f"{g.slug}--{stem}", href=f"e/{g.slug}/{stem}.html",
             release=g.release, origin=_origin(r, e), paper=paper,
-            position=position_cm(r, e)))  # fmt: skip
-    return Board(list(groups.values()), lb.overview_order(rows), skipped, fresh)
+            position=position_cm(r, e), group_slug=g.slug))  # fmt: skip
+    ranked = lb.ranked_groups(rows)
+    apart = [r for k, g in groups.items() if k not in ranked for r in g.rows]
+    from imubench.leaderboard.sections import robustness_tables
+
+    robustness, robustness_skipped = robustness_tables(
+        boards_of(directory, reference=board != lb.LOCAL, local=board != lb.REFERENCE), datasets
+    )
+    return Board(list(groups.values()), lb.overview_order(rows), skipped, fresh,
+                 overview_groups=[groups[k] for k in ranked if k in groups], apart=apart, robustness=robustness,
+                 robustness_skipped=robustness_skipped)  # fmt: skip

@@ -62,6 +62,10 @@ def _num(x: Any, digits: int = 2) -> str:
     return f"{x:.{digits}f}"
 
 
+def _signed(x: Any, digits: int = 2) -> str:
+    return _num(x, digits) if _num(x, digits) == "—" else f"{x:+.{digits}f}"
+
+
 def _http_url(u: Any) -> str | None:
     """``u`` when it is an http(s) URL (so a ``javascript:`` link from a submitter never becomes a link)."""
     return u if isinstance(u, str) and u.lower().startswith(("http://", "https://")) else None
@@ -82,7 +86,7 @@ def _env() -> Any:
     env = jinja2.Environment(loader=jinja2.PackageLoader("imubench.site", "templates"), autoescape=True,
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
                              keep_trailing_newline=True)  # fmt: skip
-    env.filters.update(num=_num, pretty=_pretty, http_url=_http_url, color=svg.family_color, flat=_flat)
+    env.filters.update(num=_num, signed=_signed, pretty=_pretty, http_url=_http_url, color=svg.family_color, flat=_flat)
     return env
 
 
@@ -120,13 +124,15 @@ def _qad_time_png(result_path: Path, trial: str) -> bytes:
     return buf.getvalue()
 
 
-def _scatter(g: model.Group) -> tuple[str, int]:
+def _scatter(g: model.Group) -> tuple[str, int, int]:
+    """The QAD-latency figure of a group, the number of rows it leaves out (no latency) and of front points on
+    the front by an unresolved latency difference."""
     pts = [svg.Point(float(r.row.latency_ms_median), float(r.row.qad_mean_deg), r.label, r.href, r.row.family,
-                     r.row_id)
+                     r.row_id, r.row.latency_ms_q25, r.row.latency_ms_q75)
            for r in g.rows if isinstance(r.row.latency_ms_median, int | float) and r.row.latency_ms_median > 0
            and isinstance(r.row.qad_mean_deg, int | float)]  # fmt: skip
     title = f"{g.dataset.get('name')} · {g.split}: QAD against latency ({len(pts)} of {len(g.rows)} rows)"
-    return svg.scatter_svg(pts, title), len(g.rows) - len(pts)
+    return svg.scatter_svg(pts, title), len(g.rows) - len(pts), len(svg.unresolved_front(pts))
 
 
 def _prepare_out(out: Path) -> Path:
@@ -181,7 +187,10 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         names = sorted({g.dataset.get("name", "") for g in content.groups})
         pages = {n: dataset_page(n, [g.dataset for g in content.groups if g.dataset.get("name") == n],
                                  slug=model.safe(n), stats=stats) for n in names}  # fmt: skip
+        from imubench.leaderboard.sections import DELTAS, INTRO
+
         common = {"version": __version__, "rule": model.RULE, "n_rows": len(content.rows),
+                  "robustness_intro": INTRO.replace("`", ""), "robustness_deltas": DELTAS,
                   "nav_datasets": [(n, p.slug) for n, p in pages.items()]}  # fmt: skip
         for g in content.groups:
             for r in g.rows:

@@ -6,7 +6,9 @@ millisecond each. Points of the scatter are links with a tooltip (``<title>``), 
 does not give. Every text is escaped here: names come from submitters.
 
 - :func:`scatter_svg`: QAD (°) against full-body streaming latency (ms, log axis when it spans more than a
-  decade), the Pareto front (lower QAD and lower latency are better) drawn as a staircase.
+  decade), the Pareto front (lower QAD and lower latency are better) drawn as a staircase, each point's latency
+  interquartile range as a horizontal bar, and hollow the front points that are on it only by a latency difference
+  the measurement cannot resolve (:func:`unresolved_front`).
 - :func:`boxplot_svg`: the paper's per-segment QAD boxplot from an entry's per-segment statistics (box =
   25th-75th percentile, line = median, triangle = mean, whiskers = 5th and 95th percentiles), the same
   definition as :func:`imubench.plots.boxplot_figure`.
@@ -43,6 +45,26 @@ class Point:
     href: str
     family: str
     row_id: str
+    #: The latency's 25th and 75th percentile (ms); None where the entry was timed before the quartiles.
+    latency_q25: float | None = None
+    latency_q75: float | None = None
+
+
+def unresolved_front(points: Sequence[Point], front: Sequence[Point] | None = None) -> dict[str, str]:
+    """``{row_id: label}`` of the front points that are on the front only by a latency difference the measurement
+    cannot resolve: a more accurate point (lower QAD) whose latency interquartile range overlaps theirs, named by
+    its label (the most accurate such point). Points without quartiles are never marked (nothing to tell)."""
+    front = pareto_front(points) if front is None else front
+    out: dict[str, str] = {}
+    for p in front:
+        if p.latency_q25 is None or p.latency_q75 is None:
+            continue
+        lo, hi = p.latency_q25, p.latency_q75
+        rivals = [q for q in points if q.qad_deg < p.qad_deg and q.latency_q25 is not None
+                  and q.latency_q75 is not None and q.latency_q25 <= hi and lo <= q.latency_q75]  # fmt: skip
+        if rivals:
+            out[p.row_id] = min(rivals, key=lambda q: (q.qad_deg, q.label)).label
+    return out
 
 
 def pareto_front(points: Sequence[Point]) -> list[Point]:
@@ -109,6 +131,7 @@ def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: i
     ml, mr, mt, mb = 56, 16, 28, 44
     pw, ph = width - ml - mr, height - mt - mb
     xs = [p.latency_ms for p in points]
+    xs += [v for p in points for v in (p.latency_q25, p.latency_q75) if v is not None and v > 0]
     lo, hi = min(xs), max(xs)
     log = hi / lo > 10
     if log:
@@ -150,13 +173,27 @@ def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: i
             d.append(f"L{nxt:.1f},{fy(p.qad_deg):.1f}")
         out.append(f'<path d="{" ".join(d)}" class="front"/>')
     on_front = {p.row_id for p in front}
+    unresolved = unresolved_front(points, front)
     for p in sorted(points, key=lambda p: p.row_id in on_front):  # front points drawn last, on top
         cls = "pt front-pt" if p.row_id in on_front else "pt"
+        color = family_color(p.family)
+        iqr, note = "", ""
+        if p.latency_q25 is not None and p.latency_q75 is not None and p.latency_q25 > 0:
+            y = fy(p.qad_deg)
+            iqr = (f'<line x1="{fx(p.latency_q25):.1f}" y1="{y:.1f}" x2="{fx(p.latency_q75):.1f}" y2="{y:.1f}" '
+                   f'class="iqr-bar" stroke="{color}"/>')  # fmt: skip
+            note = f" [IQR {p.latency_q25:.4g}-{p.latency_q75:.4g}]"
+        if p.row_id in unresolved:
+            cls += " unresolved"
+            note += f"; on the front by a latency difference not resolved from {unresolved[p.row_id]}"
+        elif p.row_id in on_front:
+            note += " (Pareto front)"
+        fill = f'fill="#fff" stroke="{color}" stroke-width="2"' if p.row_id in unresolved else f'fill="{color}"'
         out.append(f'<a href="{escape(p.href)}" class="{cls}" data-row="{escape(p.row_id)}" '
                    f'data-family="{escape(p.family)}"><title>{escape(p.label)}: QAD {p.qad_deg:.2f}°, '
-                   f'{p.latency_ms:.4g} ms{" (Pareto front)" if p.row_id in on_front else ""}</title>'
+                   f'{p.latency_ms:.4g} ms{escape(note)}</title>{iqr}'
                    f'<circle cx="{fx(p.latency_ms):.1f}" cy="{fy(p.qad_deg):.1f}" '
-                   f'r="{5 if p.row_id in on_front else 4}" fill="{family_color(p.family)}"/></a>')  # fmt: skip
+                   f'r="{5 if p.row_id in on_front else 4}" {fill}/></a>')  # fmt: skip
     placed: list[tuple[float, float, float]] = []
     for p in front[:12]:  # label the front only: 500 labels would be unreadable
         x, y = fx(p.latency_ms) + 7, fy(p.qad_deg)
