@@ -1,5 +1,10 @@
 """Honest submission: a predictions file plus metadata, checked (trial set, shapes, finiteness, dataset hash,
 metadata) and scored by the suite itself, then written as a local entry (:func:`submit`).
+
+Scores are never taken from the submitter. Latency is the one figure predictions cannot carry: a file that
+``imubench evaluate`` wrote keeps the latency that evaluate measured (read from its result file, matched by the
+predictions' hash and the dataset's, and named in the entry's provenance); other files have none. The same
+predictions are one row: submitting them again under another name or version is refused.
 """
 
 from __future__ import annotations
@@ -8,7 +13,7 @@ import json
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +30,7 @@ from imubench.leaderboard.store import (
     leaderboard_dir,
     read_entry,
 )
+from imubench.paths import safe_name
 from imubench.results import (
     PredictionsError,
     Result,
@@ -165,34 +171,92 @@ def _resolve_submission_dataset(ds_meta: dict[str, Any], problems: list[str]) ->
         return None
 
 
+#: The version an entry gets when neither ``version=`` nor the metadata's ``"version"`` gives one (stated in
+#: :attr:`SubmitOutcome.notes`).
+DEFAULT_VERSION = "0"
+
+
 @dataclass
 class SubmitOutcome:
-    """What :func:`submit` did: the entry path, the suite-computed result, and whether the entry is new."""
+    """What :func:`submit` did: the entry path, the suite-computed result, whether the entry is new, and notes
+    on what was assumed or carried over (the default version, the latency of the evaluate run)."""
 
     path: Path
     result: Result
     created: bool
+    notes: list[str] = field(default_factory=list)
 
 
 def submit(predictions_path: str | os.PathLike[str], name: str, meta: dict[str, Any] | str | None = None,
            directory: str | os.PathLike[str] | None = None, dataset: Any = None,
-           render: bool = True) -> SubmitOutcome:  # fmt: skip
+           render: bool = True, version: str | None = None) -> SubmitOutcome:  # fmt: skip
     """Score a predictions file with the suite's own scorer and add it to the leaderboard atomically.
 
     ``meta`` (dict or JSON file): ``version``, ``family``, ``trained_on``, ``tuned_on``, ``params``,
     ``description``, ``reference``, ``authors``, ``url``, ``seeds`` (a learned model's spread over training
     seeds, in the form :func:`imubench.results.schema.seeds_problems` checks; shown beside the row).
+    ``version`` (or the metadata's ``"version"``; both given must agree) names the entry's version; without
+    either it is :data:`DEFAULT_VERSION`, and ``notes`` says so.
     ``dataset`` overrides the catalog lookup of the dataset named in the file (its hash is still checked).
+    Predictions that ``imubench evaluate`` wrote keep the latency it measured (:func:`evaluate_timing`).
     Raises :class:`SubmissionError` listing every problem; then nothing is written. Submitting identical
-    content again is a no-op.
+    content again is a no-op; the same predictions under another name or version are refused.
     """
-    m, ds, preds, scores, lb = _check_submission(predictions_path, name, meta, directory, dataset)
-    result = _submission_result(predictions_path, name, m, ds, preds, scores)
-    return _write_submission(result, name, m, lb, render)
+    notes: list[str] = []
+    if isinstance(meta, dict) and version is not None and "version" in meta and str(meta["version"]) != version:
+        raise SubmissionError([f"version {version!r} and the metadata's version {meta['version']!r} differ; "
+                               "give one"])  # fmt: skip
+    m, ds, preds, scores, lb = _check_submission(predictions_path, name, meta, directory, dataset, version)
+    if version is not None:
+        m = {**m, "version": version}
+    elif "version" not in m:
+        notes.append(f'no version given (--version V, or "version" in --meta): recorded as {DEFAULT_VERSION!r}')
+    timing = evaluate_timing(predictions_path, preds.sha256, ds)
+    result = _submission_result(predictions_path, name, m, ds, preds, scores, timing)
+    if timing is not None:
+        notes.append(f"latency {timing['summary']['latency_ms_median']} ms (median) as measured by imubench evaluate "
+                     f"({timing['result_file']})")  # fmt: skip
+    outcome = _write_submission(result, name, m, lb, render)
+    if not outcome.created:  # the entry there is identical in content and keeps the latency it has
+        notes = [n for n in notes if not n.startswith("latency ")]
+    outcome.notes = notes
+    return outcome
+
+
+def evaluate_timing(predictions_path: str | os.PathLike[str], predictions_sha: str,
+                    ds: Any) -> dict[str, Any] | None:  # fmt: skip
+    """The latency ``imubench evaluate`` measured for these predictions: ``{summary, timing, result_file, date}``
+    from the result file beside them (``<stem>.json``) or in the results folder of the dataset, whose recorded
+    predictions hash and dataset hash equal these; None when no such result exists (a hand-written file)."""
+    from imubench.paths import results_dir
+
+    path = Path(predictions_path)
+    stem = path.name.removesuffix(".h5").removesuffix(".predictions")
+    seen: set[Path] = set()
+    candidates = [path.with_name(stem + ".json")]
+    folder = results_dir() / str(getattr(ds, "name", ""))
+    if folder.is_dir():  # the results of this dataset, should the predictions have been moved
+        candidates += sorted(folder.glob("*.json"))
+    for cand in candidates:
+        if cand in seen or not cand.is_file():
+            continue
+        seen.add(cand)
+        d = read_entry(cand)
+        if not d or (d.get("provenance") or {}).get("predictions_sha256") != predictions_sha:
+            continue
+        if (d.get("dataset") or {}).get("sha256") != getattr(ds, "sha256", None):
+            continue
+        summ, tim = d.get("summary") or {}, d.get("timing") or {}
+        if not isinstance(summ.get("latency_ms_median"), int | float):
+            continue
+        return {"summary": {k: v for k, v in summ.items() if k.startswith("latency_ms_")},
+                "timing": {k: v for k, v in tim.items() if k.startswith("latency_")},
+                "result_file": cand.name, "date": d.get("date")}  # fmt: skip
+    return None
 
 
 def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta: Any,
-                      directory: str | os.PathLike[str] | None, dataset: Any,
+                      directory: str | os.PathLike[str] | None, dataset: Any, version_arg: str | None = None,
                       ) -> tuple[dict[str, Any], Any, Any, dict[str, Any], Path]:  # fmt: skip
     """Phase 1 of :func:`submit`: the metadata, the dataset, the predictions, their scores and the board, or a
     :class:`SubmissionError` listing every problem found (name, metadata, file, scores, a conflicting entry)."""
@@ -208,7 +272,9 @@ def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta:
         preds = read_predictions(predictions_path, dataset=ds) if ds is not None else header
     except PredictionsError as err:
         raise SubmissionError(problems + err.problems) from None
-    version = str(m.get("version", "0"))
+    version = version_arg if version_arg is not None else str(m.get("version", DEFAULT_VERSION))
+    if version_arg is not None and (p := _text_problem("version", version_arg, 40)):
+        problems.append(p.replace("metadata 'version'", "--version"))
     scores = None
     if ds is not None:
         try:
@@ -230,15 +296,36 @@ def _check_submission(predictions_path: str | os.PathLike[str], name: str, meta:
             old is None or scores is None or old.get("entry", {}).get("content_sha256") != content_sha256(probe)
         ):
             problems.append(conflict_message(path, probe))
+        if scores is not None:
+            problems += _duplicate_problems(lb, ds, preds.sha256, name, version)
     if problems or scores is None:
         raise SubmissionError(problems or ["predictions could not be scored"])
     return m, ds, preds, scores, lb
 
 
+def _duplicate_problems(lb: Path, ds: Any, predictions_sha: str, name: str, version: str) -> list[str]:
+    """A problem for each entry of the board that already holds these predictions on this dataset under another
+    name or version (one set of predictions is one row)."""
+    group = lb / "entries" / safe_name(ds.name)
+    out = []
+    for path in sorted(group.glob("*/*.json")) if group.is_dir() else []:
+        d = read_entry(path)
+        if not d or (d.get("provenance") or {}).get("predictions_sha256") != predictions_sha:
+            continue
+        e = d.get("estimator") or {}
+        if (e.get("name"), str(e.get("version"))) == (name, version):
+            continue  # the same entry again: the conflict check above decides
+        out.append(f"these predictions are already on the board as {e.get('name')!r} version "
+                   f"{e.get('version')!r} ({path.relative_to(lb)}); one set of predictions is one row: submit "
+                   "new predictions, or remove that entry first")  # fmt: skip
+    return out
+
+
 def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: dict[str, Any], ds: Any, preds: Any,
-                       scores: dict[str, Any]) -> Result:  # fmt: skip
-    """Phase 2 of :func:`submit`: the :class:`~imubench.results.Result` of the scored predictions."""
-    version = str(m.get("version", "0"))
+                       scores: dict[str, Any], timing: dict[str, Any] | None = None) -> Result:  # fmt: skip
+    """Phase 2 of :func:`submit`: the :class:`~imubench.results.Result` of the scored predictions (with the
+    latency ``imubench evaluate`` measured for them, when ``timing`` has it)."""
+    version = str(m.get("version", DEFAULT_VERSION))
     split = preds.split.get("name", "test")
     trained, tuned = list(m.get("trained_on", [])), list(m.get("tuned_on", []))
     result = Result.from_scores(
@@ -246,12 +333,16 @@ def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: d
         estimator={"name": name, "version": version, "family": m.get("family", "user"),
                    "params": m.get("params", {}), "trained_on": trained, "tuned_on": tuned,
                    "reference": m.get("reference", ""), "target": "submission"},
-        summary={"latency_ms_median": None, "latency_ms_std": None}, wall_s=None,
+        summary={"latency_ms_median": None, "latency_ms_std": None, **(timing["summary"] if timing else {})},
+        wall_s=None, timing=dict(timing["timing"]) if timing else None,
         seeds={"dataset": getattr(ds, "seed", None)},
         provenance={"trained_on": trained, "tuned_on": tuned, "weights_sha256": m.get("weights_sha256"),
                     "predictions_sha256": preds.sha256, "predictions_file": Path(predictions_path).name,
                     "scored_by": "imubench.scoring.score_predictions", "submitted_estimator": preds.estimator,
-                    "training": {k: m[k] for k in ("seeds", "extra_training") if k in m} or None},
+                    "training": {k: m[k] for k in ("seeds", "extra_training") if k in m} or None,
+                    "latency": None if timing is None else {"measured_by": "imubench evaluate",
+                                                            "result_file": timing["result_file"],
+                                                            "date": timing["date"]}},
     )  # fmt: skip
     return result
 
@@ -259,7 +350,7 @@ def _submission_result(predictions_path: str | os.PathLike[str], name: str, m: d
 def _write_submission(result: Result, name: str, m: dict[str, Any], lb: Path, render: bool) -> SubmitOutcome:
     """Phase 3 of :func:`submit`: the entry, written under the board's lock (identical content: a no-op)."""
     d = entry_dict(result, "submission", m)
-    path = entry_path(lb, d["dataset"], name, str(m.get("version", "0")))
+    path = entry_path(lb, d["dataset"], name, str(m.get("version", DEFAULT_VERSION)))
     with board_lock(lb):
         existed = path.exists()
         old = read_entry(path) if existed else None
