@@ -13,6 +13,7 @@ import pytest
 from imubench import evaluate, metrics
 from imubench import leaderboard as lb
 from imubench import rotations as rot
+from imubench.results import format_result
 from imubench.scoring import SplitScorer, fit_yaw, score_predictions, yaw_aligned_errors
 from tests.test_results import ToyTilt, make_toy_dataset
 
@@ -124,6 +125,10 @@ def test_old_entries_without_the_field_still_load_and_new_ones_show_it(tmp_path:
     """A board entry scored before the field existed loads as a row without it ("—"); a new one carries it."""
     ds = make_toy_dataset(tmp_path / "toy.h5")
     result = evaluate(ToyTilt(yaw_deg=30.0), ds, out_dir=tmp_path / "res", progress=False)
+    text = format_result(result)  # what `imubench evaluate` prints
+    assert f"heading-aligned QAD {result.summary['qad_aligned_mean_deg']:.2f}" in text
+    lat = f"latency median {result.summary['latency_ms_median']:.4f} [IQR {result.timing['latency_ms_q25']:.4f}"
+    assert lat in text
     d = tmp_path / "lb"
     path = lb.write_entry(result, directory=d)
     (row,) = lb.load_rows(d, reference=False)

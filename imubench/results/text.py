@@ -12,6 +12,16 @@ def _fmt(x: Any, digits: int = 2) -> str:
     return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
 
 
+def _latency(result: Any) -> str:
+    """``median [q25, q75]`` of the streaming latency (ms; the quartiles from the summary or the probe's timing),
+    ``median ± std`` for a result timed before the quartiles."""
+    s, timing = result.summary, getattr(result, "timing", None) or {}
+    q25, q75 = (s.get(k, timing.get(k)) for k in ("latency_ms_q25", "latency_ms_q75"))
+    if isinstance(q25, int | float) and isinstance(q75, int | float):
+        return f"median {_fmt(s.get('latency_ms_median'), 4)} [IQR {_fmt(q25, 4)}, {_fmt(q75, 4)}]"
+    return f"{_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)}"
+
+
 def format_result(result: Result) -> str:
     """The printed summary of a result: headline figure, timing, a per-segment table (degrees) and, where the
     segment set has a kinematic model, a per-keypoint position table (cm)."""
@@ -26,12 +36,18 @@ def format_result(result: Result) -> str:
         f"RMSE {_fmt(s.get('qad_rmse_deg'))}, heading RMSE {_fmt(s.get('heading_rmse_deg'))}, "
         f"inclination RMSE {_fmt(s.get('inclination_rmse_deg'))} deg\n"
         + (
+            f"heading-aligned QAD {_fmt(s.get('qad_aligned_mean_deg'))} ± {_fmt(s.get('qad_aligned_std_deg'))} deg "
+            "(one yaw per trial fitted to the reference)\n"
+            if "qad_aligned_mean_deg" in s
+            else ""
+        )
+        + (
             f"position error {_fmt(s.get('pos_mean_cm'))} ± {_fmt(s.get('pos_std_cm'))} cm (keypoints, root-relative, "
             f"pooled mean ± std), p95 {_fmt(s.get('pos_p95_cm'))} cm\n"
             if "pos_mean_cm" in s
             else ""
         )
-        + f"latency {_fmt(s.get('latency_ms_median'), 4)} ± {_fmt(s.get('latency_ms_std'), 4)} ms/sample "
+        + f"latency {_latency(result)} ms/sample "
         f"(full body), throughput {_fmt(s.get('throughput_samples_per_s'), 0)} segment-samples/s"
     )
     rows = [[r["segment"], _fmt(r.get("qad_mean_deg")), _fmt(r.get("qad_std_deg")), _fmt(r.get("qad_median_deg")),
