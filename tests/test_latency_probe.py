@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from imubench.estimators.recipe import resolve_estimator
+from imubench.leaderboard.rows import Row, latency_resolved, latency_tiers
 from tests.test_results import make_toy_dataset
 
 probe = importlib.import_module("imubench.harness.probe")  # the package re-exports a function of that name
@@ -86,3 +87,29 @@ def test_a_probe_cached_without_the_quartiles_is_measured_again(tmp_path: Path, 
     assert again["latency"]["latency_ms_median"] != 12.5 and "latency_ms_q25" in again["latency"]
     assert "latency_ms_q75" in first["latency"]
     assert probe.probe(spec, ds, "test", stream_check=False, cache=True) == json.loads(cached.read_text())
+
+
+def _row(name: str, median: float, iqr: tuple[float, float], board: str = "reference", cpu: str = "cpu") -> Row:
+    return Row(dataset="d", dataset_version="1", dataset_sha256="s", scale=1.0, split="test", split_sha256="x",
+               n_trials=1, rank=1, name=name, version="1", family="classical", kind="baseline", qad_mean_deg=1.0,
+               qad_std_deg=1.0, heading_rmse_deg=None, inclination_rmse_deg=None, latency_ms_median=median,
+               latency_ms_std=None, flagged=False, date="", cpu=cpu, content_sha256="", board=board,
+               latency_ms_q25=iqr[0], latency_ms_q75=iqr[1])  # fmt: skip
+
+
+def test_what_the_board_can_tell_apart() -> None:
+    """Overlapping IQRs are never resolved; nor is a 5 % difference with tight IQRs (a probe's median moves that
+    much between runs); 20 % is, on one board and CPU; across boards or CPUs only beyond 2x."""
+    a = _row("a", 0.0100, (0.0099, 0.0101))
+    assert latency_resolved(a, _row("b", 0.0105, (0.0100, 0.0110))) is False  # IQRs overlap
+    assert latency_resolved(a, _row("c", 0.0105, (0.0104, 0.0106))) is False  # 5 %: run-to-run spread
+    assert latency_resolved(a, _row("d", 0.0120, (0.0119, 0.0121))) is True
+    assert latency_resolved(a, _row("e", 0.0150, (0.0149, 0.0151), board="local")) is False
+    assert latency_resolved(a, _row("f", 0.0150, (0.0149, 0.0151), cpu="other")) is False
+    assert latency_resolved(a, _row("g", 0.0250, (0.0249, 0.0251), board="local")) is True
+    assert latency_resolved(a, Row(**{**a.__dict__, "latency_ms_q25": None})) is None  # timed before quartiles
+    rows = [a, _row("c", 0.0105, (0.0104, 0.0106)), _row("d", 0.0120, (0.0119, 0.0121)),
+            _row("h", 0.0125, (0.0124, 0.0126)), _row("old", 0.001, (0.0, 0.0))]  # fmt: skip
+    rows[-1].latency_ms_q25 = rows[-1].latency_ms_q75 = None
+    tiers = latency_tiers(rows)
+    assert [tiers.get(id(r)) for r in rows] == [1, 1, 2, 2, None]

@@ -94,8 +94,8 @@ class Row:
     latency_ms_q25: float | None = None
     latency_ms_q75: float | None = None
     #: Rows of one group ordered by latency median: the fastest opens tier 1, each next row joins the current tier
-    #: while its interquartile range overlaps the tier's first row's, else opens the next (:func:`latency_tiers`).
-    #: Rows of one tier are not told apart by the measurement. None without quartiles.
+    #: while :func:`latency_resolved` does not tell it from the tier's first row, else opens the next
+    #: (:func:`latency_tiers`). Rows of one tier are not told apart by the measurement. None without quartiles.
     latency_tier: int | None = None
 
 
@@ -214,12 +214,27 @@ def latency_quartiles(d: dict[str, Any]) -> tuple[float | None, float | None]:
     return None, None
 
 
+#: The smallest latency ratio told apart between rows timed in one run on one machine (same board and CPU): the
+#: median of one probe moved by 1-6 % between repeated probes of five estimators on a loaded 2-core machine.
+LATENCY_RESOLUTION_SAME_RUN = 1.10
+#: ... and between rows of different runs or machines (the reference board against one's own): identical code
+#: measured 25-55 % apart between the committed board and a local run.
+LATENCY_RESOLUTION_ACROSS_RUNS = 2.0
+
+
 def latency_resolved(a: Row, b: Row) -> bool | None:
-    """Whether the latency measurement tells ``a`` and ``b`` apart: their interquartile ranges do not overlap.
-    None when either has no quartiles (measured before them, or not timed)."""
-    if None in (a.latency_ms_q25, a.latency_ms_q75, b.latency_ms_q25, b.latency_ms_q75):
+    """Whether the latency measurement tells ``a`` and ``b`` apart: their interquartile ranges do not overlap and
+    their medians differ by more than the run-to-run spread (:data:`LATENCY_RESOLUTION_SAME_RUN`, or
+    :data:`LATENCY_RESOLUTION_ACROSS_RUNS` for rows of different boards or CPUs). None when either has no
+    quartiles (measured before them, or not timed)."""
+    if None in (a.latency_ms_q25, a.latency_ms_q75, b.latency_ms_q25, b.latency_ms_q75, a.latency_ms_median,
+                b.latency_ms_median):  # fmt: skip
         return None
-    return a.latency_ms_q75 < b.latency_ms_q25 or b.latency_ms_q75 < a.latency_ms_q25  # type: ignore[operator]
+    if not (a.latency_ms_q75 < b.latency_ms_q25 or b.latency_ms_q75 < a.latency_ms_q25):  # type: ignore[operator]
+        return False
+    lo, hi = sorted((a.latency_ms_median, b.latency_ms_median))  # type: ignore[type-var]
+    same = a.board == b.board and a.cpu == b.cpu
+    return hi > lo * (LATENCY_RESOLUTION_SAME_RUN if same else LATENCY_RESOLUTION_ACROSS_RUNS)
 
 
 def latency_tiers(rows: list[Row]) -> dict[int, int]:

@@ -30,6 +30,7 @@ from typing import Any
 
 from imubench import leaderboard as lb
 from imubench.errors import InputError
+from imubench.leaderboard.rows import latency_resolved
 from imubench.site import model, svg
 from imubench.site.datasets import DatasetPage, dataset_page
 
@@ -132,7 +133,13 @@ def _scatter(g: model.Group) -> tuple[str, int, int]:
            for r in g.rows if isinstance(r.row.latency_ms_median, int | float) and r.row.latency_ms_median > 0
            and isinstance(r.row.qad_mean_deg, int | float)]  # fmt: skip
     title = f"{g.dataset.get('name')} · {g.split}: QAD against latency ({len(pts)} of {len(g.rows)} rows)"
-    return svg.scatter_svg(pts, title), len(g.rows) - len(pts), len(svg.unresolved_front(pts))
+    rows = {r.row_id: r.row for r in g.rows}
+
+    def resolved(p: svg.Point, q: svg.Point) -> bool | None:
+        return latency_resolved(rows[p.row_id], rows[q.row_id])
+
+    figure = svg.scatter_svg(pts, title, resolved=resolved)
+    return figure, len(g.rows) - len(pts), len(svg.unresolved_front(pts, resolved=resolved))
 
 
 def _prepare_out(out: Path) -> Path:

@@ -8,7 +8,8 @@ does not give. Every text is escaped here: names come from submitters.
 - :func:`scatter_svg`: QAD (°) against full-body streaming latency (ms, log axis when it spans more than a
   decade), the Pareto front (lower QAD and lower latency are better) drawn as a staircase, each point's latency
   interquartile range as a horizontal bar, and hollow the front points that are on it only by a latency difference
-  the measurement cannot resolve (:func:`unresolved_front`).
+  the measurement cannot resolve (:func:`unresolved_front`; the board's rule,
+  :func:`imubench.leaderboard.rows.latency_resolved`, on the site).
 - :func:`boxplot_svg`: the paper's per-segment QAD boxplot from an entry's per-segment statistics (box =
   25th-75th percentile, line = median, triangle = mean, whiskers = 5th and 95th percentiles), the same
   definition as :func:`imubench.plots.boxplot_figure`.
@@ -50,18 +51,30 @@ class Point:
     latency_q75: float | None = None
 
 
-def unresolved_front(points: Sequence[Point], front: Sequence[Point] | None = None) -> dict[str, str]:
+def _iqr_overlap(p: Point, q: Point) -> bool | None:
+    if None in (p.latency_q25, p.latency_q75, q.latency_q25, q.latency_q75):
+        return None
+    return q.latency_q25 <= p.latency_q75 and p.latency_q25 <= q.latency_q75  # type: ignore[operator]
+
+
+def unresolved_front(points: Sequence[Point], front: Sequence[Point] | None = None,
+                     resolved: Callable[[Point, Point], bool | None] | None = None) -> dict[str, str]:  # fmt: skip
     """``{row_id: label}`` of the front points that are on the front only by a latency difference the measurement
-    cannot resolve: a more accurate point (lower QAD) whose latency interquartile range overlaps theirs, named by
-    its label (the most accurate such point). Points without quartiles are never marked (nothing to tell)."""
+    cannot resolve: a more accurate point (lower QAD) not told apart from them in latency, named by its label (the
+    most accurate such point). ``resolved(p, q)``: True/False, None where unknown (default: their interquartile
+    ranges do not overlap); points without quartiles are never marked (nothing to tell)."""
     front = pareto_front(points) if front is None else front
+
+    def same(p: Point, q: Point) -> bool:
+        if resolved is None:
+            return bool(_iqr_overlap(p, q))
+        return resolved(p, q) is False
+
     out: dict[str, str] = {}
     for p in front:
         if p.latency_q25 is None or p.latency_q75 is None:
             continue
-        lo, hi = p.latency_q25, p.latency_q75
-        rivals = [q for q in points if q.qad_deg < p.qad_deg and q.latency_q25 is not None
-                  and q.latency_q75 is not None and q.latency_q25 <= hi and lo <= q.latency_q75]  # fmt: skip
+        rivals = [q for q in points if q.qad_deg < p.qad_deg and same(p, q)]
         if rivals:
             out[p.row_id] = min(rivals, key=lambda q: (q.qad_deg, q.label)).label
     return out
@@ -124,8 +137,10 @@ def _open(
     return fy, out
 
 
-def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: int = 360) -> str:
-    """SVG of QAD against latency with the Pareto front; an empty list gives a short note instead."""
+def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: int = 360,
+                resolved: Callable[[Point, Point], bool | None] | None = None) -> str:  # fmt: skip
+    """SVG of QAD against latency with the Pareto front; an empty list gives a short note instead. ``resolved``:
+    whether two points' latencies are told apart (:func:`unresolved_front`)."""
     if not points:
         return ""
     ml, mr, mt, mb = 56, 16, 28, 44
@@ -173,7 +188,7 @@ def scatter_svg(points: Sequence[Point], title: str, width: int = 640, height: i
             d.append(f"L{nxt:.1f},{fy(p.qad_deg):.1f}")
         out.append(f'<path d="{" ".join(d)}" class="front"/>')
     on_front = {p.row_id for p in front}
-    unresolved = unresolved_front(points, front)
+    unresolved = unresolved_front(points, front, resolved)
     for p in sorted(points, key=lambda p: p.row_id in on_front):  # front points drawn last, on top
         cls = "pt front-pt" if p.row_id in on_front else "pt"
         color = family_color(p.family)
