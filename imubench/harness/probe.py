@@ -32,14 +32,14 @@ STREAM_CHECK_ATOL = 1e-6
 #: Steps run before timing starts (numba/torch first calls, caches, branch predictors), at least this many and
 #: for at least :data:`LATENCY_WARMUP_S` seconds.
 LATENCY_WARMUP = 50
-LATENCY_WARMUP_S = 0.02
+LATENCY_WARMUP_S = 0.01
 
 #: Timed steps: at most this many ...
-LATENCY_STEPS = 1000
+LATENCY_STEPS = 500
 #: ... and at least this many; timing stops after :data:`LATENCY_BUDGET_S` seconds once the minimum is reached,
 #: so a slow (e.g. learned) estimator costs about max(LATENCY_MIN_STEPS steps, LATENCY_BUDGET_S) per probe.
 LATENCY_MIN_STEPS = 200
-LATENCY_BUDGET_S = 0.2
+LATENCY_BUDGET_S = 0.1
 
 
 class StreamMismatchError(ImubenchError, RuntimeError):

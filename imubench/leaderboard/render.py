@@ -45,7 +45,7 @@ squares; never above the QAD): what a 6D estimator without a magnetometer is wor
 removed. Latency: median [25th, 75th percentile] of one full-body streaming `step`, in ms, on the machine named in
 the entry (— for submissions: the suite does not time what it did not run; the median alone for entries timed
 before the quartiles). Latency tiers (t1 the fastest): rows sorted by median; each next row joins the current tier
-unless its interquartile range clears that of the tier's fastest row and its median is more than 10 % slower (2×
+unless its interquartile range clears that of the tier's fastest row and its median is more than 15 % slower (2×
 for rows of another board or CPU: identical code measures 25-55 % apart between machines and runs): latencies in
 one tier are not told apart by the measurement. Rows are ranked only within one dataset
 release (name, generator version, scale, seed, hardware variant: the same on every machine; content hashes differ

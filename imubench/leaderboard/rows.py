@@ -215,8 +215,8 @@ def latency_quartiles(d: dict[str, Any]) -> tuple[float | None, float | None]:
 
 
 #: The smallest latency ratio told apart between rows timed in one run on one machine (same board and CPU): the
-#: median of one probe moved by 1-6 % between repeated probes of five estimators on a loaded 2-core machine.
-LATENCY_RESOLUTION_SAME_RUN = 1.10
+#: median of one probe moved by 1-11 % between repeated probes of five estimators on a loaded 2-core machine.
+LATENCY_RESOLUTION_SAME_RUN = 1.15
 #: ... and between rows of different runs or machines (the reference board against one's own): identical code
 #: measured 25-55 % apart between the committed board and a local run.
 LATENCY_RESOLUTION_ACROSS_RUNS = 2.0
