@@ -69,10 +69,12 @@ class Area:
 #: The data home's folders, in the order data flows (data → runs → results → board).
 AREAS: dict[str, Area] = {a.name: a for a in (
     Area("datasets", "generated and imported datasets (imported real data needs its download to rebuild)", False),
-    Area("cache", "finished harness jobs (predictions per trial), robustness cells, fingerprints, site data", True),
+    Area("cache", "jobs of a run not yet scored (per trial, for resuming), robustness cells, fingerprints, site data",
+         True),
     Area("training", "training runs: checkpoints, weights, logs (imubench train)", False),
     Area("studies", "ablation cells with their trained weights, study tables and plots", False),
-    Area("results", "result and predictions files (evaluate, run-baselines)", False),
+    Area("results", "result and predictions files (evaluate, run-baselines); a predictions file also keeps its jobs, "
+         "so a rerun reuses them", False),
     Area("leaderboard", "the local leaderboard (rows of this machine)", False),
 )}  # fmt: skip
 

@@ -69,6 +69,47 @@ def test_evaluate_writes_result_and_predictions_that_rescore_identically(toy: Da
     assert [p["trial"] for p in r.per_trial] == toy.split("test")
 
 
+def test_the_harness_predictions_file_is_compressed_and_keeps_each_job(toy: Dataset, tmp_path: Path) -> None:
+    import h5py
+
+    from imubench.results import stored_sha256
+
+    r = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path, cache=True)
+    path = r.files["predictions"]
+    with h5py.File(path, "r") as f:
+        arr = f["trials"][toy.split("test")[0]]
+        assert arr.compression == "lzf" and arr.shuffle and arr.dtype == np.float32
+        assert {"compute_s", "job_sha256", "prefix"} <= set(arr.attrs)
+    assert stored_sha256(path) == r.provenance["predictions_sha256"]
+    before = Path(path).stat().st_mtime_ns
+    again = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path, cache=True)
+    # Every job came from the file, which is left as it is; the scores are the same.
+    assert again.timing["n_cached"] == len(toy.split("test")) and Path(path).stat().st_mtime_ns == before
+    assert again.per_trial == r.per_trial
+
+
+def test_the_main_job_generates_only_the_split_it_scores(isolated_home: Path) -> None:
+    from imubench.data.catalog import dataset_path
+
+    report = suite.run_baselines(datasets=["synth-mtwawinda"], scale="small", estimators=["integral"],
+                                 progress=False, jobs=1)  # fmt: skip
+    assert report.ok
+    folder = dataset_path("synth-mtwawinda", "small").parent
+    assert [p.name for p in folder.glob("*.h5")] == [dataset_path("synth-mtwawinda", "small", split_only="test").name]
+    whole = Dataset(dataset_path("synth-mtwawinda", "small", split_only="test"))
+    assert {k for k, v in whole.splits.items() if v} == {"test"} and report.results[0].dataset[
+        "release"
+    ] == whole.release
+    # The same release as the whole file, and the same trials: its fingerprint matches the whole file's exactly.
+    from imubench.data import load_dataset
+    from imubench.data.release import cached_fingerprint, compare
+
+    full = load_dataset("synth-mtwawinda", scale="small")
+    assert full.release == whole.release and full.path != whole.path
+    worst, _, problems = compare(cached_fingerprint(whole), cached_fingerprint(full))
+    assert problems == [] and worst == 0.0
+
+
 def test_evaluate_by_name_records_registry_metadata(toy: Dataset, tmp_path: Path, toy_registered: list[str]) -> None:
     r = harness.evaluate("toy-tilt-b", toy, progress=False, out_dir=tmp_path, params={"yaw_deg": 7.0})
     assert r.estimator["name"] == "toy-tilt-b" and r.estimator["family"] == "classical"
@@ -151,10 +192,11 @@ def test_run_baselines_resumes_without_recomputing(toy: Dataset, toy_registered:
     ToyTilt.fail_lengths = set()
     second = suite.run_baselines(**kw)
     assert second.ok and second.n_computed == 2 and second.n_cached == 6
-    for path in _cache_files()[:3]:
-        path.unlink()
+    # Each scored pair's predictions file now keeps its jobs, and the job cache lets its copies go.
+    assert _cache_files() == []
+    Path(second.results[0].files["predictions"]).unlink()
     third = suite.run_baselines(**kw)
-    assert third.ok and third.n_computed == 3 and third.n_cached == 5
+    assert third.ok and third.n_computed == 4 and third.n_cached == 4  # that pair's four trials, and only those
     assert third.table == second.table
     assert "toy-tilt-a" in third.table and "toy-tilt-b †" in third.table  # trained on toy:test: flagged
     from imubench.leaderboard import leaderboard_dir

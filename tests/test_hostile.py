@@ -214,9 +214,16 @@ def _cache_files(home: Path) -> list[Path]:
 
 @pytest.mark.parametrize("damage", ["truncate", "empty", "alter"])
 def test_4_a_damaged_job_cache_entry_is_recomputed_with_a_warning(
-    toy: Dataset, tmp_path: Path, isolated_home: Path, damage: str
+    toy: Dataset, isolated_home: Path, damage: str
 ) -> None:
-    clean = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path / "a", cache=True)
+    from imubench.estimators.recipe import resolve_estimator
+    from imubench.harness import RunOptions, run_jobs
+    from imubench.harness.jobs import JobStats
+
+    spec = resolve_estimator(ToyTilt())
+    calls = [(spec, toy, tid) for tid in toy.split("test")]
+    kw = {"options": RunOptions("local", 1), "progress": False, "cache": True}
+    clean = run_jobs(calls, stats=JobStats(), **kw)  # no results file to keep them: the job cache does
     victim = _cache_files(isolated_home)[0]
     if damage == "truncate":
         victim.write_bytes(victim.read_bytes()[:100])
@@ -227,9 +234,32 @@ def test_4_a_damaged_job_cache_entry_is_recomputed_with_a_warning(
             parts = {k: z[k] for k in z.files}
         parts["q"] = parts["q"][::-1].copy()
         np.savez(victim.with_suffix(""), **parts)
+    stats = JobStats()
     with pytest.warns(UserWarning, match="damaged job cache entry"):
-        again = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path / "b", cache=True)
+        again = run_jobs(calls, stats=stats, **kw)
+    assert stats.n_computed == 1 and stats.n_cached == len(calls) - 1
+    assert all(np.array_equal(again[k].q, clean[k].q) for k in clean)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "empty", "alter"])
+def test_4_a_damaged_predictions_store_is_recomputed_with_a_warning(
+    toy: Dataset, tmp_path: Path, isolated_home: Path, damage: str
+) -> None:
+    clean = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path, cache=True)
+    store = Path(clean.files["predictions"])
+    assert _cache_files(isolated_home) == []  # the results file keeps the jobs, once
+    if damage == "truncate":
+        store.write_bytes(store.read_bytes()[:1000])
+    elif damage == "empty":
+        store.write_bytes(b"")
+    else:  # altered values, the job record's checksum kept
+        with h5py.File(store, "r+") as f:
+            arr = f["trials"][toy.split("test")[0]]
+            arr[...] = arr[()][::-1]
+    with pytest.warns(UserWarning, match="damaged"):
+        again = evaluate(ToyTilt(), toy, progress=False, out_dir=tmp_path, cache=True)
     assert again.summary["qad_mean_deg"] == clean.summary["qad_mean_deg"]
+    assert again.timing["n_cached"] == (2 if damage == "alter" else 0)
 
 
 def test_4_data_altered_inside_a_trial_is_refused_on_read(toy: Dataset) -> None:

@@ -1,5 +1,7 @@
 """The paper-reproduction table: structure, tolerance and the ordering checker, on constructed inputs."""
 
+from pathlib import Path
+
 import pytest
 
 from imubench.studies.reproduce import (
@@ -126,13 +128,17 @@ def test_hardware_variant_gets_its_own_block_and_ordering_key():
 
 
 def test_a_rerun_of_reproduce_reuses_the_job_cache(isolated_home) -> None:  # type: ignore[no-untyped-def]
-    from imubench.paths import cache_dir
+    from imubench.paths import cache_dir, data_home
     from imubench.studies.reproduce import reproduce
 
+    def stored() -> dict[Path, int]:  # the job cache and the predictions files that keep finished jobs
+        files = [*(cache_dir() / "jobs").rglob("*.npz"), *data_home().rglob("*.predictions.h5")]
+        return {p: p.stat().st_mtime_ns for p in files}
+
     first = reproduce(seeds=[0], scale="small", progress=False)
-    cached = {p: p.stat().st_mtime_ns for p in (cache_dir() / "jobs").rglob("*.npz")}
-    assert cached  # every (filter, trial) job was stored
+    cached = stored()
+    assert cached and not list((cache_dir() / "jobs").rglob("*.npz"))  # every job kept once, with its result
     again = reproduce(seeds=[0], scale="small", progress=False)
-    # Nothing was computed again: the same job files, none rewritten, and the same table.
-    assert {p: p.stat().st_mtime_ns for p in (cache_dir() / "jobs").rglob("*.npz")} == cached
+    # Nothing was computed again: the same files, none rewritten, and the same table.
+    assert stored() == cached
     assert again.equals(first)

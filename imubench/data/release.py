@@ -21,6 +21,7 @@ with its release.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from dataclasses import dataclass
@@ -257,8 +258,23 @@ def store_fingerprint(dataset: Any, trials: dict[str, dict[str, Any]]) -> None:
     atomic_write_json(_cache_path(dataset.sha256), fingerprint(dataset, trials))
 
 
+#: check_release's answers in this process, keyed by release, content hash and the committed file's state: every
+#: result of a run names its dataset's check, and reading the fingerprints again took 0.6 s per result.
+_CHECKED: dict[tuple[str, str, tuple[int, int] | None], ReleaseCheck] = {}
+
+
 def check_release(dataset: Any, progress: bool = False) -> ReleaseCheck:
     """Check a Dataset against its release's committed fingerprint (exact hash first, then tolerance)."""
+    rel = dataset.release
+    path = reference_path(rel)
+    stat = path.stat() if path.exists() else None
+    key = (rel, dataset.sha256, None if stat is None else (stat.st_mtime_ns, stat.st_size))
+    if key not in _CHECKED:
+        _CHECKED[key] = _check_release(dataset, progress)
+    return dataclasses.replace(_CHECKED[key])
+
+
+def _check_release(dataset: Any, progress: bool) -> ReleaseCheck:
     rel = dataset.release
     ref = reference_fingerprint(rel)
     if ref is None:

@@ -14,10 +14,19 @@ from typing import Any
 from imubench.errors import InputError
 from imubench.estimators.recipe import EstimatorSpec, resolve_estimator
 from imubench.harness.backends import RunOptions, allow_worker_caches, default_jobs
-from imubench.harness.jobs import EvaluationError, JobFailure, JobOutput, JobStats, run_jobs
+from imubench.harness.jobs import (
+    EvaluationError,
+    JobFailure,
+    JobOutput,
+    JobStats,
+    JobStore,
+    drop_cached,
+    job_record,
+    run_jobs,
+)
 from imubench.harness.probe import probe_or_failure
 from imubench.paths import results_dir, safe_name
-from imubench.results import Result, predictions_sha256, write_predictions
+from imubench.results import Result, expected_shapes, predictions_sha256, stored_sha256, write_predictions
 from imubench.scoring import PredictionsError, score_predictions
 
 
@@ -32,6 +41,12 @@ def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
         f"{safe_name(spec.name)}__{safe_name(spec.version)}__p{spec.key[:8]}__{safe_name(dataset.name)}-"
         f"{dataset.sha256[:12]}__{safe_name(split)}"
     )
+
+
+def result_paths(spec: EstimatorSpec, dataset: Any, split: str, out_dir: Path) -> tuple[Path, Path]:
+    """The predictions file and the result file of one (estimator, dataset, split) in ``out_dir``."""
+    stem = output_stem(spec, dataset, split)
+    return out_dir / f"{stem}.predictions.h5", out_dir / f"{stem}.json"
 
 
 def _prefix_summary(outputs: dict[str, JobOutput]) -> dict[str, Any]:
@@ -56,7 +71,8 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     n_seg_samples = sum(a.shape[0] * a.shape[1] for a in arrays.values())
     n_frames = sum(a.shape[0] for a in arrays.values())
     lat = probe["latency"]
-    summary = {"latency_ms_median": lat["latency_ms_median"], "latency_ms_std": lat["latency_ms_std"],
+    quartiles = {k: lat[k] for k in ("latency_ms_q25", "latency_ms_q75") if k in lat}
+    summary = {"latency_ms_median": lat["latency_ms_median"], "latency_ms_std": lat["latency_ms_std"], **quartiles,
                "throughput_samples_per_s": n_seg_samples / compute if compute > 0 else None,
                "throughput_frames_per_s": n_frames / compute if compute > 0 else None}  # fmt: skip
     pred_sha = predictions_sha256(arrays)
@@ -72,10 +88,12 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
                 "n_cached": sum(o.cached for o in outputs.values())},
     )  # fmt: skip
     if out_dir is not None:
-        stem = output_stem(spec, dataset, split)
-        pred_path = out_dir / f"{stem}.predictions.h5"
-        res_path = out_dir / f"{stem}.json"
-        write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record())
+        pred_path, res_path = result_paths(spec, dataset, split, out_dir)
+        # A rerun whose jobs all came from this very file leaves it as it is (compressing it costs seconds).
+        if stored_sha256(pred_path) != pred_sha:
+            records = {tid: job_record(outputs[tid]) for tid in arrays}
+            write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record(),
+                              job_records=records)  # fmt: skip
         result.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}
         result.save(res_path)
     return result
@@ -124,10 +142,16 @@ def run_pairs(specs_and_datasets: list[tuple[EstimatorSpec, Any]], split: str, *
     for pairs in by_dataset.values():
         t1 = time.perf_counter()
         calls = [(spec, ds, tid) for spec, ds in pairs if (spec.key, ds.sha256) in probes for tid in ds.split(split)]
-        done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check)
+        stores = _job_stores(pairs, split, out_dir) if cache else None
+        done = run_jobs(calls, options=local, progress=progress, cache=cache, stats=stats, causality=stream_check,
+                        stores=stores)  # fmt: skip
         phases["jobs"] += time.perf_counter() - t1
         t2 = time.perf_counter()
-        results += _score_pairs(pairs, split, probes, done, out_dir, n_score, t0, failures)
+        scored = _score_pairs(pairs, split, probes, done, out_dir, n_score, t0, failures)
+        for spec, ds, result in scored:
+            if cache:  # the pair's predictions file now keeps its jobs: one copy in the data home
+                drop_cached(spec, ds, ds.split(split))
+            results.append(result)
         del done
         phases["scoring + files"] += time.perf_counter() - t2
     if strict and failures:
@@ -165,12 +189,27 @@ def _probe_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, n_probe: in
     return probes, failures
 
 
+def _results_folder(dataset: Any, out_dir: Path | None) -> Path:
+    return Path(out_dir) if out_dir is not None else results_dir() / safe_name(dataset.name)
+
+
+def _job_stores(pairs: list[tuple[EstimatorSpec, Any]], split: str, out_dir: Path | None,
+                ) -> dict[tuple[str, str], JobStore]:  # fmt: skip
+    """Each pair's results predictions file, where its finished jobs are kept (with the split's trial shapes)."""
+    stores: dict[tuple[str, str], JobStore] = {}
+    for spec, ds in pairs:
+        shapes = expected_shapes(ds, split)
+        stores[(spec.key, ds.sha256)] = (result_paths(spec, ds, split, _results_folder(ds, out_dir))[0], shapes)
+    return stores
+
+
 def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dict[tuple[str, str], dict[str, Any]],
                  done: dict[tuple[str, str, str], JobOutput], out_dir: Path | None, n_workers: int, t0: float,
-                 failures: list[JobFailure]) -> list[Result]:  # fmt: skip
+                 failures: list[JobFailure]) -> list[tuple[EstimatorSpec, Any, Result]]:  # fmt: skip
     """Phase 3: one result per probed pair whose jobs all succeeded (failed jobs and scoring problems are
-    appended to ``failures``). Scoring (QAD, heading/inclination, position error through the kinematic model)
-    and writing the files take seconds per result, so they are spread over the workers too."""
+    appended to ``failures``), with its estimator and dataset. Scoring (QAD, heading/inclination, position error
+    through the kinematic model) and writing the files take seconds per result, so they are spread over the
+    workers too."""
     tasks = []
     for spec, ds in pairs:
         if (spec.key, ds.sha256) not in probes:
@@ -180,7 +219,7 @@ def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dic
         if bad:
             failures += bad
             continue
-        folder = Path(out_dir) if out_dir is not None else results_dir() / safe_name(ds.name)
+        folder = _results_folder(ds, out_dir)
         tasks.append((spec, ds, split, outs, probes[(spec.key, ds.sha256)], folder, time.perf_counter() - t0))
     if n_workers > 1 and len(tasks) > 1:
         from joblib import Parallel, delayed
@@ -193,7 +232,7 @@ def _score_pairs(pairs: list[tuple[EstimatorSpec, Any]], split: str, probes: dic
         if isinstance(out, str):
             failures.append(JobFailure(spec.name, ds.name, "(scoring)", out))
         else:
-            results.append(out)
+            results.append((spec, ds, out))
     return results
 
 

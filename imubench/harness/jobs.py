@@ -209,6 +209,42 @@ def _save_cached(path: Path, out: JobOutput) -> None:
         )
 
 
+def job_record(out: JobOutput) -> dict[str, Any]:
+    """What a results predictions file keeps of a job beside its array, so the file can serve it again
+    (:func:`run_jobs` ``stores``): compute time, checksum, causality-check record."""
+    assert out.q is not None
+    return {"compute_s": out.compute_s, "job_sha256": _q_sha256(out.q, out.compute_s), "prefix": out.prefix}
+
+
+#: Where a pair's finished jobs are kept: its results predictions file and the trials' shapes ``(T, S, 4)``.
+JobStore = tuple[Path, dict[str, tuple[int, int, int]]]
+
+
+def _load_stored(store: JobStore, spec: EstimatorSpec, dataset: Any) -> dict[str, JobOutput]:
+    """The jobs that the predictions file of ``store`` holds with intact records (arrays of the expected shape)."""
+    from imubench.results import read_job_records
+
+    path, shapes = store
+    try:
+        records = read_job_records(path, shapes)
+    except OSError as err:
+        warnings.warn(f"imubench: damaged predictions file {path} ({err}); recomputing its jobs", stacklevel=2)
+        return {}
+    found = {}
+    for tid, (q, rec) in records.items():
+        if _q_sha256(q, rec["compute_s"]) != rec["job_sha256"] or not isinstance(rec["prefix"], dict):
+            warnings.warn(f"imubench: damaged job record of trial {tid} in {path}; recomputing it", stacklevel=2)
+            continue
+        found[tid] = JobOutput(spec.key, dataset.sha256, tid, q, rec["compute_s"], cached=True, prefix=rec["prefix"])
+    return found
+
+
+def drop_cached(spec: EstimatorSpec, dataset: Any, trial_ids: list[str]) -> None:
+    """Remove the job-cache entries of ``trial_ids`` once a results predictions file keeps them (one copy)."""
+    for tid in trial_ids:
+        job_cache_path(spec, dataset, tid).unlink(missing_ok=True)
+
+
 def _has_estimate(spec: EstimatorSpec) -> bool:
     est = spec.instance if spec.instance is not None else spec.factory
     return callable(getattr(est, "estimate", None))
@@ -231,18 +267,27 @@ def run_jobs(
     cache: bool,
     stats: JobStats,
     causality: bool = True,
+    stores: dict[tuple[str, str], JobStore] | None = None,
 ) -> dict[tuple[str, str, str], JobOutput]:
     """Run ``calls`` (spec, dataset, trial) through :func:`run_calls`, reusing and filling the job cache; keyed by
     (spec, sha, trial); ``stats`` counts them.
 
-    A cached job is reused only when it passed every check asked for now (a job stored without the
-    causality check is recomputed when the check is on)."""
+    ``stores``: (spec key, dataset sha256) -> the results predictions file that keeps that pair's finished jobs
+    (see :func:`job_record`); with ``cache``, a job found in neither the cache nor its store is computed. A
+    cached job is reused only when it passed every check asked for now (a job stored without the causality
+    check is recomputed when the check is on)."""
     from tqdm.auto import tqdm
 
     done: dict[tuple[str, str, str], JobOutput] = {}
     todo = []
+    stored: dict[tuple[str, str], dict[str, JobOutput]] = {}
     for spec, ds, tid in calls:
         out = _load_cached(job_cache_path(spec, ds, tid), spec, ds, tid) if cache else None
+        pair = (spec.key, ds.sha256)
+        if out is None and cache and stores and pair in stores:
+            if pair not in stored:  # read each store once, for all of its pair's trials
+                stored[pair] = _load_stored(stores[pair], spec, ds) if stores[pair][0].exists() else {}
+            out = stored[pair].get(tid)
         if out is not None and causality and not out.prefix.get("checked") and _has_estimate(spec):
             out = None
         if out is not None:

@@ -19,7 +19,9 @@ from imubench.results.predictions import (
     PREDICTIONS_FORMAT,
     Predictions,
     expected_shapes,
+    read_job_records,
     read_predictions,
+    stored_sha256,
     write_predictions,
 )
 from imubench.results.schema import (
@@ -36,6 +38,7 @@ from imubench.scoring import PREDICTIONS_DTYPE, ZERO_NORM, PredictionsError, sco
 __all__ = [
     "CONVENTION", "MAX_PREDICTIONS_BYTES", "PREDICTIONS_DTYPE", "PREDICTIONS_FORMAT", "SCHEMA_VERSION", "ZERO_NORM",
     "Predictions", "PredictionsError", "Result", "ResultSchemaError", "dataset_record", "expected_shapes",
-    "extra_training_problems", "format_result", "jsonable", "predictions_sha256", "read_predictions",
-    "score_predictions", "seeds_problems", "split_record", "split_sha256", "validate_result", "write_predictions",
+    "extra_training_problems", "format_result", "jsonable", "predictions_sha256", "read_job_records",
+    "read_predictions", "score_predictions", "seeds_problems", "split_record", "split_sha256", "stored_sha256",
+    "validate_result", "write_predictions",
 ]  # fmt: skip

@@ -6,7 +6,11 @@ Predictions file (HDF5, format 1)::
                              split (JSON {name, trials_sha256, n_trials}), estimator (JSON), convention (JSON)
     /trials/<id>      (T, S, 4) float array per trial: w, x, y, z, segment -> NWU world
 
-A file written by hand with h5py in this layout is valid; :func:`write_predictions` is a helper for it.
+The harness writes its arrays float32, losslessly compressed (one chunk per quaternion component over time, byte
+shuffle + LZF: about three quarters of the raw size, at ~80 MB/s per core; h5py reads LZF everywhere, other
+HDF5 readers need its plugin), with each trial's job record as attributes (``compute_s``, ``job_sha256``,
+``prefix``), so the file is also the harness's store of those jobs (:func:`read_job_records`): a prediction is
+kept once. A file written by hand with h5py in this layout is valid; :func:`write_predictions` is a helper for it.
 Reading never trusts the file: every array's declared shape and type are checked (against the dataset's
 trials when it is given, else against :data:`MAX_PREDICTIONS_BYTES`) before a byte of it is read, so a
 small file declaring a huge array cannot force a huge allocation.
@@ -33,6 +37,11 @@ PREDICTIONS_FORMAT = 1
 #: Without a dataset to compare with, a predictions file may declare at most this many bytes of arrays
 #: (float32). A full-scale test split of the largest dataset needs well under 1 GiB.
 MAX_PREDICTIONS_BYTES = 4 * 2**30
+#: HDF5 filters of the files the harness writes. LZF (h5py's own filter) compresses 2 GB of estimates in ~25 core-s
+#: to 0.75 of their size; gzip level 1 reaches 0.72 at about three times the cost.
+COMPRESSION = {"compression": "lzf", "shuffle": True}
+#: The per-trial attributes of a job record (see :func:`read_job_records`).
+JOB_ATTRS = ("compute_s", "job_sha256", "prefix")
 
 
 @dataclass
@@ -57,10 +66,13 @@ def write_predictions(
     dataset: Any,
     split: str | Mapping[str, Any],
     estimator: Mapping[str, Any] | None = None,
+    job_records: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
-    """Write ``arrays`` (trial id -> ``(T, S, 4)``) atomically as a predictions file; returns the path.
+    """Write ``arrays`` (trial id -> ``(T, S, 4)``) atomically as a compressed predictions file; returns the path.
 
     ``dataset`` is a Dataset or its record dict; ``split`` a split name (needs a Dataset) or record dict.
+    ``job_records`` (trial id -> ``{compute_s, job_sha256, prefix}``): the harness's job records, stored as each
+    trial's attributes. The root attribute ``predictions_sha256`` is the arrays' content hash.
     """
     ds_rec = dataset_record(dataset) if hasattr(dataset, "describe") else dict(dataset)
     sp_rec = split_record(dataset, split) if isinstance(split, str) else dict(split)
@@ -71,10 +83,56 @@ def write_predictions(
         f.attrs["split"] = json.dumps(jsonable(sp_rec), sort_keys=True)
         f.attrs["estimator"] = json.dumps(jsonable(dict(estimator or {})), sort_keys=True)
         f.attrs["convention"] = json.dumps(CONVENTION, sort_keys=True)
+        f.attrs["predictions_sha256"] = predictions_sha256(arrays)
         g = f.create_group("trials", track_order=True)
         for tid in sorted(arrays):
-            g.create_dataset(tid, data=np.asarray(arrays[tid], dtype=PREDICTIONS_DTYPE))
+            arr = np.asarray(arrays[tid], dtype=PREDICTIONS_DTYPE)
+            # A chunk holds one component of one segment over the whole trial: neighbouring values are alike, which
+            # compresses better than whole samples side by side; HDF5 refuses chunks of empty arrays.
+            filters = {**COMPRESSION, "chunks": (arr.shape[0], 1, 1)} if arr.size and arr.ndim == 3 else {}
+            d = g.create_dataset(tid, data=arr, **filters)
+            for key, val in (job_records or {}).get(tid, {}).items():
+                d.attrs[key] = json.dumps(val) if key == "prefix" else val
     return path
+
+
+def stored_sha256(path: str | os.PathLike[str]) -> str | None:
+    """The ``predictions_sha256`` a predictions file records about itself, or None (absent, unreadable, older)."""
+    try:
+        with h5py.File(path, "r") as f:
+            val = f.attrs.get("predictions_sha256")
+    except (OSError, ValueError):
+        return None
+    return val if isinstance(val, str) else None
+
+
+def read_job_records(path: str | os.PathLike[str], shapes: Mapping[str, tuple[int, ...]]
+                     ) -> dict[str, tuple[NDArray[np.float32], dict[str, Any]]]:  # fmt: skip
+    """The job records the harness stored in a predictions file: trial id -> (``(T, S, 4)`` float32 array,
+    ``{compute_s, job_sha256, prefix}``), for the trials of ``shapes`` (id -> expected shape) that carry them.
+
+    Only arrays of the expected shape and type are read (so the allocation is bounded by the dataset); a trial
+    that cannot be read is left out, a file that cannot be opened raises ``OSError``. The caller verifies
+    ``job_sha256``.
+    """
+    out: dict[str, tuple[NDArray[np.float32], dict[str, Any]]] = {}
+    with h5py.File(path, "r") as f:
+        group = f.get("trials")
+        if not isinstance(group, h5py.Group):
+            return out
+        for tid, shape in shapes.items():
+            obj = group.get(tid)
+            if not isinstance(obj, h5py.Dataset) or obj.dtype != PREDICTIONS_DTYPE or obj.shape != tuple(shape):
+                continue
+            if not all(k in obj.attrs for k in JOB_ATTRS):
+                continue
+            try:
+                record = {"compute_s": float(obj.attrs["compute_s"]), "job_sha256": str(obj.attrs["job_sha256"]),
+                          "prefix": json.loads(str(obj.attrs["prefix"]))}  # fmt: skip
+                out[tid] = (obj[()], record)
+            except (OSError, RuntimeError, ValueError, TypeError):  # truncated chunks, bad attributes
+                continue
+    return out
 
 
 def _json_attr(f: h5py.File, key: str, problems: list[str]) -> dict[str, Any]:
