@@ -41,7 +41,8 @@ def _unit(q: ArrayLike) -> Array:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _unit4(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+def unit4(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """A quaternion's components divided by its norm (numba, inlined; NaN for a zero or NaN quaternion)."""
     n = math.sqrt(w * w + x * x + y * y + z * z)  # NaN for NaN input, 0/0 = NaN for a zero quaternion
     return w / n, x / n, y / n, z / n
 
@@ -66,8 +67,8 @@ def _error_terms(a, b, want_qad, want_split, out):  # pragma: no cover - compile
     (:func:`heading_inclination`).
     """
     for i in range(a.shape[0]):
-        pw, px, py, pz = _unit4(a[i, 0], a[i, 1], a[i, 2], a[i, 3])
-        qw, qx, qy, qz = _unit4(b[i, 0], b[i, 1], b[i, 2], b[i, 3])
+        pw, px, py, pz = unit4(a[i, 0], a[i, 1], a[i, 2], a[i, 3])
+        qw, qx, qy, qz = unit4(b[i, 0], b[i, 1], b[i, 2], b[i, 3])
         if want_qad:
             out[0, i], out[1, i] = qad_terms(pw, px, py, pz, qw, qx, qy, qz)
         if want_split:

@@ -309,8 +309,8 @@ def _world_errors(e, r, out):  # pragma: no cover - compiled
     returns ``(Σ d_w², Σ d_w d_z, Σ d_z²)`` over the finite rows (NaN: no reference, skipped)."""
     aa = ab = bb = 0.0
     for i in range(e.shape[0]):
-        ew, ex, ey, ez = metrics._unit4(e[i, 0], e[i, 1], e[i, 2], e[i, 3])
-        rw, rx, ry, rz = metrics._unit4(r[i, 0], r[i, 1], r[i, 2], r[i, 3])
+        ew, ex, ey, ez = metrics.unit4(e[i, 0], e[i, 1], e[i, 2], e[i, 3])
+        rw, rx, ry, rz = metrics.unit4(r[i, 0], r[i, 1], r[i, 2], r[i, 3])
         dw, dx, dy, dz = qmul(rw, rx, ry, rz, ew, -ex, -ey, -ez)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = dw, dx, dy, dz
         if math.isfinite(dw) and math.isfinite(dz):

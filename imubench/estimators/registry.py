@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import importlib
 import inspect
+import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -121,16 +122,21 @@ def _same_target(a: str | Callable[..., Any], b: str | Callable[..., Any]) -> bo
 
 
 def _same_user_file(a: Any, b: Any) -> bool:
-    """Both targets come from one user file loaded by a spec (an edited file loaded again replaces its entries)."""
+    """Both targets are one class of one file, loaded twice: by a spec (``file.py:Class``; an edited file loaded
+    again replaces its entries) and, say, by a plain import of the same file under another module name."""
 
-    def file_of(t: Any) -> str | None:
+    def origin(t: Any) -> tuple[str, str] | None:
         module = getattr(t, "__module__", None)
-        if isinstance(t, str) or not isinstance(module, str) or not module.startswith(USER_MODULE_PREFIX):
+        if isinstance(t, str) or not isinstance(module, str):
             return None
-        return getattr(sys.modules.get(module), "__file__", None)
+        path = getattr(sys.modules.get(module), "__file__", None)
+        return None if path is None else (os.path.realpath(path), getattr(t, "__qualname__", ""))
 
-    fa = file_of(a)
-    return fa is not None and fa == file_of(b)
+    def from_spec(t: Any) -> bool:
+        return isinstance(getattr(t, "__module__", None), str) and t.__module__.startswith(USER_MODULE_PREFIX)
+
+    oa = origin(a)
+    return oa is not None and oa == origin(b) and (from_spec(a) or from_spec(b))
 
 
 def register_estimator(
