@@ -10,6 +10,7 @@ Quaternions ``(w, x, y, z)``, segment -> world.
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 from typing import Any
 
@@ -186,4 +187,144 @@ if HAVE_RIANN:
         family="peer",
         baseline=False,
         reference="Weber, Gühmann & Seel 2021, RIANN (PyPI riann), ONNX GRU; heading arbitrary",
+    )
+
+
+def _ring_installed() -> bool:
+    """``imt-ring`` is installed (its import name ``ring`` is shared by an unrelated cache package)."""
+    try:
+        importlib.metadata.distribution("imt-ring")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+HAVE_RING = _ring_installed()
+#: The message when RING is asked for without its package.
+RING_MISSING = (
+    "the RING peer needs the imt-ring package (and JAX): pip install -e '.[ring]'; docs/peers.md lists "
+    "the versions it runs with"
+)
+#: RING's published training range of sampling rates (Hz).
+RING_FS_RANGE = (40.0, 200.0)
+
+
+def ring_groups(parents: tuple[int, ...], chains: str = "pairs") -> tuple[tuple[int, ...], np.ndarray]:
+    """RING's parent array ``lam`` and the ``(B, N)`` segment indices of the ``B`` graphs fed in one batch.
+
+    ``"pairs"``: every parent→child joint is its own two-body chain ``lam = (-1, 0)`` (parent first), the
+    regime RING was trained on (chains of 1-4 bodies); ``"tree"``: the dataset's whole tree as one graph.
+    A set without joints is one single-body graph."""
+    n = len(parents)
+    if chains == "tree" or n == 1:
+        return tuple(int(p) for p in parents), np.arange(n)[None]
+    if chains != "pairs":
+        raise ValueError(f"chains must be 'pairs' or 'tree', got {chains!r}")
+    return (-1, 0), np.array([(p, c) for c, p in enumerate(parents) if p >= 0], dtype=np.int64)
+
+
+def _without_heading(q: np.ndarray) -> np.ndarray:
+    """``q`` (…,4) segment -> world with its rotation about world z removed (``q = R_z(ψ) ⊗ q_incl``)."""
+    twist = np.zeros_like(q)
+    twist[..., 0], twist[..., 3] = q[..., 0], q[..., 3]
+    return rot.multiply(rot.conjugate(rot.normalize(twist)), q)
+
+
+class RINGPeer(BaseEstimator):
+    """RING (Bachhuber et al., PyPI ``imt-ring``, extra ``ring``): message-passing recurrent networks over
+    the kinematic graph, 6D (acc m/s², gyr rad/s) in, relative orientations out; its shipped parameters are
+    loaded by the package itself. ``chains`` picks the graphs (:func:`ring_groups`). World output: the root
+    segment's RING inclination with heading 0, the other segments chained from the relative orientations,
+    so world QAD carries an arbitrary heading; judge RING on the joint-angle section. Causal: RING's
+    zero-phase output low-pass is switched off."""
+
+    def __init__(self, chains: str = "pairs", jit: bool = True) -> None:
+        self.chains = chains
+        self.jit = jit
+        if chains not in ("pairs", "tree"):
+            raise ValueError(f"chains must be 'pairs' or 'tree', got {chains!r}")
+
+    @staticmethod
+    def _module() -> Any:
+        try:
+            ring = importlib.import_module("ring")
+        except ImportError as exc:
+            raise ImportError(RING_MISSING) from exc
+        if not callable(getattr(ring, "RING", None)):
+            raise ImportError(f"the importable 'ring' module is not imt-ring's; {RING_MISSING}")
+        return ring
+
+    def reset(self, spec: TrialSpec) -> None:
+        """One RING for the segment set's graphs at ``Ts = 1/spec.fs``; fresh hidden states."""
+        from imubench.data.segments import find_segment_set
+
+        super().reset(spec)
+        if not spec.fs > 0:
+            raise ValueError(f"RING needs a positive sampling rate, got spec.fs={spec.fs!r}")
+        found = find_segment_set(spec.segments)
+        parents = found.parents if found is not None else tuple([-1] * len(spec.segments))
+        if found is None and len(spec.segments) > 1:
+            raise ValueError(f"RING needs a kinematic tree; no known segment set matches {spec.segments!r}")
+        self._parents = tuple(int(p) for p in parents)
+        self._lam, self._idx = ring_groups(self._parents, self.chains)
+        # RING picks its 100 Hz parameters at Ts == 0.01 and its 40-200 Hz ones (Ts as a feature) otherwise.
+        self._net = self._module().RING(list(self._lam), 1.0 / float(spec.fs), use_lpf=False, jit=bool(self.jit))
+        self._state: Any = None
+        self._where = self._sources()
+
+    def _sources(self) -> list[tuple[int, int]]:
+        """For each segment, the ``(b, n)`` of the graph node whose output it takes: its relative orientation
+        to its parent, or for a root, its own (inverted) orientation."""
+        where: dict[int, tuple[int, int]] = {}
+        for b, row in enumerate(self._idx):
+            for n, seg in enumerate(row):
+                lp = self._lam[n]
+                if lp >= 0 and int(row[lp]) != self._parents[seg]:
+                    raise AssertionError("graph edge is not a tree edge")  # pragma: no cover - by construction
+                is_root = self._parents[seg] < 0
+                if (lp < 0) == is_root and int(seg) not in where:
+                    where[int(seg)] = (b, n)
+        return [where[s] for s in range(len(self._parents))]
+
+    def _inputs(self, acc: Any, gyr: Any) -> np.ndarray:
+        """(T,S,3) g and rad/s -> RING's (B,T,N,9) acc m/s², gyr rad/s, joint axes 0 (unknown)."""
+        acc = np.asarray(acc, dtype=np.float64) * G0
+        gyr = np.asarray(gyr, dtype=np.float64)
+        x = np.concatenate([acc, gyr, np.zeros_like(acc)], axis=-1)  # (T, S, 9)
+        return np.ascontiguousarray(np.moveaxis(x[:, self._idx], 1, 0), dtype=np.float32)
+
+    def _world(self, yhat: Any) -> np.ndarray:
+        """RING's (B,T,N,4) outputs -> (T,S,4) segment -> world (w, x, y, z)."""
+        y = rot.normalize(np.asarray(yhat, dtype=np.float64))
+        out = np.empty((y.shape[1], len(self._parents), 4))
+        for s, p in enumerate(self._parents):  # parents come first
+            q = y[self._where[s][0], :, self._where[s][1]]
+            # RING's root output maps earth to body; its child outputs map body to parent (checked on rest poses).
+            out[:, s] = _without_heading(rot.conjugate(q)) if p < 0 else rot.multiply(out[:, p], q)
+        return rot.normalize(out)
+
+    def _run(self, acc: Any, gyr: Any) -> np.ndarray:
+        if not hasattr(self, "_net"):
+            raise RuntimeError("call reset(spec) before step() or estimate()")
+        yhat, self._state = self._net.apply(self._inputs(acc, gyr), state=self._state)
+        return self._world(yhat)
+
+    def step(self, acc: Any, gyr: Any, mag: Any, dt: float) -> np.ndarray:
+        """``acc`` (S,3) g, ``gyr`` (S,3) rad/s -> (S,4) segment -> world (z up, heading of the root 0)."""
+        return self._run(np.asarray(acc)[None], np.asarray(gyr)[None])[0]
+
+    def estimate(self, acc: Any, gyr: Any, mag: Any, dt: Any) -> np.ndarray:
+        """Whole trial in one pass of the same recurrent networks: (T,S,3) arrays -> (T,S,4)."""
+        return self._run(acc, gyr)
+
+
+if HAVE_RING:
+    # Not a default baseline: an optional extra with JAX pins, and far slower than the filters on CPU.
+    register_estimator(
+        "ring",
+        RINGPeer,
+        version="1.7",
+        family="peer",
+        baseline=False,
+        reference="Bachhuber et al., RING (PyPI imt-ring), recurrent graph network; 6D, root heading 0",
     )

@@ -135,4 +135,4 @@ PAPER_NN: dict[str, dict[str, PaperRow | None]] = {
 #: Learned networks whose one full-body streaming step ``imubench bench`` times (beside ``PAPER_NN``'s times).
 BENCH_LEARNED: tuple[str, ...] = tuple(name for _, _, name in PAPER_NN_ESTIMATORS)
 #: Registered peers that ``imubench bench`` times through the registry when installed (slow: short signals).
-BENCH_REGISTERED_PEERS: tuple[str, ...] = ("riann",)
+BENCH_REGISTERED_PEERS: tuple[str, ...] = ("riann", "ring")

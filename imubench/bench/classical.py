@@ -56,11 +56,17 @@ def _best(fn: Callable[[], Any], repeats: int) -> float:
     return float(best)
 
 
-def _time_stream(est: Any, sig: dict[str, np.ndarray], fs: float, repeats: int) -> float:
+def _names(s: int, names: tuple[str, ...] | None) -> tuple[str, ...]:
+    return names if names is not None and len(names) == s else tuple(f"s{i}" for i in range(s))
+
+
+def _time_stream(
+    est: Any, sig: dict[str, np.ndarray], fs: float, repeats: int, names: tuple[str, ...] | None = None
+) -> float:
     from imubench.estimators import TrialSpec
 
     s = sig["acc"].shape[1]
-    spec = TrialSpec(tuple(f"s{i}" for i in range(s)), fs, "bench")
+    spec = TrialSpec(_names(s, names), fs, "bench")
     acc, gyr, mag = sig["acc"], sig["gyr"], sig["mag"]
     dt = 1.0 / fs
 
@@ -75,11 +81,13 @@ def _time_stream(est: Any, sig: dict[str, np.ndarray], fs: float, repeats: int) 
     return _best(run, repeats)
 
 
-def _time_batch(est: Any, sig: dict[str, np.ndarray], fs: float, repeats: int) -> float:
+def _time_batch(
+    est: Any, sig: dict[str, np.ndarray], fs: float, repeats: int, names: tuple[str, ...] | None = None
+) -> float:
     from imubench.estimators import TrialSpec
 
     s = sig["acc"].shape[1]
-    spec = TrialSpec(tuple(f"s{i}" for i in range(s)), fs, "bench")
+    spec = TrialSpec(_names(s, names), fs, "bench")
 
     def run() -> None:
         est.reset(spec)
@@ -183,21 +191,25 @@ def run_bench(
 
 def _registered_peer_rows(sig: dict[str, np.ndarray], fs: float, repeats: int, samples: int) -> list[dict[str, Any]]:
     """Registered peers (e.g. RIANN's ONNX GRU): batch ``estimate`` on ``samples`` samples, streaming ``step``
-    on a tenth of them (they are far slower than the numba filters, so the signal is short)."""
+    on a tenth of them (they are far slower than the numba filters, so the signal is short). The segments
+    carry the names of the known segment set of that size, if any (RING needs a kinematic tree)."""
+    from imubench.data import segments as segsets
     from imubench.estimators import list_estimators, make_estimator
 
     known = {i.name for i in list_estimators()}
     rows = []
     s = sig["acc"].shape[1]
+    sets = [v for v in vars(segsets).values() if isinstance(v, segsets.SegmentSet) and v.n == s]
+    names = sets[0].segments if sets else None
     for name in BENCH_REGISTERED_PEERS:
         if name not in known:
             continue
         m = max(2, min(samples, sig["acc"].shape[0]))
         short = {k: np.ascontiguousarray(v[:m]) for k, v in sig.items()}
-        rows.append(_row(name, "peer", "batch", s, m, _time_batch(make_estimator(name), short, fs, repeats)))
+        rows.append(_row(name, "peer", "batch", s, m, _time_batch(make_estimator(name), short, fs, repeats, names)))
         k = max(2, m // 10)
         tiny = {key: np.ascontiguousarray(v[:k]) for key, v in sig.items()}
-        rows.append(_row(name, "peer", "stream", s, k, _time_stream(make_estimator(name), tiny, fs, 1)))
+        rows.append(_row(name, "peer", "stream", s, k, _time_stream(make_estimator(name), tiny, fs, 1, names)))
     return rows
 
 
