@@ -236,7 +236,7 @@ class RINGPeer(BaseEstimator):
     loaded by the package itself. ``chains`` picks the graphs (:func:`ring_groups`). World output: the root
     segment's RING inclination with heading 0, the other segments chained from the relative orientations,
     so world QAD carries an arbitrary heading; judge RING on the joint-angle section. Causal: RING's
-    zero-phase output low-pass is switched off."""
+    zero-phase output low-pass is switched off. ``jit`` compiles the whole forward pass with JAX."""
 
     def __init__(self, chains: str = "pairs", jit: bool = True) -> None:
         self.chains = chains
@@ -268,8 +268,23 @@ class RINGPeer(BaseEstimator):
         self._parents = tuple(int(p) for p in parents)
         self._lam, self._idx = ring_groups(self._parents, self.chains)
         # RING picks its 100 Hz parameters at Ts == 0.01 and its 40-200 Hz ones (Ts as a feature) otherwise.
-        self._net = self._module().RING(list(self._lam), 1.0 / float(spec.fs), use_lpf=False, jit=bool(self.jit))
-        self._state: Any = None
+        key = (self._lam, float(spec.fs), self.jit)
+        if getattr(self, "_key", None) != key:  # a new trial of the same set reuses the compiled network
+            net = self._module().RING(list(self._lam), 1.0 / float(spec.fs), use_lpf=False, jit=bool(self.jit))
+            self._net, self._key = net, key
+            self._apply: Any = lambda x, state: net.apply(x, state=state)
+            if self.jit:
+                # RING's own flag compiles only the inner network; compiling its wrappers too makes a
+                # streaming step about 6x faster (one compile per input length).
+                import jax
+
+                self._apply = jax.jit(self._apply)
+                # RING starts from a zero hidden state; passing it explicitly keeps one compiled signature.
+                _, probe = net.apply(np.zeros((*self._idx.shape[:1], 1, self._idx.shape[1], 9), np.float32))
+                self._init_state = jax.tree_util.tree_map(lambda a: np.zeros(np.shape(a), np.float32), probe)
+            else:
+                self._init_state = None
+        self._state: Any = self._init_state
         self._where = self._sources()
 
     def _sources(self) -> list[tuple[int, int]]:
@@ -306,7 +321,7 @@ class RINGPeer(BaseEstimator):
     def _run(self, acc: Any, gyr: Any) -> np.ndarray:
         if not hasattr(self, "_net"):
             raise RuntimeError("call reset(spec) before step() or estimate()")
-        yhat, self._state = self._net.apply(self._inputs(acc, gyr), state=self._state)
+        yhat, self._state = self._apply(self._inputs(acc, gyr), self._state)
         return self._world(yhat)
 
     def step(self, acc: Any, gyr: Any, mag: Any, dt: float) -> np.ndarray:
@@ -314,8 +329,12 @@ class RINGPeer(BaseEstimator):
         return self._run(np.asarray(acc)[None], np.asarray(gyr)[None])[0]
 
     def estimate(self, acc: Any, gyr: Any, mag: Any, dt: Any) -> np.ndarray:
-        """Whole trial in one pass of the same recurrent networks: (T,S,3) arrays -> (T,S,4)."""
-        return self._run(acc, gyr)
+        """Whole trial, sample by sample through the same compiled step (one pass over the sequence differs
+        from stepping by ~1e-5 in float32, over the harness's 1e-6): (T,S,3) arrays -> (T,S,4)."""
+        acc, gyr = np.asarray(acc), np.asarray(gyr)
+        if not len(acc):
+            return np.empty((0, len(getattr(self, "_parents", ())), 4))
+        return np.stack([self._run(acc[k : k + 1], gyr[k : k + 1])[0] for k in range(len(acc))])
 
 
 if HAVE_RING:

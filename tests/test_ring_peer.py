@@ -74,10 +74,11 @@ def test_perfect_ring_gives_exact_joints_and_heading_free_root(fake_ring: dict[s
     sset = _mtw()
     q = _truth(sset)
     fake_ring["out_fn"] = lambda lam, ts: _ring_outputs(q, sset.parents, *peers.ring_groups(sset.parents, chains))
-    est = peers.RINGPeer(chains=chains)
+    est = peers.RINGPeer(chains=chains, jit=False)
     est.reset(TrialSpec(segments=sset.segments, fs=60.0))
     net = fake_ring["net"]
-    assert net.ts == pytest.approx(1 / 60) and net.kw["use_lpf"] is False  # causal: no zero-phase filter
+    assert net.ts == pytest.approx(1 / 60) and net.kw["jit"] is False
+    assert net.kw["use_lpf"] is False  # causal: no zero-phase filter
     t = 5
     acc = np.tile([0.0, 0.0, 1.0], (t, sset.n, 1))
     gyr = np.full((t, sset.n, 3), 0.1)
@@ -103,7 +104,7 @@ def test_inputs_units_graphs_and_streaming_state(fake_ring: dict[str, Any]) -> N
     assert lam == (-1, 0) and idx.shape == (len(joints_of(sset.segments)), 2)
     assert [tuple(r) for r in idx] == joints_of(sset.segments)  # one two-body chain per joint, parent first
     fake_ring["out_fn"] = lambda lam, ts: np.tile([1.0, 0, 0, 0], (len(idx), 2, 1))
-    est = peers.RINGPeer()
+    est = peers.RINGPeer(jit=False)
     est.reset(TrialSpec(segments=sset.segments, fs=100.0))
     acc = np.arange(sset.n * 3, dtype=float).reshape(sset.n, 3)
     gyr = -acc
@@ -123,7 +124,7 @@ def test_inputs_units_graphs_and_streaming_state(fake_ring: dict[str, Any]) -> N
 
 def test_single_segment_and_unknown_sets(fake_ring: dict[str, Any]) -> None:
     fake_ring["out_fn"] = lambda lam, ts: np.array([[rot.conjugate(rot.from_axis_angle([1.0, 0, 0], 0.5))]])
-    est = peers.RINGPeer()
+    est = peers.RINGPeer(jit=False)
     est.reset(TrialSpec(segments=("imu",), fs=60.0))
     q = est.step(np.zeros((1, 3)), np.zeros((1, 3)), None, 1 / 60)
     np.testing.assert_allclose(q[0], rot.from_axis_angle([1.0, 0, 0], 0.5), atol=1e-9)
