@@ -25,8 +25,12 @@ over the trial's samples and keypoints, ``per_keypoint`` over the split's sample
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
+import sys
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -445,6 +449,16 @@ def identity_problems(meta_ds: Mapping[str, Any], meta_sp: Mapping[str, Any], da
     if split is not None and meta_sp.get("name") not in (None, split):
         problems.append(f"predictions are for split {meta_sp.get('name')!r}, scored on {split!r}")
     return problems
+
+
+@functools.cache
+def scorer_sha256() -> str:
+    """A hash of the scorer's code (this module, the metrics, the rotations and the kinematic model): a stored
+    result is reused instead of scored again only when this very code scored it."""
+    h = hashlib.sha256()
+    for module in (sys.modules[__name__], metrics, rot, kinematics):
+        h.update(Path(module.__file__ or "").read_bytes())
+    return h.hexdigest()
 
 
 def score_predictions(predictions: Any, dataset: Any, split: str | None = None) -> dict[str, Any]:

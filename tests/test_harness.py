@@ -81,11 +81,23 @@ def test_the_harness_predictions_file_is_compressed_and_keeps_each_job(toy: Data
         assert arr.compression == "lzf" and arr.shuffle and arr.dtype == np.float32
         assert {"compute_s", "job_sha256", "prefix"} <= set(arr.attrs)
     assert stored_sha256(path) == r.provenance["predictions_sha256"]
-    before = Path(path).stat().st_mtime_ns
+    files = (Path(path), Path(r.files["result"]))
+    before = [f.stat().st_mtime_ns for f in files]
     again = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path, cache=True)
-    # Every job came from the file, which is left as it is; the scores are the same.
-    assert again.timing["n_cached"] == len(toy.split("test")) and Path(path).stat().st_mtime_ns == before
-    assert again.per_trial == r.per_trial
+    # Every job came from the file and this very code scored them: neither file is written again.
+    assert [f.stat().st_mtime_ns for f in files] == before and again.to_dict() == r.to_dict()
+    assert r.provenance["scorer_sha256"] == harness.evaluation.scorer_sha256()
+
+
+def test_a_result_is_scored_again_when_the_scorer_changed(toy: Dataset, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    r = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path, cache=True)
+    res = Path(r.files["result"])
+    before = res.stat().st_mtime_ns
+    monkeypatch.setattr(harness.evaluation, "scorer_sha256", lambda: "another scorer")
+    again = harness.evaluate(ToyTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path, cache=True)
+    assert res.stat().st_mtime_ns != before and again.provenance["scorer_sha256"] == "another scorer"
+    assert again.per_trial == r.per_trial and again.timing["n_cached"] == len(toy.split("test"))
 
 
 def test_the_main_job_generates_only_the_split_it_scores(isolated_home: Path) -> None:

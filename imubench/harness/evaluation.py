@@ -5,13 +5,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from imubench.errors import InputError
+from imubench._version import __version__
+from imubench.errors import ImubenchError, InputError
 from imubench.estimators.recipe import EstimatorSpec, resolve_estimator
 from imubench.harness.backends import RunOptions, allow_worker_caches, default_jobs
 from imubench.harness.jobs import (
@@ -26,8 +28,17 @@ from imubench.harness.jobs import (
 )
 from imubench.harness.probe import probe_or_failure
 from imubench.paths import results_dir, safe_name
-from imubench.results import Result, expected_shapes, predictions_sha256, stored_sha256, write_predictions
-from imubench.scoring import PredictionsError, score_predictions
+from imubench.results import (
+    Result,
+    dataset_record,
+    expected_shapes,
+    jsonable,
+    predictions_sha256,
+    split_record,
+    stored_sha256,
+    write_predictions,
+)
+from imubench.scoring import PredictionsError, score_predictions, scorer_sha256
 
 
 def output_stem(spec: EstimatorSpec, dataset: Any, split: str) -> str:
@@ -66,6 +77,13 @@ def _training_provenance(spec: EstimatorSpec, dataset: Any) -> dict[str, Any] | 
 def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[str, JobOutput],
                   probe: dict[str, Any], out_dir: Path | None, wall_s: float) -> Result:  # fmt: skip
     arrays = {tid: outputs[tid].q for tid in dataset.split(split)}
+    pred_sha = predictions_sha256(arrays)
+    # Every job read back intact from this pair's predictions file: the file holds exactly these arrays.
+    from_file = all(outputs[tid].stored for tid in arrays)
+    if out_dir is not None and from_file:
+        kept = _kept_result(spec, dataset, split, pred_sha, *result_paths(spec, dataset, split, out_dir))
+        if kept is not None:
+            return kept
     scores = score_predictions(arrays, dataset, split)  # the same function submit uses
     compute = sum(o.compute_s for o in outputs.values())
     n_seg_samples = sum(a.shape[0] * a.shape[1] for a in arrays.values())
@@ -75,7 +93,6 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     summary = {"latency_ms_median": lat["latency_ms_median"], "latency_ms_std": lat["latency_ms_std"], **quartiles,
                "throughput_samples_per_s": n_seg_samples / compute if compute > 0 else None,
                "throughput_frames_per_s": n_frames / compute if compute > 0 else None}  # fmt: skip
-    pred_sha = predictions_sha256(arrays)
     result = Result.from_scores(
         scores, dataset, split, estimator=spec.record(), summary=summary, wall_s=wall_s,
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
@@ -83,20 +100,45 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
                     "weights_sha256": spec.weights_sha256, "stream_check": {**probe["stream"],
                                                                             "prefix": _prefix_summary(outputs)},
                     "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions",
+                    "scorer_sha256": scorer_sha256(),
                     "training": _training_provenance(spec, dataset)},
         timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
                 "n_cached": sum(o.cached for o in outputs.values())},
     )  # fmt: skip
     if out_dir is not None:
         pred_path, res_path = result_paths(spec, dataset, split, out_dir)
-        # A rerun whose jobs all came from this very file leaves it as it is (compressing it costs seconds).
-        if stored_sha256(pred_path) != pred_sha:
+        # A rerun whose jobs all came intact from this very file leaves it as it is (compressing costs seconds).
+        if not (from_file and stored_sha256(pred_path) == pred_sha):
             records = {tid: job_record(outputs[tid]) for tid in arrays}
             write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record(),
                               job_records=records)  # fmt: skip
         result.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}
         result.save(res_path)
     return result
+
+
+def _kept_result(spec: EstimatorSpec, dataset: Any, split: str, pred_sha: str, pred_path: Path,
+                 res_path: Path) -> Result | None:  # fmt: skip
+    """The stored result of these very predictions, scored by this very code for this estimator, dataset and
+    split (a rerun then neither scores nor writes again: that was most of a cached rerun's time), else None."""
+    if not res_path.exists() or stored_sha256(pred_path) != pred_sha:
+        return None
+    try:
+        old = Result.load(res_path)
+    except ImubenchError:
+        return None
+    prov = old.provenance
+
+    def same(a: Any, b: Any) -> bool:
+        return json.dumps(jsonable(a), sort_keys=True) == json.dumps(jsonable(b), sort_keys=True)
+
+    scored_alike = prov.get("predictions_sha256") == pred_sha and prov.get("scorer_sha256") == scorer_sha256()
+    if not scored_alike or old.suite_version != __version__ or not same(old.dataset, dataset_record(dataset)):
+        return None
+    if not same(old.estimator, spec.record()) or not same(old.split, split_record(dataset, split)):
+        return None
+    old.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}
+    return old
 
 
 def _score_task(

@@ -74,6 +74,8 @@ class JobOutput:
     traceback: str = ""
     cached: bool = False
     prefix: dict[str, Any] = field(default_factory=lambda: {"checked": False})
+    #: Read back, checksum verified, from its pair's results predictions file (see ``run_jobs`` ``stores``).
+    stored: bool = False
 
 
 def trial_spec(dataset: Any, trial: Any) -> TrialSpec:
@@ -235,7 +237,8 @@ def _load_stored(store: JobStore, spec: EstimatorSpec, dataset: Any) -> dict[str
         if _q_sha256(q, rec["compute_s"]) != rec["job_sha256"] or not isinstance(rec["prefix"], dict):
             warnings.warn(f"imubench: damaged job record of trial {tid} in {path}; recomputing it", stacklevel=2)
             continue
-        found[tid] = JobOutput(spec.key, dataset.sha256, tid, q, rec["compute_s"], cached=True, prefix=rec["prefix"])
+        found[tid] = JobOutput(spec.key, dataset.sha256, tid, q, rec["compute_s"], cached=True, prefix=rec["prefix"],
+                               stored=True)  # fmt: skip
     return found
 
 
