@@ -29,8 +29,9 @@ def home(
 ) -> None:
     """The data home ($IMUBENCH_HOME): each area's size and file count, and --clear AREA to delete one.
 
-    Only `cache` is rebuilt without loss (a rerun recomputes its jobs); the other areas hold datasets,
-    trained weights, study cells and results that take time or a download to make again.
+    Only `cache` is rebuilt without loss (it holds the jobs of runs not yet scored; finished jobs live in the
+    results' predictions files); the other areas hold datasets, trained weights, study cells and results
+    (predictions included) that take time or a download to make again.
     """
     root = data_home()
     chosen = {name: area(name) for name in clear}  # every name checked before anything is deleted
