@@ -78,10 +78,12 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
                   probe: dict[str, Any], out_dir: Path | None, wall_s: float) -> Result:  # fmt: skip
     arrays = {tid: outputs[tid].q for tid in dataset.split(split)}
     pred_sha = predictions_sha256(arrays)
-    # Every job read back intact from this pair's predictions file: the file holds exactly these arrays.
-    from_file = all(outputs[tid].stored for tid in arrays)
-    if out_dir is not None and from_file:
-        kept = _kept_result(spec, dataset, split, pred_sha, *result_paths(spec, dataset, split, out_dir))
+    paths = result_paths(spec, dataset, split, out_dir) if out_dir is not None else None
+    # Every job read back intact from this pair's predictions file, which says it holds exactly these arrays.
+    unchanged = (paths is not None and all(outputs[tid].stored for tid in arrays)
+                 and stored_sha256(paths[0]) == pred_sha)  # fmt: skip
+    if unchanged:
+        kept = _kept_result(spec, dataset, split, pred_sha, *paths)
         if kept is not None:
             return kept
     scores = score_predictions(arrays, dataset, split)  # the same function submit uses
@@ -105,10 +107,9 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
         timing={**lat, "jobs_compute_s": compute, "n_jobs": len(outputs),
                 "n_cached": sum(o.cached for o in outputs.values())},
     )  # fmt: skip
-    if out_dir is not None:
-        pred_path, res_path = result_paths(spec, dataset, split, out_dir)
-        # A rerun whose jobs all came intact from this very file leaves it as it is (compressing costs seconds).
-        if not (from_file and stored_sha256(pred_path) == pred_sha):
+    if paths is not None:
+        pred_path, res_path = paths
+        if not unchanged:  # a rerun whose jobs all came intact from this very file leaves it (compressing costs s)
             records = {tid: job_record(outputs[tid]) for tid in arrays}
             write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record(),
                               job_records=records)  # fmt: skip
@@ -119,9 +120,10 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
 
 def _kept_result(spec: EstimatorSpec, dataset: Any, split: str, pred_sha: str, pred_path: Path,
                  res_path: Path) -> Result | None:  # fmt: skip
-    """The stored result of these very predictions, scored by this very code for this estimator, dataset and
-    split (a rerun then neither scores nor writes again: that was most of a cached rerun's time), else None."""
-    if not res_path.exists() or stored_sha256(pred_path) != pred_sha:
+    """The stored result of these very predictions (``pred_path`` holds them unchanged), scored by this very code
+    for this estimator, dataset and split (a rerun then neither scores nor writes again: that was most of a
+    cached rerun's time), else None."""
+    if not res_path.exists():
         return None
     try:
         old = Result.load(res_path)
@@ -238,10 +240,13 @@ def _results_folder(dataset: Any, out_dir: Path | None) -> Path:
 def _job_stores(pairs: list[tuple[EstimatorSpec, Any]], split: str, out_dir: Path | None,
                 ) -> dict[tuple[str, str], JobStore]:  # fmt: skip
     """Each pair's results predictions file, where its finished jobs are kept (with the split's trial shapes)."""
+    shapes: dict[str, dict[str, tuple[int, int, int]]] = {}  # read once per dataset file, not once per estimator
     stores: dict[tuple[str, str], JobStore] = {}
     for spec, ds in pairs:
-        shapes = expected_shapes(ds, split)
-        stores[(spec.key, ds.sha256)] = (result_paths(spec, ds, split, _results_folder(ds, out_dir))[0], shapes)
+        if ds.sha256 not in shapes:
+            shapes[ds.sha256] = expected_shapes(ds, split)
+        pred_path = result_paths(spec, ds, split, _results_folder(ds, out_dir))[0]
+        stores[(spec.key, ds.sha256)] = (pred_path, shapes[ds.sha256])
     return stores
 
 
