@@ -393,15 +393,42 @@ def joints_of(segments: tuple[str, ...]) -> list[tuple[int, int]]:
     return [] if found is None else found.adjacency()
 
 
+@njit(cache=True, error_model="numpy")
+def _joint_terms(est, ref, parent, child, out):  # pragma: no cover - compiled
+    """The QAD atan2 arguments (:func:`metrics.qad_terms`) of the relative orientations ``q_p* ⊗ q_c`` of
+    ``(T, S, 4)`` ``est`` against ``ref`` for each joint ``(parent[j], child[j])`` into ``out`` ``(2, T·J)``.
+
+    The same operations as ``metrics.qad(rot.multiply(rot.conjugate(est[:, parent]), est[:, child]), ...)``
+    (the conjugate is an exact negation; products in :func:`qmul`'s order; both sides normalised by
+    :func:`metrics.unit4`), so the errors are bit-identical to those array expressions without their copies."""
+    n_j = parent.shape[0]
+    for t in range(est.shape[0]):
+        for j in range(n_j):
+            p, c = parent[j], child[j]
+            ew, ex, ey, ez = qmul(est[t, p, 0], -est[t, p, 1], -est[t, p, 2], -est[t, p, 3],
+                                  est[t, c, 0], est[t, c, 1], est[t, c, 2], est[t, c, 3])  # fmt: skip
+            rw, rx, ry, rz = qmul(ref[t, p, 0], -ref[t, p, 1], -ref[t, p, 2], -ref[t, p, 3],
+                                  ref[t, c, 0], ref[t, c, 1], ref[t, c, 2], ref[t, c, 3])  # fmt: skip
+            pw, px, py, pz = metrics.unit4(ew, ex, ey, ez)
+            qw, qx, qy, qz = metrics.unit4(rw, rx, ry, rz)
+            i = t * n_j + j
+            out[0, i], out[1, i] = metrics.qad_terms(pw, px, py, pz, qw, qx, qy, qz)
+
+
 def joint_errors(q_est: ArrayLike, q_ref: ArrayLike, joints: list[tuple[int, int]]) -> NDArray[np.float64]:
     """Joint-angle errors ``(T, J)`` in degrees: the QAD between estimated and reference relative orientations
-    ``q_parent⁻¹ ⊗ q_child`` (w, x, y, z) of each ``(parent, child)`` joint. A rotation shared by every segment
-    (e.g. one heading offset of the whole body) cancels; an error of one segment shows only in its joints."""
-    est, ref = np.asarray(q_est, np.float64), np.asarray(q_ref, np.float64)
-    parent, child = [p for p, _ in joints], [c for _, c in joints]
-    rel_est = rot.multiply(rot.conjugate(est[:, parent]), est[:, child])
-    rel_ref = rot.multiply(rot.conjugate(ref[:, parent]), ref[:, child])
-    return metrics.qad(rel_est, rel_ref, degrees=True)
+    ``q_parent⁻¹ ⊗ q_child`` (w, x, y, z) of each ``(parent, child)`` joint of ``(T, S, 4)`` estimates and
+    reference. A rotation shared by every segment (e.g. one heading offset of the whole body) cancels; an error
+    of one segment shows only in its joints."""
+    est = np.ascontiguousarray(q_est, dtype=np.float64)
+    ref = np.ascontiguousarray(q_ref, dtype=np.float64)
+    parent = np.array([p for p, _ in joints], dtype=np.int64)
+    child = np.array([c for _, c in joints], dtype=np.int64)
+    t = est.shape[0]
+    terms = np.empty((2, t * len(joints)))
+    _joint_terms(est, ref, parent, child, terms)
+    d, s = (x.reshape(t, len(joints)) for x in terms)
+    return np.degrees(4.0 * np.arctan2(d, s))
 
 
 def _by_row(chunks: list[NDArray[Any]], rows: int, dtype: type) -> NDArray[Any]:
