@@ -87,7 +87,9 @@ class TGCN_MG_DETACH(_Detached):  # noqa: N801
 class _Feedback(TorchEstimator):
     """The corrected orientation is the filter's state at the next step; filter and network trained together.
 
-    Stabilisers (constructor keywords): ``max_angle_deg`` bounds each residual component (None: unbounded),
+    Stabilisers (constructor keywords): ``max_angle_deg`` bounds each residual component (None: unbounded; the
+    default 0.04° per sample is about the filter's own correction step ``β·dt``, the bound under which the loop
+    stays stable, ``docs/cff.md``),
     ``tbptt`` truncates back-propagation through the state every that many samples (None: never),
     ``learn_gain`` trains the filter gain ``beta`` with the network (started at ``filter_beta``).
     """
@@ -96,7 +98,7 @@ class _Feedback(TorchEstimator):
     kind = "lstm"
 
     def __init__(self, hidden: int = 32, graph_hidden: int = 16, filter_beta: float = 0.041,
-                 learn_gain: bool = True, max_angle_deg: float | None = 5.0, tbptt: int | None = 20,
+                 learn_gain: bool = True, max_angle_deg: float | None = 0.04, tbptt: int | None = 20,
                  weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
         positive_sizes(self.name, hidden=hidden, graph_hidden=graph_hidden)
         self.hidden, self.graph_hidden, self.filter_beta = hidden, graph_hidden, filter_beta
