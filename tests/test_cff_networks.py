@@ -85,13 +85,12 @@ def test_trained_models_pass_check_estimator(name: str, small, trained: dict[str
         assert np.max(qad(q, plain)) > 1e-6
     else:
         assert np.max(qad(q, plain)) < 1e-6
-    # The detached networks stream through their numpy stepper; the feedback ones stay on the torch module.
+    # Every hybrid streams through its numpy twin (the feedback ones: the whole loop in one compiled kernel).
     est.reset(spec)
-    assert (est._stepper is not None) == ("detach" in name)
-    if est._stepper is not None:
-        stepped = np.stack([est.step(*(x[k] for x in args[:3]), float(args[3][k])) for k in range(tr.n_samples)])
-        est.reset(spec)
-        assert np.abs(stepped - est.estimate(*args)).max() < 1e-10
+    assert est._stepper is not None
+    stepped = np.stack([est.step(*(x[k] for x in args[:3]), float(args[3][k])) for k in range(tr.n_samples)])
+    est.reset(spec)
+    assert np.abs(stepped - est.estimate(*args)).max() < 1e-10
 
 
 def _feedback(small, **kw):  # type: ignore[no-untyped-def]
@@ -143,3 +142,26 @@ def test_detached_prepare_is_the_numba_filter_and_streams(small) -> None:  # typ
     q = est.prepare(acc, gyr, mag, tr.dt())["q_filter"]
     np.testing.assert_array_equal(q, madgwick(acc, gyr, mag, tr.dt(), initial_orientation(acc[0], mag[0], True),
                                               beta=0.2))  # fmt: skip
+
+
+def test_feedback_output_path_is_not_fed_back(small) -> None:  # type: ignore[no-untyped-def]
+    """A constant on the output path rotates every estimate by that constant and leaves the fed-back state (the
+    filter) alone: the same constant fed back would be integrated into a drift."""
+    from baselines.cff.networks import correct
+
+    tr = small.trial(small.split("train")[0])
+    m = _feedback(small, max_angle=math.radians(0.04), output_path=True).double()
+    plain = _feedback(small, max_angle=math.radians(0.04)).double()
+    c = torch.tensor([0.05, -0.02, 0.03], dtype=torch.float64)
+    with torch.no_grad():
+        for net in (m, plain):  # no input-dependent output: the two differ only by the constant
+            net.head.weight.zero_()
+            net.head.bias.zero_()
+        m.head.bias.view(-1, 6)[:, 3:] = c  # output correction only; the fed-back part stays zero
+        q, state = m(_inputs(tr, 30), None)
+        q_plain, state_plain = plain(_inputs(tr, 30), None)
+    assert torch.allclose(state["q"], state_plain["q"], atol=1e-12)  # the loop is the filter's
+    assert torch.allclose(q, correct(q_plain, c.expand_as(q_plain[..., :3])), atol=1e-12)
+    stepper = m.eval().numpy_stepper()
+    arrays = {k: np.ascontiguousarray(v[0].numpy()) for k, v in _inputs(tr, 30).items() if k != "valid"}
+    assert np.abs(stepper.sequence(arrays) - q[0].numpy()).max() < 1e-12

@@ -317,7 +317,7 @@ def test_step_equals_estimate_and_check_estimator_passes(name, tiny_weights, sma
 
 
 # --- the numpy streaming step -----------------------------------------------------------------------------------
-NUMPY_STEPPED = (*sorted(TINY), "lstm-mg-detach", "tgcn-mg-detach")
+NUMPY_STEPPED = (*sorted(TINY), "lstm-mg-detach", "tgcn-mg-detach", "lstm-mg-feedback", "tgcn-mg-feedback")
 
 
 @pytest.mark.parametrize("name", sorted(TINY))
@@ -442,8 +442,13 @@ def test_numpy_stepper_equals_the_torch_modules_step(name):
             stepper = pickle.loads(pickle.dumps(stepper))
     assert worst < 1e-12
     # A fresh stepper is a fresh state on the same extracted weights (cached on the module).
-    a, b = (getattr(x, "backbone", x).trunk for x in (module.numpy_stepper(), module.numpy_stepper()))
-    assert a.head is b.head and a.rnn is b.rnn and a._state is not b._state
+    a, b = (getattr(x, "backbone", x) for x in (module.numpy_stepper(), module.numpy_stepper()))
+    if hasattr(a, "trunk"):
+        a, b = a.trunk, b.trunk
+        assert a.head is b.head and a.rnn is b.rnn
+    else:  # the feedback loop: one stepper holds the filter's state beside the network's
+        assert a.blocks is b.blocks
+    assert a._state is not b._state
 
 
 def test_numpy_weights_are_re_extracted_when_the_module_changes():
@@ -464,7 +469,7 @@ def test_numpy_stepper_is_none_where_unsupported(small):
     comp = imubench.make_estimator("comp-gru", hidden=4).build_module(small.segments, TrainConfig(output="euler"))
     assert comp.double().eval().numpy_stepper() is None
     feedback = imubench.make_estimator("lstm-mg-feedback", hidden=4).build_module(small.segments, TrainConfig())
-    assert getattr(feedback.double().eval(), "numpy_stepper", None) is None  # stays on the torch path
+    assert feedback.double().train().numpy_stepper() is None  # training runs the torch loop
 
 
 def test_weights_round_trip_with_weights_only(tmp_path):

@@ -91,7 +91,9 @@ class _Feedback(TorchEstimator):
     default 0.04° per sample is about the filter's own correction step ``β·dt``, the bound under which the loop
     stays stable, ``docs/cff.md``),
     ``tbptt`` truncates back-propagation through the state every that many samples (None: never),
-    ``learn_gain`` trains the filter gain ``beta`` with the network (started at ``filter_beta``).
+    ``learn_gain`` trains the filter gain ``beta`` with the network (started at ``filter_beta``), ``output_path``
+    adds an output correction that is not fed back (:class:`baselines.cff.networks.FeedbackCFF`; False: the
+    paper's network, the estimate is the state).
     """
 
     weights_root = WEIGHTS
@@ -99,10 +101,14 @@ class _Feedback(TorchEstimator):
 
     def __init__(self, hidden: int = 32, graph_hidden: int = 16, filter_beta: float = 0.041,
                  learn_gain: bool = True, max_angle_deg: float | None = 0.04, tbptt: int | None = 20,
-                 weights: str | None = None, allow_other_dataset: bool = False):  # fmt: skip
+                 output_path: bool = True, weights: str | None = None,
+                 allow_other_dataset: bool = False):  # fmt: skip
         positive_sizes(self.name, hidden=hidden, graph_hidden=graph_hidden)
+        if not isinstance(output_path, bool):
+            raise ParameterError(f"{self.name}: output_path must be true or false, got {output_path!r}")
         self.hidden, self.graph_hidden, self.filter_beta = hidden, graph_hidden, filter_beta
         self.learn_gain, self.max_angle_deg, self.tbptt = learn_gain, max_angle_deg, tbptt
+        self.output_path = output_path
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
     def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
@@ -110,7 +116,7 @@ class _Feedback(TorchEstimator):
         return FeedbackCFF(self.kind, len(segments), segment_set(segments).parents, int(self.hidden),
                            int(self.graph_hidden), config.dropout, float(self.filter_beta), bool(self.learn_gain),
                            max_angle, None if self.tbptt is None else int(self.tbptt),
-                           config.use_magnetometer)  # fmt: skip
+                           config.use_magnetometer, self.output_path)  # fmt: skip
 
 
 class LSTM_MG_FEEDBACK(_Feedback):  # noqa: N801

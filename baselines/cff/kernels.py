@@ -2,7 +2,9 @@
 
 The inference-only streaming step of a detached hybrid (:class:`baselines.cff.networks.DetachedStepper`) runs these
 beside :mod:`imubench.training.kernels`: the parent-relative orientation feature (6D of ``q_parent* ⊗ q_segment``)
-and the running mean of the slow path's per-sample offset proposals. Each ``*_sequence`` kernel runs the step's
+and the running mean of the slow path's per-sample offset proposals. The feedback hybrids' whole loop (filter step,
+network, bounded residual, the corrected orientation as the next state) is one kernel per network kind
+(:class:`baselines.cff.networks.FeedbackStepper`). Each ``*_sequence`` kernel runs the step's
 arithmetic at every sample of a whole trial, so a whole-trial estimate equals stepping exactly. Arrays are
 C-contiguous float64; quaternions ``(w, x, y, z)``, segment→NWU world.
 """
@@ -13,7 +15,9 @@ import math
 
 from numba import njit
 
+from baselines.filters.madgwick import madgwick_update
 from imubench.rotations_numba import qmul
+from imubench.training import kernels
 
 _EPS = 1e-12  # rotations_torch's default eps (normalize inside to_matrix)
 
@@ -77,3 +81,65 @@ def slow_offset_sequence(y, offset, dt, tau, num, den, slow):  # pragma: no cove
     """:func:`slow_offset` at every sample: ``y`` ``(T, S, 6)``, ``dt`` ``(T,)`` → ``slow`` ``(T, S, 3)``."""
     for t in range(y.shape[0]):
         _slow_row(y[t], offset, dt[t], tau, num, den, slow[t])
+
+
+@njit(cache=True, inline="always")
+def _filter_then_features(q, acc, gyr, mag, dt, beta, use_mag, q_f, feat):  # pragma: no cover - compiled
+    """One Madgwick MARG step of every segment's state ``q`` ``(S, 4)`` into ``q_f`` (the kernel of
+    :mod:`baselines.filters.madgwick`, no band, no compat), then the network's features ``(S, 15)``."""
+    for s in range(q.shape[0]):
+        q_f[s, 0], q_f[s, 1], q_f[s, 2], q_f[s, 3] = madgwick_update(
+            q[s, 0], q[s, 1], q[s, 2], q[s, 3], acc[s, 0], acc[s, 1], acc[s, 2], gyr[s, 0], gyr[s, 1], gyr[s, 2],
+            mag[s, 0], mag[s, 1], mag[s, 2], dt, beta, use_mag, False, 0.0, math.inf)  # fmt: skip
+    kernels.cff_features(acc, gyr, mag, q_f, feat)
+
+
+@njit(cache=True, inline="always")
+def _corrections(q_f, r, max_angle, offset, q, o, out):  # pragma: no cover - compiled
+    """The new state ``q = q_f ⊗ exp(max_angle · tanh(r[:, :3] / max_angle))`` per segment (``max_angle`` rad;
+    ``<= 0``: unbounded), and the estimate ``out``: ``q ⊗ exp(offset + r[:, 3:])`` with an output path (``r``
+    ``(S, 6)``, ``offset`` ``(S, 3)``), else ``q`` itself (``offset`` empty). ``r`` is overwritten, ``o`` scratch."""
+    for s in range(r.shape[0]):
+        for k in range(3):
+            if max_angle > 0.0:
+                r[s, k] = max_angle * math.tanh(r[s, k] / max_angle)
+            o[s, k] = r[s, k]
+    kernels.correct(q_f, o, q)
+    if offset.shape[0] == 0:
+        out[:] = q
+        return
+    for s in range(r.shape[0]):
+        for k in range(3):
+            o[s, k] = r[s, 3 + k] + offset[s, k]
+    kernels.correct(q, o, out)
+
+
+@njit(cache=True)
+def feedback_lstm(acc, gyr, mag, dt, beta, use_mag, max_angle, offset, q, dense_wt, dense_b, wt, b, h, c, gates,
+                  scale, shift, head_wt, head_b, q_f, feat, z, y, r, o, out):  # fmt: skip  # pragma: no cover
+    """LSTM-MG-feedback over ``T`` samples (``acc, gyr, mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` s) from the state ``q``
+    ``(S, 4)``, ``h``, ``c`` ``(1, H)`` (updated in place) into ``out`` ``(T, S, 4)``: the filter steps from the
+    last state, the dense layer, the LSTM cell (+ batch norm, ReLU) and the head give each segment's outputs ``r``
+    ``(S, 3 or 6)``, and :func:`_corrections` makes the next state and the estimate. Scratch: ``q_f`` ``(S, 4)``,
+    ``feat`` ``(S, 15)``, ``z``, ``y`` ``(1, H)``, ``gates`` ``(4H,)``, ``o`` ``(S, 3)``."""
+    for t in range(acc.shape[0]):
+        _filter_then_features(q, acc[t], gyr[t], mag[t], dt[t], beta, use_mag, q_f, feat)
+        kernels.linear(dense_wt, dense_b, feat.reshape(1, feat.size), z, True)
+        kernels.lstm_layer(wt, b, z, h, c, gates, scale, shift, y)
+        kernels.linear(head_wt, head_b, y, r.reshape(1, r.size), False)
+        _corrections(q_f, r, max_angle, offset, q, o, out[t])
+
+
+@njit(cache=True)
+def feedback_tgcn(acc, gyr, mag, dt, beta, use_mag, max_angle, offset, q, a, wt1, b1, wt2, b2, w_ih_t, b_ih,
+                  w_hh_t, b_hh, h, gi, gh, scale, shift, head_wt, head_b, q_f, feat, mixed1, g1, mixed2, g2, y, r,
+                  o, out):  # fmt: skip  # pragma: no cover - compiled
+    """TGCN-MG-feedback as :func:`feedback_lstm`: two graph convolutions, a GRU cell per segment (shared
+    weights, state ``h`` ``(S, H)``), batch norm, ReLU and a per-segment head give the outputs."""
+    for t in range(acc.shape[0]):
+        _filter_then_features(q, acc[t], gyr[t], mag[t], dt[t], beta, use_mag, q_f, feat)
+        kernels.graph_conv(a, wt1, b1, feat, mixed1, g1)
+        kernels.graph_conv(a, wt2, b2, g1, mixed2, g2)
+        kernels.gru_layer(w_ih_t, b_ih, w_hh_t, b_hh, g2, h, gi, gh, scale, shift, y)
+        kernels.linear(head_wt, head_b, y, r, False)
+        _corrections(q_f, r, max_angle, offset, q, o, out[t])

@@ -43,6 +43,7 @@ from imubench.training.layers import (
     initial_orientation,
     normalized_adjacency,
     numpy_cached,
+    numpy_cell,
     numpy_head,
 )  # fmt: skip
 
@@ -344,22 +345,29 @@ class DetachedStepper:
 
 
 class FeedbackCFF(nn.Module):
-    """LSTM/TGCN-MG-feedback: ``q_t = f(q_{t-1}, MARG_t) ⊗ exp(r_t)`` with ``f`` the torch Madgwick step.
+    """LSTM/TGCN-MG-feedback: the state ``x_t = f(x_{t-1}, MARG_t) ⊗ exp(r_t)`` with ``f`` the torch Madgwick step.
 
     ``kind="lstm"``: a dense layer over all segments and an LSTM cell; ``kind="tgcn"``: two graph convolutions
     and a GRU cell per segment (shared weights). ``beta`` (rad/s) is the filter gain, a parameter (through its
-    logarithm, so it stays positive) when ``learn_gain``. ``max_angle`` (rad) bounds each residual component;
-    ``tbptt`` cuts the gradient through the state every that many steps (None: the whole sequence).
+    logarithm, so it stays positive) when ``learn_gain``. ``max_angle`` (rad) bounds each component of the fed-back
+    residual ``r_t``; ``tbptt`` cuts the gradient through the state every that many steps (None: the whole
+    sequence). Without ``output_path`` the estimate is the state itself (the paper's feedback network); with it
+    the network also emits an output correction that is not fed back, ``q_t = x_t ⊗ exp(c + o_t)`` (``c`` a
+    learned constant per segment, :class:`SegmentOffset`): a constant mounting offset, which fed back would be
+    integrated into a drift, has a path of its own, and the loop keeps only what changes the filter's dynamics.
+    Every output starts at zero: the untrained network is the filter.
     """
 
     def __init__(self, kind: str, n_segments: int, parents: tuple[int, ...], hidden: int, graph_hidden: int,
                  dropout: float, beta: float, learn_gain: bool, max_angle: float | None, tbptt: int | None,
-                 use_mag: bool = True):  # fmt: skip
+                 use_mag: bool = True, output_path: bool = False):  # fmt: skip
         super().__init__()
         if kind not in ("lstm", "tgcn"):
             raise ValueError(f"kind must be 'lstm' or 'tgcn', got {kind!r}")
         self.kind, self.n_segments = kind, n_segments
         self.max_angle, self.tbptt, self.use_mag = max_angle, tbptt, use_mag
+        self.output_path = bool(output_path)
+        self.width = 6 if self.output_path else 3  # per segment: fed-back residual (+ output correction)
         log_beta = torch.tensor(math.log(beta))
         if learn_gain:
             self.log_beta = nn.Parameter(log_beta)
@@ -369,27 +377,29 @@ class FeedbackCFF(nn.Module):
             self.input = Dense(n_segments * CHANNELS, hidden, dropout)
             self.cell: nn.Module = nn.LSTMCell(hidden, hidden)
             self.post = NormAct(hidden, dropout)
-            self.head = residual_head(hidden, n_segments * 3)
+            self.head = residual_head(hidden, n_segments * self.width)
         else:
             adjacency = normalized_adjacency(parents)
             self.gc1 = GraphConv(adjacency, CHANNELS, graph_hidden, dropout)
             self.gc2 = GraphConv(adjacency, graph_hidden, graph_hidden, dropout)
             self.cell = nn.GRUCell(graph_hidden, hidden)
             self.post = NormAct(hidden, dropout)
-            self.head = residual_head(hidden, 3)
+            self.head = residual_head(hidden, self.width)
+        if self.output_path:
+            self.offset = SegmentOffset(n_segments)
 
     @property
     def beta(self) -> Tensor:
         return self.log_beta.exp()
 
     def _residual(self, x: Tensor, valid: Tensor, h: Any) -> tuple[Tensor, Any]:
-        """One step of the network: features ``(B, S, 15)`` -> residual ``(B, S, 3)`` and the new cell state."""
+        """One step of the network: features ``(B, S, 15)`` -> outputs ``(B, S, width)`` and the new cell state."""
         b, s, _ = x.shape
         if self.kind == "lstm":
             z = self.input(x.reshape(b, 1, s * CHANNELS), valid[:, None])[:, 0]
             h = self.cell(z, h)
             y = self.post(h[0][:, None], valid[:, None])[:, 0]
-            return self.head(y).reshape(b, s, 3), h
+            return self.head(y).reshape(b, s, self.width), h
         g = self.gc2(self.gc1(x[:, None], valid[:, None]), valid[:, None])[:, 0]  # (B, S, G)
         h = self.cell(g.reshape(b * s, -1), h)
         y = self.post(h.reshape(b, 1, s, -1), valid[:, None])[:, 0]
@@ -397,7 +407,8 @@ class FeedbackCFF(nn.Module):
 
     def forward(self, inputs: dict[str, Tensor], state: Any = None, *,
                 record: list[dict[str, Tensor]] | None = None) -> tuple[Tensor, Any]:  # fmt: skip
-        """Run the filter and the network together; ``record`` (a list) collects each step's residual and state."""
+        """Run the filter and the network together; ``record`` (a list) collects each step's fed-back residual and
+        state."""
         acc, gyr, dt, valid = inputs["acc"], inputs["gyr"], inputs["dt"], inputs["valid"]
         mag = inputs["mag"] if self.use_mag else None
         if state is None:
@@ -411,10 +422,10 @@ class FeedbackCFF(nn.Module):
             m = None if mag is None else mag[:, t]
             q_f = madgwick_step(q, acc[:, t], gyr[:, t], m, dt[:, t, None], beta)
             x = torch.cat([acc[:, t], gyr[:, t], inputs["mag"][:, t], rt.to_6d(q_f)], dim=-1)
-            r, h = self._residual(x, valid[:, t], h)
-            r = bound(r, self.max_angle)
+            y, h = self._residual(x, valid[:, t], h)
+            r = bound(y[..., :3], self.max_angle)
             q = correct(q_f, r)
-            out.append(q)
+            out.append(correct(q, y[..., 3:] + self.offset()) if self.output_path else q)
             if record is not None:
                 if q.requires_grad:
                     q.retain_grad()  # the gradient reaching each step's state, for the divergence study
@@ -424,3 +435,77 @@ class FeedbackCFF(nn.Module):
                 q = q.detach()
                 h = tuple(v.detach() for v in h) if isinstance(h, tuple) else h.detach()
         return torch.stack(out, dim=1), {"q": q, "h": h}
+
+    def numpy_stepper(self) -> FeedbackStepper | None:
+        """The eval-mode loop in numpy (:class:`FeedbackStepper`); None in training mode."""
+        if not evaluating(self):
+            return None
+        blocks = numpy_cached(self, self._numpy_blocks)
+        return None if blocks is None else FeedbackStepper(self, blocks)
+
+    def _numpy_blocks(self) -> tuple[Any, ...] | None:
+        cell, head = numpy_cell(self.cell, self.post), numpy_head(self.head)
+        front = (self.input.numpy(),) if self.kind == "lstm" else (self.gc1.numpy(), self.gc2.numpy())
+        if cell is None or any(b is None for b in front):
+            return None
+        return (*front, cell, head)
+
+
+class FeedbackStepper:
+    """Numpy twin of :class:`FeedbackCFF` in eval mode: the state (the last corrected orientation and the cell's
+    state) is carried from call to call; ``step`` is one sample, ``sequence`` a whole trial, the same compiled
+    loop (:func:`baselines.cff.kernels.feedback_lstm` / ``feedback_tgcn``) either way, so they agree exactly.
+    The first sample starts the filter at the TRIAD orientation of its readings (the module's start)."""
+
+    def __init__(self, module: FeedbackCFF, blocks: tuple[Any, ...]):
+        self.kind, self.blocks = module.kind, blocks
+        self.beta = float(module.beta.detach().double())
+        self.use_mag = bool(module.use_mag)
+        self.max_angle = -1.0 if module.max_angle is None else float(module.max_angle)  # <= 0: unbounded
+        s = module.n_segments
+        # The output path's constant (S, 3); an empty one: the estimate is the state.
+        self.offset = _offset(module.offset) if module.output_path else kernels.empty(0, 3)
+        self._q: np.ndarray | None = None  # None until the first sample (its TRIAD start)
+        self._q_f, self._feat = kernels.empty(s, 4), kernels.empty(s, CHANNELS)
+        self._r, self._o = kernels.empty(s, module.width), kernels.empty(s, 3)
+        if self.kind == "lstm":
+            dense, layer, _ = blocks
+            self._z, self._state = kernels.empty(1, dense.n_out), layer.new_state(1)  # h, c, gates, y
+        else:
+            gc1, gc2, gru, _ = blocks
+            self._scratch = (kernels.empty(s, gc1.n_in), kernels.empty(s, gc1.n_out), kernels.empty(s, gc2.n_in),
+                             kernels.empty(s, gc2.n_out))  # fmt: skip
+            self._state = gru.new_state(s)  # h, gi, gh, y
+
+    def _run(self, acc: np.ndarray, gyr: np.ndarray, mag: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """``acc, gyr, mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` → ``(T, S, 4)``, carrying the state on."""
+        if self._q is None:
+            self._q = kernels.empty(acc.shape[1], 4)
+            kernels.triad(acc[0], mag[0] if self.use_mag else np.zeros_like(acc[0]), self._q)
+        out = np.empty((acc.shape[0], acc.shape[1], 4))
+        common = (acc, gyr, mag, dt, self.beta, self.use_mag, self.max_angle, self.offset, self._q)
+        if self.kind == "lstm":
+            dense, layer, head = self.blocks
+            h, c, gates, y = self._state
+            cff_kernels.feedback_lstm(*common, dense.wt, dense.b, layer.wt, layer.b, h, c, gates, layer.scale,
+                                      layer.shift, head.wt, head.b, self._q_f, self._feat, self._z, y, self._r,
+                                      self._o, out)  # fmt: skip
+        else:
+            gc1, gc2, gru, head = self.blocks
+            h, gi, gh, y = self._state
+            mixed1, g1, mixed2, g2 = self._scratch
+            cff_kernels.feedback_tgcn(*common, gc1.a, gc1.linear.wt, gc1.linear.b, gc2.linear.wt, gc2.linear.b,
+                                      gru.w_ih_t, gru.b_ih, gru.w_hh_t, gru.b_hh, h, gi, gh, gru.scale, gru.shift,
+                                      head.wt, head.b, self._q_f, self._feat, mixed1, g1, mixed2, g2, y, self._r,
+                                      self._o, out)  # fmt: skip
+        return out
+
+    def step(self, inputs: dict[str, Any]) -> np.ndarray:
+        """One sample: ``acc``, ``gyr``, ``mag`` ``(S, 3)``, ``dt`` s → ``(S, 4)``."""
+        one = [np.ascontiguousarray(inputs[k], dtype=np.float64)[None] for k in ("acc", "gyr", "mag")]
+        return self._run(*one, np.array([float(inputs["dt"])]))[0]
+
+    def sequence(self, inputs: dict[str, Any]) -> np.ndarray:
+        """A whole trial: ``acc``, ``gyr``, ``mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` s → ``(T, S, 4)``."""
+        arrays = [np.ascontiguousarray(inputs[k], dtype=np.float64) for k in ("acc", "gyr", "mag", "dt")]
+        return self._run(*arrays)

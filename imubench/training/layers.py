@@ -120,12 +120,8 @@ class Recurrent(nn.Module):
             bn = post.affine()
             if bn is None or rnn.training or rnn.num_layers != 1 or rnn.bidirectional or not rnn.bias or rnn.proj_size:
                 return None
-            w_ih, w_hh, b_ih, b_hh = rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0
-            if isinstance(rnn, nn.LSTM):  # one matrix [W_ih | W_hh] and one bias: one pass over the gates
-                w = _array(torch.cat([w_ih, w_hh], dim=1))
-                layers.append(_NumpyLSTMLayer(w, _array(b_ih) + _array(b_hh), *bn))
-            else:
-                layers.append(_NumpyGRULayer(_array(w_ih), _array(b_ih), _array(w_hh), _array(b_hh), *bn))
+            weights = (rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0)
+            layers.append(_numpy_layer(isinstance(rnn, nn.LSTM), *weights, bn))
         return NumpyRecurrent(tuple(layers))
 
 
@@ -220,6 +216,23 @@ def numpy_head(linear: nn.Linear) -> NumpyLinear:
     """The output layer (no batch norm, no activation) as a :class:`NumpyLinear`."""
     bias = _array(linear.bias) if linear.bias is not None else np.zeros(linear.out_features)
     return NumpyLinear(_array(linear.weight), bias, relu=False)
+
+
+def numpy_cell(cell: nn.LSTMCell | nn.GRUCell, post: NormAct) -> _NumpyLSTMLayer | _NumpyGRULayer | None:
+    """An eval-mode ``nn.LSTMCell`` or ``nn.GRUCell`` and the :class:`NormAct` after it as one numpy layer
+    (the kernels of :class:`Recurrent`'s layers; ``new_state(n)``, called on rows ``(N, F)``); None in training
+    mode or without a bias."""
+    bn = post.affine()
+    if bn is None or cell.training or not cell.bias:
+        return None
+    return _numpy_layer(isinstance(cell, nn.LSTMCell), cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh, bn)
+
+
+def _numpy_layer(lstm: bool, w_ih: Tensor, w_hh: Tensor, b_ih: Tensor, b_hh: Tensor,
+                 bn: tuple[np.ndarray, np.ndarray]) -> _NumpyLSTMLayer | _NumpyGRULayer:  # fmt: skip
+    if lstm:  # one matrix [W_ih | W_hh] and one bias: one pass over the gates
+        return _NumpyLSTMLayer(_array(torch.cat([w_ih, w_hh], dim=1)), _array(b_ih) + _array(b_hh), *bn)
+    return _NumpyGRULayer(_array(w_ih), _array(b_ih), _array(w_hh), _array(b_hh), *bn)
 
 
 def evaluating(module: nn.Module) -> bool:
