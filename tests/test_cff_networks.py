@@ -165,3 +165,26 @@ def test_feedback_output_path_is_not_fed_back(small) -> None:  # type: ignore[no
     stepper = m.eval().numpy_stepper()
     arrays = {k: np.ascontiguousarray(v[0].numpy()) for k, v in _inputs(tr, 30).items() if k != "valid"}
     assert np.abs(stepper.sequence(arrays) - q[0].numpy()).max() < 1e-12
+
+
+def test_feedback_training_windows_start_where_the_filter_is(small) -> None:  # type: ignore[no-untyped-def]
+    """``prepare_training``'s ``q_start``: an untrained loop started there in the middle of a trial continues the
+    plain filter exactly (a window does not restart from TRIAD); the whole trial starts at its TRIAD start."""
+    from baselines.filters.base import initial_orientation
+    from baselines.filters.madgwick import madgwick
+
+    tr = small.trial(small.split("train")[0])
+    acc, gyr, mag = (np.asarray(getattr(tr, k), np.float64) for k in ("acc", "gyr", "mag"))
+    dt = tr.dt()
+    est = make_estimator("lstm-mg-feedback")
+    q_start = est.prepare_training(acc, gyr, mag, dt)["q_start"]
+    q0 = initial_orientation(acc[0], mag[0], True)
+    plain = madgwick(acc, gyr, mag, dt, q0, beta=0.041)
+    assert np.array_equal(q_start[0], q0) and np.array_equal(q_start[1:], plain[:-1])
+    module = est.build_module(tuple(tr.segments), TrainConfig()).double().eval()  # zero outputs: the filter
+    k, n = 40, 30
+    window = {key: v[:, k:k + n] for key, v in _inputs(tr, k + n).items()}
+    window["q_start"] = torch.from_numpy(q_start[k:k + n])[None]
+    with torch.no_grad():
+        q, _ = module(window, None)
+    assert np.max(qad(q[0].numpy(), plain[k:k + n])) < 1e-8  # the torch twin: round-off from the numba filter

@@ -111,6 +111,18 @@ class _Feedback(TorchEstimator):
         self.output_path = output_path
         self.weights, self.allow_other_dataset = weights, allow_other_dataset
 
+    def prepare_training(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                         dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """``q_start`` ``(T, S, 4)``: the state the loop would start sample ``t`` from if it were the plain filter
+        (the TRIAD start at ``t = 0``, then the numba Madgwick MARG output of ``t − 1``). A training window starts
+        there instead of at a TRIAD of its first sample: from TRIAD, nudges that speed up the filter's convergence
+        lower a short window's loss and bias a whole trial's steady state (validation 8.4 → 14.5° on MTw in one
+        epoch, `docs/cff.md`). A whole trial starts at ``q_start[0]``, the TRIAD start, as in inference."""
+        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
+        q0 = initial_orientation(acc[0], mag[0], True)
+        q = madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta))
+        return {"q_start": np.concatenate([q0[None], q[:-1]], axis=0)}
+
     def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
         max_angle = None if self.max_angle_deg is None else math.radians(float(self.max_angle_deg))
         return FeedbackCFF(self.kind, len(segments), segment_set(segments).parents, int(self.hidden),

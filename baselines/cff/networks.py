@@ -411,7 +411,9 @@ class FeedbackCFF(nn.Module):
         state."""
         acc, gyr, dt, valid = inputs["acc"], inputs["gyr"], inputs["dt"], inputs["valid"]
         mag = inputs["mag"] if self.use_mag else None
-        if state is None:
+        if state is None and "q_start" in inputs:  # a training window: where the plain filter would be
+            q, h = inputs["q_start"][:, 0].to(acc.dtype), None
+        elif state is None:
             q = initial_orientation(acc[:, 0], inputs["mag"][:, 0] if self.use_mag else torch.zeros_like(acc[:, 0]))
             h = None
         else:

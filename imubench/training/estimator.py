@@ -97,6 +97,12 @@ class TorchEstimator(BaseEstimator):
         """Streaming twin of :meth:`prepare`: ``{name: (S, C)}`` for one sample (state kept by the subclass)."""
         return {}
 
+    def prepare_training(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
+                         dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """The extra inputs of a whole training or validation trial ``{name: (T, S, C)}`` (cut into windows with
+        it): :meth:`prepare`'s unless a network needs more to start a window where a whole trial would be."""
+        return self.prepare(acc, gyr, mag, dt)
+
     # --- parameters and weights --------------------------------------------------------------------
     def hyperparameters(self) -> dict[str, Any]:
         """Constructor parameters that shape the network (everything but how weights are chosen)."""

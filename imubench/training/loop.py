@@ -89,8 +89,8 @@ def _split(ds: Any, split: str, use_magnetometer: bool) -> list[TrialTensors]:
 
 
 def _with_extra(est: TorchEstimator, trial: TrialTensors) -> TrialTensors:
-    extra = est.prepare(trial.acc.double().numpy(), trial.gyr.double().numpy(), trial.mag.double().numpy(),
-                        trial.dt.double().numpy())  # fmt: skip
+    extra = est.prepare_training(trial.acc.double().numpy(), trial.gyr.double().numpy(), trial.mag.double().numpy(),
+                                 trial.dt.double().numpy())  # fmt: skip
     return replace(trial, extra={k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in extra.items()})
 
 
