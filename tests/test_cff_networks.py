@@ -183,8 +183,8 @@ def test_feedback_training_windows_start_where_the_filter_is(small) -> None:  # 
     assert np.array_equal(q_start[0], q0) and np.array_equal(q_start[1:], plain[:-1])
     module = est.build_module(tuple(tr.segments), TrainConfig()).double().eval()  # zero outputs: the filter
     k, n = 40, 30
-    window = {key: v[:, k:k + n] for key, v in _inputs(tr, k + n).items()}
-    window["q_start"] = torch.from_numpy(q_start[k:k + n])[None]
+    window = {key: v[:, k : k + n] for key, v in _inputs(tr, k + n).items()}
+    window["q_start"] = torch.from_numpy(q_start[k : k + n])[None]
     with torch.no_grad():
         q, _ = module(window, None)
-    assert np.max(qad(q[0].numpy(), plain[k:k + n])) < 1e-8  # the torch twin: round-off from the numba filter
+    assert np.max(qad(q[0].numpy(), plain[k : k + n])) < 1e-8  # the torch twin: round-off from the numba filter
