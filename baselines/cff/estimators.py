@@ -87,10 +87,11 @@ class TGCN_MG_DETACH(_Detached):  # noqa: N801
 class _Feedback(TorchEstimator):
     """The corrected orientation is the filter's state at the next step; filter and network trained together.
 
-    Stabilisers (constructor keywords): ``max_angle_deg`` bounds each residual component (None: unbounded; the
-    default 0.04° per sample is about the filter's own correction step ``β·dt``, the bound under which the loop
-    stays stable, ``docs/cff.md``),
-    ``tbptt`` truncates back-propagation through the state every that many samples (None: never),
+    Stabilisers (constructor keywords): ``max_angle_deg`` bounds each component of the fed-back residual (None:
+    unbounded; the default 0.01° per sample is a quarter of the filter's own correction step ``β·dt`` ≈ 0.04°,
+    so the filter's pull always wins and the loop stays stable, ``docs/cff.md``), ``tbptt`` truncates
+    back-propagation through the state every that many samples (None, the default: never within a training
+    window; truncated at 20, the loop learned nudges whose drift it was never blamed for),
     ``learn_gain`` trains the filter gain ``beta`` with the network (started at ``filter_beta``), ``output_path``
     adds an output correction that is not fed back (:class:`baselines.cff.networks.FeedbackCFF`; False: the
     paper's network, the estimate is the state).
@@ -100,7 +101,7 @@ class _Feedback(TorchEstimator):
     kind = "lstm"
 
     def __init__(self, hidden: int = 32, graph_hidden: int = 16, filter_beta: float = 0.041,
-                 learn_gain: bool = True, max_angle_deg: float | None = 0.04, tbptt: int | None = 20,
+                 learn_gain: bool = True, max_angle_deg: float | None = 0.01, tbptt: int | None = None,
                  output_path: bool = True, weights: str | None = None,
                  allow_other_dataset: bool = False):  # fmt: skip
         positive_sizes(self.name, hidden=hidden, graph_hidden=graph_hidden)
