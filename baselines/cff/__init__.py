@@ -35,16 +35,15 @@ if find_spec("imubench.training") is not None:
         (TGCN_MG_DETACH, "TGCN-MG-detach (Madgwick MARG; the network corrects its output)", True),
         (
             LSTM_MG_FEEDBACK,
-            "LSTM-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-            "weights: trained end to end it diverges unless the residual is bounded near the filter's "
-            "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)",
-            False,
+            "LSTM-MG-feedback (corrected orientation fed back into Madgwick's state; here the fed-back "
+            "residual is bounded at 0.01 deg per sample and an output correction is not fed back, docs/cff.md)",
+            True,
         ),
         (
             TGCN_MG_FEEDBACK,
             "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-            "weights: trained end to end it diverges unless the residual is bounded near the filter's "
-            "own step (beta*dt), and bounded it did not beat its filter (docs/cff.md)",
+            "weights: its torch loop trains about 4x slower than the LSTM's and was not trained this "
+            "release; `lstm-mg-feedback`'s recipe applies (docs/cff.md)",
             False,
         ),
         (
