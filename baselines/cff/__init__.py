@@ -41,10 +41,9 @@ if find_spec("imubench.training") is not None:
         ),
         (
             TGCN_MG_FEEDBACK,
-            "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state); no shipped "
-            "weights: its torch loop trains about 4x slower than the LSTM's and was not trained this "
-            "release; `lstm-mg-feedback`'s recipe applies (docs/cff.md)",
-            False,
+            "TGCN-MG-feedback (corrected orientation fed back into Madgwick's state; here the fed-back "
+            "residual is bounded at 0.01 deg per sample and an output correction is not fed back, docs/cff.md)",
+            True,
         ),
         (
             LSTM_MI_DETACH,
