@@ -30,6 +30,15 @@ from imubench.training import TorchEstimator, TrainConfig, positive_sizes, segme
 WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 
 
+def _filter_over_trial(acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any], dt: NDArray[Any], beta: float,
+                       use_mag: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+    """The numba Madgwick filter over a whole trial ``(T, S, 3)`` from its TRIAD start: ``(q0 (S, 4), q (T, S, 4))``
+    (MARG, or IMU without ``use_mag``; a zero field, the magnetometer off, gives a tilt-only start)."""
+    acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
+    q0 = initial_orientation(acc[0], mag[0], True)
+    return q0, madgwick(acc, gyr, mag, dt, q0, beta=float(beta), use_mag=use_mag)
+
+
 class _Detached(TorchEstimator):
     """Madgwick's filter on its own, its output corrected by a network (``q_filter ⊗ exp(r)``)."""
 
@@ -38,9 +47,7 @@ class _Detached(TorchEstimator):
     def prepare(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
                 dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
         """``q_filter`` ``(T, S, 4)``: the numba Madgwick MARG filter over the trial, from its TRIAD start."""
-        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
-        q0 = initial_orientation(acc[0], mag[0], True)  # a zero field (magnetometer off) gives tilt only
-        return {"q_filter": madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta))}
+        return {"q_filter": _filter_over_trial(acc, gyr, mag, dt, self.filter_beta)[1]}
 
     def reset(self, spec: TrialSpec) -> None:
         super().reset(spec)
@@ -117,11 +124,9 @@ class _Feedback(TorchEstimator):
         """``q_start`` ``(T, S, 4)``: the state the loop would start sample ``t`` from if it were the plain filter
         (the TRIAD start at ``t = 0``, then the numba Madgwick MARG output of ``t − 1``). A training window starts
         there instead of at a TRIAD of its first sample: from TRIAD, nudges that speed up the filter's convergence
-        lower a short window's loss and bias a whole trial's steady state (validation 8.4 → 14.5° on MTw in one
+        lower a short window's loss and bias a whole trial's steady state (validation 8.37 → 15.58° on MTw in one
         epoch, `docs/cff.md`). A whole trial starts at ``q_start[0]``, the TRIAD start, as in inference."""
-        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
-        q0 = initial_orientation(acc[0], mag[0], True)
-        q = madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta))
+        q0, q = _filter_over_trial(acc, gyr, mag, dt, self.filter_beta)
         return {"q_start": np.concatenate([q0[None], q[:-1]], axis=0)}
 
     def build_module(self, segments: tuple[str, ...], config: TrainConfig) -> nn.Module:
@@ -172,9 +177,7 @@ class _DetachedIMU(_Detached):
     def prepare(self, acc: NDArray[Any], gyr: NDArray[Any], mag: NDArray[Any],
                 dt: NDArray[Any]) -> dict[str, NDArray[Any]]:  # fmt: skip
         """``q_filter`` ``(T, S, 4)``: the numba Madgwick IMU filter over the trial, from its TRIAD start."""
-        acc, gyr, mag = (np.asarray(x, dtype=np.float64) for x in (acc, gyr, mag))
-        q0 = initial_orientation(acc[0], mag[0], True)  # a zero field (magnetometer off) gives tilt only
-        return {"q_filter": madgwick(acc, gyr, mag, dt, q0, beta=float(self.filter_beta), use_mag=False)}
+        return {"q_filter": _filter_over_trial(acc, gyr, mag, dt, self.filter_beta, use_mag=False)[1]}
 
     def reset(self, spec: TrialSpec) -> None:
         TorchEstimator.reset(self, spec)
