@@ -121,7 +121,7 @@ def feedback_lstm(acc, gyr, mag, dt, beta, use_mag, max_angle, offset, q, dense_
     ``(S, 4)``, ``h``, ``c`` ``(1, H)`` (updated in place) into ``out`` ``(T, S, 4)``: the filter steps from the
     last state, the dense layer, the LSTM cell (+ batch norm, ReLU) and the head give each segment's outputs ``r``
     ``(S, 3 or 6)``, and :func:`_corrections` makes the next state and the estimate. Scratch: ``q_f`` ``(S, 4)``,
-    ``feat`` ``(S, 15)``, ``z``, ``y`` ``(1, H)``, ``gates`` ``(4H,)``, ``o`` ``(S, 3)``."""
+    ``feat`` ``(S, 15)``, ``z``, ``y`` ``(1, H)``, ``gates`` (``lstm_scratch(H)``), ``o`` ``(S, 3)``."""
     for t in range(acc.shape[0]):
         _filter_then_features(q, acc[t], gyr[t], mag[t], dt[t], beta, use_mag, q_f, feat)
         kernels.linear(dense_wt, dense_b, feat.reshape(1, feat.size), z, True)

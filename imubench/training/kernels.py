@@ -23,9 +23,58 @@ _TRIAD_EPS = 1e-9  # rotations_torch.from_acc_mag's eps
 _SMALL_ANGLE2 = 1e-12  # rotations_torch._SMALL_ANGLE ** 2
 
 
+# exp by Cody–Waite range reduction, ``exp(x) = 2^k · exp(r)`` with ``|r| ≤ ln2/2``, and the Taylor series of
+# ``exp(r)`` to degree 13 (truncation under 1e-17 relative; measured within 1 ulp of libm). Written out so the
+# loops over the gates vectorise: libm's scalar ``exp``/``tanh`` took about 60 % of an LSTM step. Pure IEEE
+# arithmetic in a fixed order (numba does not contract to FMA without fastmath), so every machine gets the same bits.
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # the high bits of ln 2 (its low bits zero: k · _LN2_HI is exact)
+_LN2_LO = 1.90821492927058770002e-10  # ln 2 − _LN2_HI
+_EXP_BOUND = 708.0  # |x| beyond it is clamped: exp stays finite and normal (sigmoid, tanh saturate anyway)
+_C2, _C3, _C4, _C5, _C6, _C7 = 1 / 2, 1 / 6, 1 / 24, 1 / 120, 1 / 720, 1 / 5040
+_C8, _C9, _C10, _C11, _C12, _C13 = 1 / 40320, 1 / 362880, 1 / 3628800, 1 / 39916800, 1 / 479001600, 1 / 6227020800
+
+
 @njit(cache=True, inline="always")
-def _sigmoid(x: float) -> float:
-    return 1.0 / (1.0 + math.exp(-x))
+def _exp_reduced(v, bits, j):  # pragma: no cover - compiled
+    """``exp(r)`` of ``v = k ln2 + r`` (``v`` clamped to ±_EXP_BOUND; NaN stays NaN); ``bits[j]`` gets ``2^k`` as the
+    int64 pattern of a float64 (the caller multiplies, in a second loop: both loops vectorise)."""
+    v = _EXP_BOUND if v > _EXP_BOUND else v
+    v = -_EXP_BOUND if v < -_EXP_BOUND else v
+    k = np.floor(v * _LOG2E + 0.5)
+    r = (v - k * _LN2_HI) - k * _LN2_LO
+    r2 = r * r
+    r4 = r2 * r2
+    # Estrin's scheme: a short dependency chain (Horner's 13 steps in a row left the vector units waiting)
+    lo = ((1.0 + r) + r2 * (_C2 + _C3 * r)) + r4 * ((_C4 + _C5 * r) + r2 * (_C6 + _C7 * r))
+    hi = ((_C8 + _C9 * r) + r2 * (_C10 + _C11 * r)) + r4 * (_C12 + _C13 * r)
+    bits[j] = np.int64(np.int32(k) + np.int32(1023)) << 52
+    return lo + (r4 * r4) * hi
+
+
+@njit(cache=True)
+def sigmoid_into(x, out, bits):  # pragma: no cover - compiled
+    """``out = 1 / (1 + exp(−x))`` elementwise (``out`` may be ``x``); ``bits`` int64 scratch of ``x``'s length."""
+    n = x.shape[0]
+    for j in range(n):
+        out[j] = _exp_reduced(-x[j], bits, j)
+    scale = bits.view(np.float64)
+    for j in range(n):
+        out[j] = 1.0 / (1.0 + out[j] * scale[j])
+
+
+@njit(cache=True)
+def tanh_into(x, out, bits):  # pragma: no cover - compiled
+    """``out = tanh(x)`` elementwise as ``±(1 − e)/(1 + e)``, ``e = exp(−2|x|)`` (absolute error ~1e-16; ``out`` must
+    not be ``x``); ``bits`` int64 scratch of ``x``'s length."""
+    n = x.shape[0]
+    for j in range(n):
+        out[j] = _exp_reduced(-2.0 * abs(x[j]), bits, j)
+    scale = bits.view(np.float64)
+    for j in range(n):
+        e = out[j] * scale[j]
+        t = (1.0 - e) / (1.0 + e)
+        out[j] = -t if x[j] < 0.0 else t
 
 
 @njit(cache=True, inline="always")
@@ -36,12 +85,24 @@ def _relu(x: float) -> float:
 @njit(cache=True, inline="always")
 def _accumulate(wt, first, v, out):  # pragma: no cover
     """``out[o] += Σ_i wt[first + i, o] · v[i]``, ``i`` ascending: each output adds its terms in input order (the
-    order of a dot product), while the inner loop runs over outputs, contiguous in ``wt`` and vectorisable."""
+    order of a dot product), while the inner loop runs over outputs, contiguous in ``wt`` and vectorisable. Four
+    inputs per pass over ``out`` (the same additions in the same order: one load and store of ``out[o]`` per four
+    terms instead of per term)."""
     n_out = out.shape[0]
-    for i in range(v.shape[0]):
-        vi = v[i]
+    n = v.shape[0]
+    i = 0
+    while i + 4 <= n:
+        v0, v1, v2, v3 = v[i], v[i + 1], v[i + 2], v[i + 3]
+        w0, w1, w2, w3 = wt[first + i], wt[first + i + 1], wt[first + i + 2], wt[first + i + 3]
         for o in range(n_out):
-            out[o] += wt[first + i, o] * vi
+            out[o] = (((out[o] + w0[o] * v0) + w1[o] * v1) + w2[o] * v2) + w3[o] * v3
+        i += 4
+    while i < n:
+        vi = v[i]
+        w = wt[first + i]
+        for o in range(n_out):
+            out[o] += w[o] * vi
+        i += 1
 
 
 @njit(cache=True)
@@ -74,24 +135,44 @@ def graph_conv(a, wt, b, x, mixed, out):  # pragma: no cover
     linear(wt, b, mixed, out, True)
 
 
+def lstm_scratch(hidden: int) -> np.ndarray:
+    """The scratch ``gates`` buffer of :func:`lstm_layer` for ``hidden`` units."""
+    return empty(10 * hidden)
+
+
+def gru_scratch(hidden: int) -> np.ndarray:
+    """The scratch ``gi`` buffer of :func:`gru_layer` for ``hidden`` units (``gh`` is ``empty(3 * hidden)``)."""
+    return empty(6 * hidden)
+
+
 @njit(cache=True)
 def lstm_layer(wt, b, x, h, c, gates, scale, shift, y):  # pragma: no cover
     """One LSTM step (PyTorch's gate order i, f, g, o) then batch norm (affine) and ReLU.
 
     ``wt`` ``(I+H, 4H)`` is ``[W_ih | W_hh]`` transposed, ``b`` ``(4H,)`` is ``b_ih + b_hh``; ``x`` ``(N, I)``; the
-    state ``h``, ``c`` ``(N, H)`` is updated in place; ``gates`` ``(4H,)`` scratch; ``y`` ``(N, H)`` the output.
+    state ``h``, ``c`` ``(N, H)`` is updated in place; ``gates`` ``(10H,)`` scratch (:func:`lstm_scratch`: the
+    gates, tanh of g and of c, the exponents); ``y`` ``(N, H)`` the output.
     """
     n_in = x.shape[1]
     hd = h.shape[1]
+    if gates.shape[0] < 10 * hd:  # numba does not check bounds: a short buffer would be written past its end
+        raise ValueError("lstm_layer: the gates scratch must hold 10 * hidden values (lstm_scratch)")
+    g4 = gates[: 4 * hd]
+    tg, tc = gates[4 * hd : 5 * hd], gates[5 * hd : 6 * hd]
+    bits = gates[6 * hd : 10 * hd].view(np.int64)
     for r in range(x.shape[0]):
         for g in range(4 * hd):
-            gates[g] = b[g]
-        _accumulate(wt, 0, x[r], gates)
-        _accumulate(wt, n_in, h[r], gates)
+            g4[g] = b[g]
+        _accumulate(wt, 0, x[r], g4)
+        _accumulate(wt, n_in, h[r], g4)
+        sigmoid_into(g4[: 2 * hd], g4[: 2 * hd], bits[: 2 * hd])  # i, f
+        sigmoid_into(g4[3 * hd :], g4[3 * hd :], bits[3 * hd :])  # o
+        tanh_into(g4[2 * hd : 3 * hd], tg, bits[2 * hd : 3 * hd])  # g
         for j in range(hd):
-            cj = _sigmoid(gates[hd + j]) * c[r, j] + _sigmoid(gates[j]) * math.tanh(gates[2 * hd + j])
-            hj = _sigmoid(gates[3 * hd + j]) * math.tanh(cj)
-            c[r, j] = cj
+            c[r, j] = g4[hd + j] * c[r, j] + g4[j] * tg[j]
+        tanh_into(c[r], tc, bits[:hd])
+        for j in range(hd):
+            hj = g4[3 * hd + j] * tc[j]
             h[r, j] = hj
             y[r, j] = _relu(scale[j] * hj + shift[j])
 
@@ -101,21 +182,29 @@ def gru_layer(w_ih_t, b_ih, w_hh_t, b_hh, x, h, gi, gh, scale, shift, y):  # pra
     """One GRU step (PyTorch's gate order r, z, n) then batch norm (affine) and ReLU.
 
     ``n = tanh(W_in x + b_in + r (W_hn h + b_hn))``, ``h' = (1 − z) n + z h``; ``w_ih_t`` ``(I, 3H)`` and ``w_hh_t``
-    ``(H, 3H)`` the torch weights transposed; ``h`` ``(N, H)`` updated in place; ``gi``, ``gh`` ``(3H,)`` scratch;
-    ``y`` ``(N, H)``.
+    ``(H, 3H)`` the torch weights transposed; ``h`` ``(N, H)`` updated in place; ``gi`` ``(6H,)`` scratch
+    (:func:`gru_scratch`: the input gates, the exponents), ``gh`` ``(3H,)`` scratch; ``y`` ``(N, H)``.
     """
     hd = h.shape[1]
+    if gi.shape[0] < 6 * hd or gh.shape[0] < 3 * hd:  # as in lstm_layer: no write past a buffer's end
+        raise ValueError("gru_layer: the scratch gi must hold 6 * hidden values (gru_scratch), gh 3 * hidden")
+    g3 = gi[: 3 * hd]
+    bits = gi[3 * hd : 6 * hd].view(np.int64)
     for r in range(x.shape[0]):
         for g in range(3 * hd):
-            gi[g] = b_ih[g]
+            g3[g] = b_ih[g]
             gh[g] = b_hh[g]
-        _accumulate(w_ih_t, 0, x[r], gi)
+        _accumulate(w_ih_t, 0, x[r], g3)
         _accumulate(w_hh_t, 0, h[r], gh)
+        for g in range(2 * hd):
+            g3[g] = g3[g] + gh[g]
+        sigmoid_into(g3[: 2 * hd], g3[: 2 * hd], bits[: 2 * hd])  # r, z
         for j in range(hd):
-            rg = _sigmoid(gi[j] + gh[j])
-            zg = _sigmoid(gi[hd + j] + gh[hd + j])
-            ng = math.tanh(gi[2 * hd + j] + rg * gh[2 * hd + j])
-            hj = (1.0 - zg) * ng + zg * h[r, j]
+            gh[j] = g3[2 * hd + j] + g3[j] * gh[2 * hd + j]  # n's argument (gh's r part is spent)
+        tanh_into(gh[:hd], g3[2 * hd :], bits[2 * hd :])  # n
+        for j in range(hd):
+            zg = g3[hd + j]
+            hj = (1.0 - zg) * g3[2 * hd + j] + zg * h[r, j]
             h[r, j] = hj
             y[r, j] = _relu(scale[j] * hj + shift[j])
 

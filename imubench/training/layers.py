@@ -296,7 +296,7 @@ class _NumpyLSTMLayer:
 
     def new_state(self, n: int) -> tuple[np.ndarray, ...]:
         h = self.hidden
-        return kernels.empty(n, h), kernels.empty(n, h), kernels.empty(4 * h), kernels.empty(n, h)  # h, c, gates, y
+        return kernels.empty(n, h), kernels.empty(n, h), kernels.lstm_scratch(h), kernels.empty(n, h)  # h, c, gates, y
 
     def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         h, c, gates, y = st
@@ -322,7 +322,7 @@ class _NumpyGRULayer:
 
     def new_state(self, n: int) -> tuple[np.ndarray, ...]:
         h = self.hidden
-        return kernels.empty(n, h), kernels.empty(3 * h), kernels.empty(3 * h), kernels.empty(n, h)  # h, gi, gh, y
+        return kernels.empty(n, h), kernels.gru_scratch(h), kernels.empty(3 * h), kernels.empty(n, h)  # h, gi, gh, y
 
     def __call__(self, x: np.ndarray, st: tuple[np.ndarray, ...]) -> np.ndarray:
         h, gi, gh, y = st
