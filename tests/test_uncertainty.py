@@ -12,6 +12,8 @@ from imubench.results.uncertainty import (
     difference_interval,
     mean_interval,
     rank_groups,
+    replicate_counts,
+    replicate_means,
     resample,
 )
 
@@ -81,6 +83,26 @@ def test_subject_resampling_draws_whole_subjects_with_their_own_trials() -> None
         assert mask.sum() == subjects.count(drawn[0])  # as many as that subject has
     assert len({tuple(b) for b in owner[blocks[:, 0, 0]]}) == 3  # every subject gets drawn
     assert resample(subjects, 10, seed=2)[0].tolist() == resample(subjects, 10, seed=2)[0].tolist()
+
+
+def test_replicate_counts_give_the_means_of_the_drawn_trials() -> None:
+    """The count form of a replicate's pooled mean (two dot products) equals gathering every draw, NaN trials
+    carrying no weight, and each replicate's counts add up to its number of drawn trials."""
+    rng = np.random.default_rng(3)
+    subjects = [f"s{i}" for i in range(6) for _ in range(1 + i % 3)]
+    values, weights = rng.normal(10, 3, len(subjects)), rng.integers(50, 500, len(subjects)).astype(float)
+    values[4] = np.nan
+    idx, used = resample(subjects, n_boot=300, seed=4)
+    counts = replicate_counts(idx, used, len(subjects))
+    assert np.array_equal(counts.sum(axis=1), used.sum(axis=1))
+    w = np.where(np.isfinite(values), weights, 0.0)
+    v = np.where(w > 0, values, 0.0)
+    drawn = np.where(used, w[idx], 0.0)
+    gathered = (v[idx] * drawn).sum(axis=1) / drawn.sum(axis=1)
+    assert np.allclose(replicate_means(values, weights, counts=counts), gathered, rtol=1e-13, atol=0)
+    assert np.array_equal(replicate_means(values, weights, idx, used), replicate_means(values, weights, counts=counts))
+    with pytest.raises(InputError, match="replicates"):
+        replicate_means(values, weights)
 
 
 def test_rank_groups_on_constructed_rows() -> None:

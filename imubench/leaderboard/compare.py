@@ -37,6 +37,7 @@ from imubench.results.uncertainty import (
     Resampling,
     check_options,
     interval_note,
+    replicate_counts,
     replicate_means,
     resample,
 )
@@ -291,7 +292,8 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     subjects = _subjects(ra, ta) if resampling == "subject" else list(ta)
     n_subjects = len({str(r.get("subject")) for r in ra["per_trial"]})
     note = interval_note(resampling, n_subjects)
-    idx, used = resample(subjects, n_boot, seed, resampling) if note != NEEDS_TWO_NOTE else (None, None)
+    drawn = None if note == NEEDS_TWO_NOTE else resample(subjects, n_boot, seed, resampling)
+    counts = None if drawn is None else replicate_counts(*drawn, len(ta))
     segments = [r["segment"] for r in ra["per_segment"]]
     rows = []
     # overall: per-trial pooled means over segments, weighted by valid samples
@@ -306,8 +308,8 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
         mean_b = float(np.nansum(xb * w) / tot) if tot else float("nan")
         row = {"segment": name, "a_mean_deg": mean_a, "b_mean_deg": mean_b, "diff_deg": mean_a - mean_b,
                "ci_low_deg": None, "ci_high_deg": None, "p_value": None, "verdict": NEEDS_TWO_NOTE}  # fmt: skip
-        if idx is not None and used is not None:
-            boots = replicate_means(xa, w, idx, used) - replicate_means(xb, w, idx, used)
+        if counts is not None:
+            boots = replicate_means(xa, w, counts=counts) - replicate_means(xb, w, counts=counts)
             lo, hi = np.percentile(boots, [2.5, 97.5])
             verdict = "A better" if hi < 0 else "B better" if lo > 0 else "no significant difference"
             row.update(ci_low_deg=float(lo), ci_high_deg=float(hi), verdict=verdict,

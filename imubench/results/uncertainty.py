@@ -124,12 +124,27 @@ def _clean(values: ArrayLike, weights: ArrayLike) -> tuple[NDArray[np.float64], 
     return np.where(w > 0, v, 0.0), w
 
 
-def replicate_means(values: ArrayLike, weights: ArrayLike, idx: NDArray[np.intp], used: NDArray[np.bool_]
+def replicate_counts(idx: NDArray[np.intp], used: NDArray[np.bool_], n_trials: int) -> NDArray[np.float64]:
+    """How often each of ``n_trials`` trials is drawn in each replicate of :func:`resample`: ``(n_boot, N)``."""
+    n_boot = idx.shape[0]
+    flat = (np.arange(n_boot)[:, None] * n_trials + idx)[used]
+    return np.bincount(flat, minlength=n_boot * n_trials).reshape(n_boot, n_trials).astype(np.float64)
+
+
+def replicate_means(values: ArrayLike, weights: ArrayLike, idx: NDArray[np.intp] | None = None,
+                    used: NDArray[np.bool_] | None = None, *, counts: NDArray[np.float64] | None = None,
                     ) -> NDArray[np.float64]:  # fmt: skip
-    """Pooled mean of ``values`` ``(N,)`` weighted by ``weights`` ``(N,)`` in each replicate: ``(n_boot,)``."""
+    """Pooled mean of ``values`` ``(N,)`` weighted by ``weights`` ``(N,)`` in each replicate: ``(n_boot,)``.
+
+    The replicates are :func:`resample`'s ``(idx, used)``, or their ``counts`` (:func:`replicate_counts`), which
+    rows scored on the same trials share: a replicate's mean is then two dot products over the trials instead of
+    a gather over every draw (the leaderboard's rank groups took seconds per page that way)."""
     v, w = _clean(values, weights)
-    wi = np.where(used, w[idx], 0.0)
-    return (v[idx] * wi).sum(axis=1) / np.maximum(wi.sum(axis=1), 1e-300)
+    if counts is None:
+        if idx is None or used is None:
+            raise InputError("replicate_means needs the replicates: (idx, used) from resample, or their counts")
+        counts = replicate_counts(idx, used, v.size)
+    return (counts @ (v * w)) / np.maximum(counts @ w, 1e-300)
 
 
 def _pooled(values: ArrayLike, weights: ArrayLike) -> float:
@@ -179,8 +194,8 @@ def difference_interval(a: ArrayLike, b: ArrayLike, weights: ArrayLike, subjects
     none = _no_interval(estimate, resampling, n_subjects, va.size, n_boot)
     if none is not None:
         return none
-    idx, used = resample(subjects, n_boot, seed, resampling)
-    boots = replicate_means(va, w, idx, used) - replicate_means(vb, w, idx, used)
+    counts = replicate_counts(*resample(subjects, n_boot, seed, resampling), va.size)
+    boots = replicate_means(va, w, counts=counts) - replicate_means(vb, w, counts=counts)
     return _interval(estimate, boots, resampling, n_subjects, va.size, n_boot)
 
 
@@ -212,8 +227,8 @@ def rank_groups(values: ArrayLike, weights: ArrayLike, subjects: Sequence[str], 
     if resampling == "subject" and n_subjects < 2:
         alone = [Interval(m, None, None, resampling, n_subjects, n, n_boot, NEEDS_TWO_NOTE) for m in means]
         return RankGroups([None] * len(v), [None] * len(v), alone, NEEDS_TWO_NOTE)
-    idx, used = resample(subjects, n_boot, seed, resampling)
-    boots = [replicate_means(v[r], w[r], idx, used) for r in range(len(v))]
+    counts = replicate_counts(*resample(subjects, n_boot, seed, resampling), n)
+    boots = [replicate_means(v[r], w[r], counts=counts) for r in range(len(v))]
     own = [_interval(means[r], boots[r], resampling, n_subjects, n, n_boot) for r in range(len(v))]
     order = sorted(range(len(v)), key=lambda r: (np.isnan(means[r]), means[r]))
     groups: list[int | None] = [None] * len(v)
