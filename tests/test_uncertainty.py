@@ -99,10 +99,7 @@ def test_replicate_counts_give_the_means_of_the_drawn_trials() -> None:
     v = np.where(w > 0, values, 0.0)
     drawn = np.where(used, w[idx], 0.0)
     gathered = (v[idx] * drawn).sum(axis=1) / drawn.sum(axis=1)
-    assert np.allclose(replicate_means(values, weights, counts=counts), gathered, rtol=1e-13, atol=0)
-    assert np.array_equal(replicate_means(values, weights, idx, used), replicate_means(values, weights, counts=counts))
-    with pytest.raises(InputError, match="replicates"):
-        replicate_means(values, weights)
+    assert np.allclose(replicate_means(values, weights, counts), gathered, rtol=1e-13, atol=0)
 
 
 def test_rank_groups_on_constructed_rows() -> None:

@@ -309,7 +309,7 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
         row = {"segment": name, "a_mean_deg": mean_a, "b_mean_deg": mean_b, "diff_deg": mean_a - mean_b,
                "ci_low_deg": None, "ci_high_deg": None, "p_value": None, "verdict": NEEDS_TWO_NOTE}  # fmt: skip
         if counts is not None:
-            boots = replicate_means(xa, w, counts=counts) - replicate_means(xb, w, counts=counts)
+            boots = replicate_means(xa, w, counts) - replicate_means(xb, w, counts)
             lo, hi = np.percentile(boots, [2.5, 97.5])
             verdict = "A better" if hi < 0 else "B better" if lo > 0 else "no significant difference"
             row.update(ci_low_deg=float(lo), ci_high_deg=float(hi), verdict=verdict,

@@ -131,19 +131,13 @@ def replicate_counts(idx: NDArray[np.intp], used: NDArray[np.bool_], n_trials: i
     return np.bincount(flat, minlength=n_boot * n_trials).reshape(n_boot, n_trials).astype(np.float64)
 
 
-def replicate_means(values: ArrayLike, weights: ArrayLike, idx: NDArray[np.intp] | None = None,
-                    used: NDArray[np.bool_] | None = None, *, counts: NDArray[np.float64] | None = None,
-                    ) -> NDArray[np.float64]:  # fmt: skip
+def replicate_means(values: ArrayLike, weights: ArrayLike, counts: NDArray[np.float64]) -> NDArray[np.float64]:
     """Pooled mean of ``values`` ``(N,)`` weighted by ``weights`` ``(N,)`` in each replicate: ``(n_boot,)``.
 
-    The replicates are :func:`resample`'s ``(idx, used)``, or their ``counts`` (:func:`replicate_counts`), which
-    rows scored on the same trials share: a replicate's mean is then two dot products over the trials instead of
-    a gather over every draw (the leaderboard's rank groups took seconds per page that way)."""
+    ``counts`` are the replicates as :func:`replicate_counts` gives them, shared by every row scored on the same
+    trials: a replicate's mean is two dot products over the trials, not a gather over every draw (the
+    leaderboard's rank groups took seconds per page that way)."""
     v, w = _clean(values, weights)
-    if counts is None:
-        if idx is None or used is None:
-            raise InputError("replicate_means needs the replicates: (idx, used) from resample, or their counts")
-        counts = replicate_counts(idx, used, v.size)
     return (counts @ (v * w)) / np.maximum(counts @ w, 1e-300)
 
 
@@ -175,8 +169,8 @@ def mean_interval(values: ArrayLike, weights: ArrayLike, subjects: Sequence[str]
     none = _no_interval(estimate, resampling, n_subjects, v.size, n_boot)
     if none is not None:
         return none
-    idx, used = resample(subjects, n_boot, seed, resampling)
-    return _interval(estimate, replicate_means(v, weights, idx, used), resampling, n_subjects, v.size, n_boot)
+    counts = replicate_counts(*resample(subjects, n_boot, seed, resampling), v.size)
+    return _interval(estimate, replicate_means(v, weights, counts), resampling, n_subjects, v.size, n_boot)
 
 
 def difference_interval(a: ArrayLike, b: ArrayLike, weights: ArrayLike, subjects: Sequence[str],
@@ -195,7 +189,7 @@ def difference_interval(a: ArrayLike, b: ArrayLike, weights: ArrayLike, subjects
     if none is not None:
         return none
     counts = replicate_counts(*resample(subjects, n_boot, seed, resampling), va.size)
-    boots = replicate_means(va, w, counts=counts) - replicate_means(vb, w, counts=counts)
+    boots = replicate_means(va, w, counts) - replicate_means(vb, w, counts)
     return _interval(estimate, boots, resampling, n_subjects, va.size, n_boot)
 
 
@@ -228,7 +222,7 @@ def rank_groups(values: ArrayLike, weights: ArrayLike, subjects: Sequence[str], 
         alone = [Interval(m, None, None, resampling, n_subjects, n, n_boot, NEEDS_TWO_NOTE) for m in means]
         return RankGroups([None] * len(v), [None] * len(v), alone, NEEDS_TWO_NOTE)
     counts = replicate_counts(*resample(subjects, n_boot, seed, resampling), n)
-    boots = [replicate_means(v[r], w[r], counts=counts) for r in range(len(v))]
+    boots = [replicate_means(v[r], w[r], counts) for r in range(len(v))]
     own = [_interval(means[r], boots[r], resampling, n_subjects, n, n_boot) for r in range(len(v))]
     order = sorted(range(len(v)), key=lambda r: (np.isnan(means[r]), means[r]))
     groups: list[int | None] = [None] * len(v)
