@@ -83,7 +83,9 @@ def slow_offset_sequence(y, offset, dt, tau, num, den, slow):  # pragma: no cove
         _slow_row(y[t], offset, dt[t], tau, num, den, slow[t])
 
 
-@njit(cache=True, inline="always")
+# The two helpers below are compiled once and called, not inlined: both feedback loops share them, and one
+# inlined copy of the Madgwick update in each loop made those two kernels 35 % of the suite's first compile.
+@njit(cache=True)
 def _filter_then_features(q, acc, gyr, mag, dt, beta, use_mag, q_f, feat):  # pragma: no cover - compiled
     """One Madgwick MARG step of every segment's state ``q`` ``(S, 4)`` into ``q_f`` (the kernel of
     :mod:`baselines.filters.madgwick`, no band, no compat), then the network's features ``(S, 15)``."""
@@ -94,7 +96,7 @@ def _filter_then_features(q, acc, gyr, mag, dt, beta, use_mag, q_f, feat):  # pr
     kernels.cff_features(acc, gyr, mag, q_f, feat)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _corrections(q_f, r, max_angle, offset, q, o, out):  # pragma: no cover - compiled
     """The new state ``q = q_f ⊗ exp(max_angle · tanh(r[:, :3] / max_angle))`` per segment (``max_angle`` rad;
     ``<= 0``: unbounded), and the estimate ``out``: ``q ⊗ exp(offset + r[:, 3:])`` with an output path (``r``
@@ -106,7 +108,9 @@ def _corrections(q_f, r, max_angle, offset, q, o, out):  # pragma: no cover - co
             o[s, k] = r[s, k]
     kernels.correct(q_f, o, q)
     if offset.shape[0] == 0:
-        out[:] = q
+        for s in range(q.shape[0]):  # a loop, not ``out[:] = q``: its broadcast check compiles string formatting
+            for k in range(4):
+                out[s, k] = q[s, k]
         return
     for s in range(r.shape[0]):
         for k in range(3):
@@ -116,17 +120,20 @@ def _corrections(q_f, r, max_angle, offset, q, o, out):  # pragma: no cover - co
 
 @njit(cache=True)
 def feedback_lstm(acc, gyr, mag, dt, beta, use_mag, max_angle, offset, q, dense_wt, dense_b, wt, b, h, c, gates,
-                  scale, shift, head_wt, head_b, q_f, feat, z, y, r, o, out):  # fmt: skip  # pragma: no cover
+                  scale, shift, head_wt, head_b, q_f, feat, feat_row, z, y, r, r_row, o,
+                  out):  # fmt: skip  # pragma: no cover
     """LSTM-MG-feedback over ``T`` samples (``acc, gyr, mag`` ``(T, S, 3)``, ``dt`` ``(T,)`` s) from the state ``q``
     ``(S, 4)``, ``h``, ``c`` ``(1, H)`` (updated in place) into ``out`` ``(T, S, 4)``: the filter steps from the
     last state, the dense layer, the LSTM cell (+ batch norm, ReLU) and the head give each segment's outputs ``r``
     ``(S, 3 or 6)``, and :func:`_corrections` makes the next state and the estimate. Scratch: ``q_f`` ``(S, 4)``,
-    ``feat`` ``(S, 15)``, ``z``, ``y`` ``(1, H)``, ``gates`` (``lstm_scratch(H)``), ``o`` ``(S, 3)``."""
+    ``feat`` ``(S, 15)`` and ``feat_row``, the same memory as ``(1, S * 15)``, ``z``, ``y`` ``(1, H)``, ``gates``
+    (``lstm_scratch(H)``), ``o`` ``(S, 3)``, and ``r_row`` is ``r`` as one row (views made by the caller: a
+    reshape here would compile numba's shape-error formatting into the loop)."""
     for t in range(acc.shape[0]):
         _filter_then_features(q, acc[t], gyr[t], mag[t], dt[t], beta, use_mag, q_f, feat)
-        kernels.linear(dense_wt, dense_b, feat.reshape(1, feat.size), z, True)
+        kernels.linear(dense_wt, dense_b, feat_row, z, True)
         kernels.lstm_layer(wt, b, z, h, c, gates, scale, shift, y)
-        kernels.linear(head_wt, head_b, y, r.reshape(1, r.size), False)
+        kernels.linear(head_wt, head_b, y, r_row, False)
         _corrections(q_f, r, max_angle, offset, q, o, out[t])
 
 

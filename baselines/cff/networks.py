@@ -490,7 +490,8 @@ class FeedbackStepper:
             dense, layer, head = self.blocks
             h, c, gates, y = self._state
             cff_kernels.feedback_lstm(*common, dense.wt, dense.b, layer.wt, layer.b, h, c, gates, layer.scale,
-                                      layer.shift, head.wt, head.b, self._q_f, self._feat, self._z, y, self._r,
+                                      layer.shift, head.wt, head.b, self._q_f, self._feat,
+                                      self._feat.reshape(1, -1), self._z, y, self._r, self._r.reshape(1, -1),
                                       self._o, out)  # fmt: skip
         else:
             gc1, gc2, gru, head = self.blocks
