@@ -250,7 +250,9 @@ class TorchEstimator(BaseEstimator):
         With a numpy stepper, a fresh one runs the trial in its ``sequence`` form (compiled loops over time, the
         step's arithmetic at every sample); otherwise the torch module runs the whole trial at once.
         """
-        dt_arr = np.broadcast_to(np.asarray(dt, dtype=np.float64), (np.shape(acc)[0],))
+        # A writable copy, not broadcast_to's read-only view: numba compiles every kernel once more for a read-only
+        # array, and the streaming path passes writable ones.
+        dt_arr = np.array(np.broadcast_to(np.asarray(dt, dtype=np.float64), (np.shape(acc)[0],)))
         mag_in = mag if self._use_mag else np.zeros_like(acc)
         extra = self.prepare(acc, gyr, mag_in, dt_arr)
         make = getattr(self._module, "numpy_stepper", None)
