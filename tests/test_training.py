@@ -29,7 +29,7 @@ from imubench.training.augment import (
 from imubench.training.config import recipe
 from imubench.training.data import TrialTensors, collate, cut_windows, load_split
 from imubench.training.layers import Dense, GraphConv, NormAct, Recurrent
-from imubench.training.loop import make_optimizer, train_step
+from imubench.training.loop import carried_steps, make_optimizer, train_step
 from imubench.training.losses import LOSSES, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
 
@@ -120,6 +120,80 @@ def test_micro_batches_accumulate_the_whole_batch_gradient(small):
         loss, n = train_step(module, opt, items, qad_loss, lr=0.0, clip_value=1e9, micro_batch=micro)
         grads.append(torch.cat([p.grad.flatten() for p in module.parameters() if p.grad is not None]))
     assert torch.allclose(grads[0], grads[1], atol=1e-6)
+
+
+def _eval_module(name, small, seed=0):
+    torch.manual_seed(seed)
+    return imubench.make_estimator(name, hidden=4).build_module(small.segments, TrainConfig()).eval()
+
+
+@pytest.mark.parametrize("name", ["lstm", "comp-gru"])
+def test_carried_windows_equal_the_whole_trial_step_when_one_window_holds_the_trial(name, small):
+    """carry_state: a window as long as the batch is one ordinary optimizer step (same loss, same gradient)."""
+    items = load_split(small, "train")[:3]
+    grads = []
+    for carried in (False, True):
+        module = _eval_module(name, small)
+        opt = torch.optim.SGD(module.parameters(), lr=0.0)
+        if carried:
+            loss, n, steps = carried_steps(module, opt, items, 10**6, qad_loss, lambda i: 0.0, 1e9)
+            assert steps == 1
+        else:
+            loss, n = train_step(module, opt, items, qad_loss, lr=0.0, clip_value=1e9)
+        grads.append(torch.cat([p.grad.flatten() for p in module.parameters() if p.grad is not None]))
+        losses = (losses, loss) if carried else loss
+    assert losses[1] == pytest.approx(losses[0], rel=1e-6)
+    assert torch.allclose(grads[0], grads[1], atol=1e-7)
+
+
+def test_carried_windows_carry_the_state_and_cut_its_gradient(small):
+    """carry_state: one step per window, in order; each window's forward starts from the last window's end
+    state (so its outputs are the whole-trial outputs), and no gradient flows back across a window."""
+    items = load_split(small, "train")[:2]
+    module = _eval_module("lstm", small)
+    seen = []
+    original = module.forward
+
+    def spy(inputs, state):
+        seen.append(state)
+        return original(inputs, state)
+
+    module.forward = spy
+    opt = torch.optim.SGD(module.parameters(), lr=0.0)
+    t = collate(items).n_steps
+    lrs = []
+    _, n, steps = carried_steps(module, opt, items, 40, qad_loss, lambda i: lrs.append(i) or 0.0, 1e9)
+    assert steps == math.ceil(t / 40) == len(seen) and lrs == list(range(steps))
+    assert seen[0] is None and all(s is not None for s in seen[1:])
+    assert all(not x.requires_grad for s in seen[1:] for x in torch.utils._pytree.tree_leaves(s)
+               if isinstance(x, torch.Tensor))  # fmt: skip
+    module.forward = original
+    with torch.no_grad():  # the carried outputs are the whole-trial outputs, window after window
+        whole, _ = module(collate(items).inputs, None)
+        state, parts = None, []
+        for start in range(0, t, 40):
+            pred, state = module(collate(items).window(start, start + 40).inputs, state)
+            parts.append(pred)
+    assert torch.allclose(torch.cat(parts, dim=1), whole, atol=1e-5)
+    assert n == collate(items).n_valid
+
+
+def test_carry_state_needs_a_window_and_no_micro_batch(small, tmp_path):
+    with pytest.raises(ProblemsError, match="carry_state needs a window"):
+        TrainConfig(carry_state=True)
+    with pytest.raises(ProblemsError, match="carry_state must be true or false"):
+        TrainConfig(window=50, carry_state="yes")
+    with pytest.raises(InputError, match="micro_batch and carry_state"):
+        train("lstm", small, TrainConfig(window=50, carry_state=True), out_dir=tmp_path, micro_batch=2, log=None)
+
+
+def test_carry_state_trains_and_is_recorded_in_the_command(small, tmp_path):
+    cfg = TrainConfig(epochs=1, batch_size=8, window=40, carry_state=True)
+    out = train("lstm", small, cfg, out_dir=tmp_path, model_params={"hidden": 4}, log=None)
+    training = out.provenance["training"]
+    assert "--set carry_state=True" in out.provenance["command"] and "--window 40" in out.provenance["command"]
+    assert training["optimizer_steps"] > training["epochs_run"] * math.ceil(len(small.split("train")) / 8)
+    assert math.isfinite(training["best_val_qad_deg"])
 
 
 # --- layers: every hidden layer is followed by batch norm, ReLU and dropout ------------------------------------

@@ -27,7 +27,10 @@ class TrainConfig:
     """One training recipe (see the module docstring for where each default comes from).
 
     ``window=None`` trains on full trajectories; an integer cuts every trial into consecutive windows of that
-    many samples (each window starts from a fresh recurrent state and a TRIAD orientation). ``warmup_epochs``
+    many samples (each window starts from a fresh recurrent state and a TRIAD orientation). ``carry_state`` (with a
+    window) instead runs each batch of whole trials window by window, one optimizer step per window, and carries
+    the recurrent state from a window to the next with its gradient cut (truncated back-propagation through time):
+    as many steps as windows, but the network learns to carry what it knows across a whole trial. ``warmup_epochs``
     is the linear warmup before the cosine decay (the paper does not give its length). The ``noise_*``,
     ``*_dropout`` and ``rotation_offset_deg`` values are the augmentation strengths reached in the last epoch.
     """
@@ -35,6 +38,7 @@ class TrainConfig:
     epochs: int = 25
     batch_size: int = 64
     window: int | None = None
+    carry_state: bool = False
     loss: str = "qad"
     output: str = "quat"
     use_magnetometer: bool = True
@@ -61,6 +65,11 @@ class TrainConfig:
                 problems.append(f"{name} must be a positive integer, got {value!r}")
         if self.window is not None and (not isinstance(self.window, int) or self.window < 1):
             problems.append(f"window must be None (full trajectories) or a positive integer, got {self.window!r}")
+        if not isinstance(self.carry_state, bool):
+            problems.append(f"carry_state must be true or false, got {self.carry_state!r}")
+        elif self.carry_state and self.window is None:
+            problems.append("carry_state needs a window (the length of each truncated back-propagation step); "
+                            "full trajectories carry their state already")  # fmt: skip
         if self.loss not in LOSSES:
             problems.append(f"loss must be one of {LOSSES}, got {self.loss!r}")
         if self.output not in OUTPUTS:

@@ -80,6 +80,26 @@ class Batch:
     def n_valid(self) -> int:
         return int(self.target_valid.sum())
 
+    @property
+    def n_steps(self) -> int:
+        return int(self.target.shape[1])
+
+    def window(self, start: int, stop: int) -> Batch:
+        """Time steps ``[start, stop)`` of every trial of the batch (views, not copies)."""
+        return Batch(inputs={k: v[:, start:stop] for k, v in self.inputs.items()}, target=self.target[:, start:stop],
+                     target_valid=self.target_valid[:, start:stop], ids=self.ids)  # fmt: skip
+
+
+def detach_state(state: Any) -> Any:
+    """A recurrent state (tensors in any nesting of dicts, tuples and lists) cut from the graph that made it."""
+    if isinstance(state, Tensor):
+        return state.detach()
+    if isinstance(state, dict):
+        return {k: detach_state(v) for k, v in state.items()}
+    if isinstance(state, tuple | list):
+        return type(state)(detach_state(v) for v in state)
+    return state
+
 
 def collate(trials: Sequence[TrialTensors]) -> Batch:
     """Pad ``trials`` to the longest; padded steps have ``valid=False``, ``dt`` of the last real step."""

@@ -35,7 +35,7 @@ from imubench.results.identity import split_record
 from imubench.training.augment import augment, strength
 from imubench.training.command import training_command
 from imubench.training.config import DEFAULT_RECIPE, RECIPES, TrainConfig, nearest_recipe, recipe
-from imubench.training.data import TrialTensors, batch_groups, batches, collate, cut_windows, load_split
+from imubench.training.data import TrialTensors, batch_groups, batches, collate, cut_windows, detach_state, load_split
 from imubench.training.estimator import TorchEstimator
 from imubench.training.losses import get_loss, qad_loss
 from imubench.training.schedule import cosine_warmup_lr
@@ -98,6 +98,33 @@ def _loss_terms(module: torch.nn.Module, batch: Any, loss_fn: Callable[..., torc
                 ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     pred, _ = module(batch.inputs, None)
     return loss_fn(pred, batch.target, batch.target_valid), qad_loss(pred.detach(), batch.target, batch.target_valid)
+
+
+def carried_steps(module: torch.nn.Module, optimizer: torch.optim.Optimizer, items: list[TrialTensors],
+                  window: int, loss_fn: Callable[..., torch.Tensor], lr_at: Callable[[int], float],
+                  clip_value: float) -> tuple[float, int, int]:  # fmt: skip
+    """Truncated back-propagation through time over one batch of whole trials: one optimizer step per ``window``
+    samples, in order, each starting from the state the last one ended in (its gradient cut). ``lr_at(i)`` is the
+    learning rate of the batch's step ``i``. Returns ``(mean loss over the scored samples, scored samples, steps)``."""
+    batch = collate(items)
+    starts = [s for s in range(0, batch.n_steps, window) if batch.window(s, s + window).n_valid > 0]
+    state, loss_sum, total = None, 0.0, 0
+    for i, start in enumerate(starts):
+        part = batch.window(start, start + window)
+        for group in optimizer.param_groups:
+            group["lr"] = lr_at(i)
+        optimizer.zero_grad(set_to_none=True)
+        pred, state = module(part.inputs, state)
+        loss = loss_fn(pred, part.target, part.target_valid)
+        loss.backward()
+        torch.nn.utils.clip_grad_value_(module.parameters(), clip_value)
+        optimizer.step()
+        state = detach_state(state)
+        loss_sum += loss.item() * part.n_valid
+        total += part.n_valid
+        if not math.isfinite(loss_sum):
+            raise FloatingPointError(f"training loss became {loss.item()} at window {i + 1} of batch {batch.ids[:3]}")
+    return loss_sum / max(total, 1), total, len(starts)
 
 
 def evaluate_split(module: torch.nn.Module, items: list[TrialTensors], config: TrainConfig
@@ -228,6 +255,8 @@ def train(
     if micro_batch is not None and (isinstance(micro_batch, bool) or not isinstance(micro_batch, int)
                                     or micro_batch < 1):  # fmt: skip
         raise InputError(f"micro_batch must be a positive number of trials per chunk, got {micro_batch!r}")
+    if micro_batch is not None and config.carry_state:
+        raise InputError("micro_batch and carry_state do not combine: a carried state belongs to its whole batch")
     if resume and force:
         raise InputError("--resume continues a run and --force starts it over: give one of them")
     say = log or (lambda _msg: None)
@@ -282,8 +311,13 @@ def train(
     val_items = [_with_extra(est, t) for t in _split(ds, "val", config.use_magnetometer)]
     say(f"loaded {len(train_trials)} train / {len(val_items)} val trials of {ds.name} in "
         f"{time.perf_counter() - t_load:.1f} s")  # fmt: skip
-    n_windows = len(cut_windows(train_trials, config.window))
-    steps_per_epoch = math.ceil(n_windows / config.batch_size)
+    if config.carry_state:
+        # Batches of whole trials, one step per window of the batch's longest trial: the count depends on the
+        # shuffle, so the schedule follows each epoch's own count (below) and this is the unshuffled one.
+        steps_per_epoch = sum(math.ceil(max(t.n_samples for t in g) / config.window)
+                              for g in batch_groups(train_trials, config.batch_size))  # fmt: skip
+    else:
+        steps_per_epoch = math.ceil(len(cut_windows(train_trials, config.window)) / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
     warmup_steps = max(1, round(config.warmup_epochs * steps_per_epoch)) if config.warmup_epochs > 0 else 0
 
@@ -332,9 +366,27 @@ def train(
         torch.manual_seed(config.seed * 100_003 + epoch)
         gen = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
         level = strength(epoch, config.epochs) if config.augment else 0.0
-        items = cut_windows([_with_extra(est, augment(t, config, level, gen)) for t in train_trials], config.window)
+        trials = [_with_extra(est, augment(t, config, level, gen)) for t in train_trials]
         module.train()
         train_loss = train_weight = 0.0
+        if config.carry_state:
+            groups = batch_groups(trials, config.batch_size, generator=gen)
+            n_epoch = sum(math.ceil(max(t.n_samples for t in g) / config.window) for g in groups)
+            done = 0
+            for group in groups:
+                # The schedule's position: this epoch's own step count mapped onto the nominal one.
+                def lr_at(i: int, first: int = done, e: int = epoch, n: int = n_epoch) -> float:
+                    return cosine_warmup_lr((e + (first + i) / n) * steps_per_epoch, total_steps, warmup_steps,
+                                            config.lr, config.lr_min)  # fmt: skip
+
+                loss_value, n_valid, n_steps = carried_steps(module, optimizer, group, config.window, loss_fn, lr_at,
+                                                             config.clip_value)  # fmt: skip
+                lr = lr_at(n_steps - 1)
+                done += n_steps
+                step += n_steps
+                train_loss += loss_value * n_valid
+                train_weight += n_valid
+        items = [] if config.carry_state else cut_windows(trials, config.window)
         for chunk in batch_groups(items, config.batch_size, generator=gen):
             lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
             loss_value, n_valid = train_step(module, optimizer, chunk, loss_fn, lr, config.clip_value, micro_batch)
