@@ -131,7 +131,7 @@ def _eval_module(name, small, seed=0):
 def test_carried_windows_equal_the_whole_trial_step_when_one_window_holds_the_trial(name, small):
     """carry_state: a window as long as the batch is one ordinary optimizer step (same loss, same gradient)."""
     items = load_split(small, "train")[:3]
-    grads = []
+    grads, losses = [], []
     for carried in (False, True):
         module = _eval_module(name, small)
         opt = torch.optim.SGD(module.parameters(), lr=0.0)
@@ -141,7 +141,7 @@ def test_carried_windows_equal_the_whole_trial_step_when_one_window_holds_the_tr
         else:
             loss, n = train_step(module, opt, items, qad_loss, lr=0.0, clip_value=1e9)
         grads.append(torch.cat([p.grad.flatten() for p in module.parameters() if p.grad is not None]))
-        losses = (losses, loss) if carried else loss
+        losses.append(loss)
     assert losses[1] == pytest.approx(losses[0], rel=1e-6)
     assert torch.allclose(grads[0], grads[1], atol=1e-7)
 
@@ -176,6 +176,15 @@ def test_carried_windows_carry_the_state_and_cut_its_gradient(small):
             parts.append(pred)
     assert torch.allclose(torch.cat(parts, dim=1), whole, atol=1e-5)
     assert n == collate(items).n_valid
+
+
+def test_carried_windows_leave_out_a_one_sample_tail(small):
+    """A last window of one real sample (batch norm cannot normalise it in training) is skipped, not a crash."""
+    items = load_split(small, "train")[:1]
+    module = imubench.make_estimator("lstm", hidden=4).build_module(small.segments, TrainConfig()).train()
+    opt = torch.optim.SGD(module.parameters(), lr=0.0)
+    _, n, steps = carried_steps(module, opt, items, items[0].n_samples - 1, qad_loss, lambda i: 0.0, 1e9)
+    assert steps == 1 and n == int(torch.isfinite(items[0].quat[:-1]).all(-1).sum())
 
 
 def test_carry_state_needs_a_window_and_no_micro_batch(small, tmp_path):

@@ -107,7 +107,13 @@ def carried_steps(module: torch.nn.Module, optimizer: torch.optim.Optimizer, ite
     samples, in order, each starting from the state the last one ended in (its gradient cut). ``lr_at(i)`` is the
     learning rate of the batch's step ``i``. Returns ``(mean loss over the scored samples, scored samples, steps)``."""
     batch = collate(items)
-    starts = [s for s in range(0, batch.n_steps, window) if batch.window(s, s + window).n_valid > 0]
+    # A window needs a scored sample and two real ones (batch norm's statistics): the tail of the longest trial
+    # can hold a single sample, which is then left out (nothing follows it to carry its state to).
+    starts = [
+        s
+        for s in range(0, batch.n_steps, window)
+        if batch.window(s, s + window).n_valid > 0 and int(batch.inputs["valid"][:, s : s + window].sum()) > 1
+    ]
     state, loss_sum, total = None, 0.0, 0
     for i, start in enumerate(starts):
         part = batch.window(start, start + window)
