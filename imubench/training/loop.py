@@ -354,7 +354,8 @@ def train(
 
     n_params = sum(p.numel() for p in module.parameters())
     say(f"training {model} ({n_params} parameters) on {ds.name} [{ds.sha256[:12]}]: {config.epochs} epochs x "
-        f"{steps_per_epoch} steps, batch {config.batch_size}, window {config.window or 'full'}, loss {config.loss}, "
+        f"{steps_per_epoch} steps, batch {config.batch_size}, window {config.window or 'full'}"
+        f"{' (state carried across windows)' if config.carry_state else ''}, loss {config.loss}, "
         f"output {config.output}, magnetometer {'on' if config.use_magnetometer else 'off'}, "
         f"augment {'on' if config.augment else 'off'}")  # fmt: skip
     t0 = time.perf_counter()
