@@ -196,6 +196,20 @@ def test_carry_state_needs_a_window_and_no_micro_batch(small, tmp_path):
         train("lstm", small, TrainConfig(window=50, carry_state=True), out_dir=tmp_path, micro_batch=2, log=None)
 
 
+def test_a_field_added_later_leaves_earlier_records_and_run_keys_as_they_were():
+    """carry_state (added after weights shipped) is left out of a recipe's dict at its default, so a shipped
+    provenance's recipe, an earlier checkpoint's recipe and the run-folder keys derived from them are unchanged."""
+    from imubench.training.config import ADDED_FIELDS
+
+    prov = load_weights(imubench.make_estimator("lstm").weights_for("synth-mtwawinda"))[1]
+    assert not set(ADDED_FIELDS) & set(prov["recipe"])  # written before the field existed
+    assert TrainConfig.from_dict(prov["recipe"]).to_dict() == prov["recipe"]
+    assert "carry_state" not in recipe("cpu").to_dict()
+    carried = recipe("cpu", window=200, carry_state=True)
+    assert carried.to_dict()["carry_state"] is True and carried.key() != recipe("cpu", window=200).key()
+    assert carried.differences(recipe("cpu")) == {"window": 200, "carry_state": True}
+
+
 def test_carry_state_trains_and_is_recorded_in_the_command(small, tmp_path):
     cfg = TrainConfig(epochs=1, batch_size=8, window=40, carry_state=True)
     out = train("lstm", small, cfg, out_dir=tmp_path, model_params={"hidden": 4}, log=None)

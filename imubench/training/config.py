@@ -22,6 +22,11 @@ LOSSES = ("qad", "qdist", "mse", "relqad")
 OUTPUTS = ("quat", "6d", "euler")
 
 
+#: Recipe fields added after weights were first shipped. Each one's default is the behaviour before it existed, and
+#: ``to_dict`` leaves it out at that default (see :meth:`TrainConfig.to_dict`).
+ADDED_FIELDS = ("carry_state",)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training recipe (see the module docstring for where each default comes from).
@@ -89,7 +94,11 @@ class TrainConfig:
             raise ProblemsError(problems, "training recipe")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Every field, except a field added later (:data:`ADDED_FIELDS`) while it holds its default: so the records,
+        checkpoints and run-folder keys of earlier runs stay equal to what the same recipe gives now."""
+        d = dataclasses.asdict(self)
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        return {k: v for k, v in d.items() if k not in ADDED_FIELDS or v != defaults[k]}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
@@ -107,8 +116,8 @@ class TrainConfig:
 
     def differences(self, base: TrainConfig) -> dict[str, Any]:
         """The fields whose value differs from ``base``'s, as ``{name: value}``."""
-        other = base.to_dict()
-        return {k: v for k, v in self.to_dict().items() if other[k] != v}
+        names = [f.name for f in dataclasses.fields(self)]
+        return {k: getattr(self, k) for k in names if getattr(self, k) != getattr(base, k)}
 
     def key(self) -> str:
         """Short stable hash of the recipe (names run directories)."""
