@@ -470,8 +470,6 @@ class FeedbackStepper:
         self._q: np.ndarray | None = None  # None until the first sample (its TRIAD start)
         self._q_f, self._feat = kernels.empty(s, 4), kernels.empty(s, CHANNELS)
         self._r, self._o = kernels.empty(s, module.width), kernels.empty(s, 3)
-        # The same memory as single rows, for the LSTM's dense layer and head (views of fresh C arrays).
-        self._feat_row, self._r_row = self._feat.reshape(1, -1), self._r.reshape(1, -1)
         if self.kind == "lstm":
             dense, layer, _ = blocks
             self._z, self._state = kernels.empty(1, dense.n_out), layer.new_state(1)  # h, c, gates, y
@@ -491,9 +489,12 @@ class FeedbackStepper:
         if self.kind == "lstm":
             dense, layer, head = self.blocks
             h, c, gates, y = self._state
+            # The one-row views are made at each call, not kept: an unpickled stepper's copies of kept views would no
+            # longer share memory with the arrays they view (the kernel would read stale features).
             cff_kernels.feedback_lstm(*common, dense.wt, dense.b, layer.wt, layer.b, h, c, gates, layer.scale,
-                                      layer.shift, head.wt, head.b, self._q_f, self._feat, self._feat_row,
-                                      self._z, y, self._r, self._r_row, self._o, out)  # fmt: skip
+                                      layer.shift, head.wt, head.b, self._q_f, self._feat,
+                                      self._feat.reshape(1, -1), self._z, y, self._r, self._r.reshape(1, -1),
+                                      self._o, out)  # fmt: skip
         else:
             gc1, gc2, gru, head = self.blocks
             h, gi, gh, y = self._state
