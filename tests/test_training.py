@@ -165,8 +165,15 @@ def test_carried_windows_carry_the_state_and_cut_its_gradient(small):
     _, n, steps = carried_steps(module, opt, items, 40, qad_loss, lambda i: lrs.append(i) or 0.0, 1e9)
     assert steps == math.ceil(t / 40) == len(seen) and lrs == list(range(steps))
     assert seen[0] is None and all(s is not None for s in seen[1:])
-    assert all(not x.requires_grad for s in seen[1:] for x in torch.utils._pytree.tree_leaves(s)
-               if isinstance(x, torch.Tensor))  # fmt: skip
+
+    def tensors(state):  # every tensor of a nested state (dicts, tuples, lists)
+        if isinstance(state, torch.Tensor):
+            yield state
+        elif isinstance(state, dict | tuple | list):
+            for v in state.values() if isinstance(state, dict) else state:
+                yield from tensors(v)
+
+    assert all(list(tensors(s)) and not any(x.requires_grad for x in tensors(s)) for s in seen[1:])
     module.forward = original
     with torch.no_grad():  # the carried outputs are the whole-trial outputs, window after window
         whole, _ = module(collate(items).inputs, None)

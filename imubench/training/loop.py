@@ -100,6 +100,12 @@ def _loss_terms(module: torch.nn.Module, batch: Any, loss_fn: Callable[..., torc
     return loss_fn(pred, batch.target, batch.target_valid), qad_loss(pred.detach(), batch.target, batch.target_valid)
 
 
+def carried_step_count(groups: list[list[TrialTensors]], window: int) -> int:
+    """Optimizer steps of :func:`carried_steps` over ``groups`` (batches of whole trials): one per ``window``
+    samples of each batch's longest trial (a one-sample tail, left out there, still counts here)."""
+    return sum(math.ceil(max(t.n_samples for t in g) / window) for g in groups)
+
+
 def carried_steps(module: torch.nn.Module, optimizer: torch.optim.Optimizer, items: list[TrialTensors],
                   window: int, loss_fn: Callable[..., torch.Tensor], lr_at: Callable[[int], float],
                   clip_value: float) -> tuple[float, int, int]:  # fmt: skip
@@ -107,16 +113,13 @@ def carried_steps(module: torch.nn.Module, optimizer: torch.optim.Optimizer, ite
     samples, in order, each starting from the state the last one ended in (its gradient cut). ``lr_at(i)`` is the
     learning rate of the batch's step ``i``. Returns ``(mean loss over the scored samples, scored samples, steps)``."""
     batch = collate(items)
-    # A window needs a scored sample and two real ones (batch norm's statistics): the tail of the longest trial
-    # can hold a single sample, which is then left out (nothing follows it to carry its state to).
-    starts = [
-        s
-        for s in range(0, batch.n_steps, window)
-        if batch.window(s, s + window).n_valid > 0 and int(batch.inputs["valid"][:, s : s + window].sum()) > 1
-    ]
-    state, loss_sum, total = None, 0.0, 0
-    for i, start in enumerate(starts):
+    state, loss_sum, total, i = None, 0.0, 0, 0
+    for start in range(0, batch.n_steps, window):
         part = batch.window(start, start + window)
+        # A window needs a scored sample and two real ones (batch norm's statistics): the tail of the longest
+        # trial can hold a single sample, which is then left out (nothing follows it to carry its state to).
+        if part.n_valid == 0 or int(part.inputs["valid"].sum()) < 2:
+            continue
         for group in optimizer.param_groups:
             group["lr"] = lr_at(i)
         optimizer.zero_grad(set_to_none=True)
@@ -130,7 +133,8 @@ def carried_steps(module: torch.nn.Module, optimizer: torch.optim.Optimizer, ite
         total += part.n_valid
         if not math.isfinite(loss_sum):
             raise FloatingPointError(f"training loss became {loss.item()} at window {i + 1} of batch {batch.ids[:3]}")
-    return loss_sum / max(total, 1), total, len(starts)
+        i += 1
+    return loss_sum / max(total, 1), total, i
 
 
 def evaluate_split(module: torch.nn.Module, items: list[TrialTensors], config: TrainConfig
@@ -320,8 +324,7 @@ def train(
     if config.carry_state:
         # Batches of whole trials, one step per window of the batch's longest trial: the count depends on the
         # shuffle, so the schedule follows each epoch's own count (below) and this is the unshuffled one.
-        steps_per_epoch = sum(math.ceil(max(t.n_samples for t in g) / config.window)
-                              for g in batch_groups(train_trials, config.batch_size))  # fmt: skip
+        steps_per_epoch = carried_step_count(batch_groups(train_trials, config.batch_size), config.window)
     else:
         steps_per_epoch = math.ceil(len(cut_windows(train_trials, config.window)) / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
@@ -378,7 +381,7 @@ def train(
         train_loss = train_weight = 0.0
         if config.carry_state:
             groups = batch_groups(trials, config.batch_size, generator=gen)
-            n_epoch = sum(math.ceil(max(t.n_samples for t in g) / config.window) for g in groups)
+            n_epoch = carried_step_count(groups, config.window)
             done = 0
             for group in groups:
                 # The schedule's position: this epoch's own step count mapped onto the nominal one.
@@ -393,15 +396,17 @@ def train(
                 step += n_steps
                 train_loss += loss_value * n_valid
                 train_weight += n_valid
-        items = [] if config.carry_state else cut_windows(trials, config.window)
-        for chunk in batch_groups(items, config.batch_size, generator=gen):
-            lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
-            loss_value, n_valid = train_step(module, optimizer, chunk, loss_fn, lr, config.clip_value, micro_batch)
-            if not math.isfinite(loss_value):
-                raise FloatingPointError(f"training loss became {loss_value} at epoch {epoch + 1}, step {step + 1}")
-            step += 1
-            train_loss += loss_value * n_valid
-            train_weight += n_valid
+        else:
+            for chunk in batch_groups(cut_windows(trials, config.window), config.batch_size, generator=gen):
+                lr = cosine_warmup_lr(step, total_steps, warmup_steps, config.lr, config.lr_min)
+                loss_value, n_valid = train_step(module, optimizer, chunk, loss_fn, lr, config.clip_value,
+                                                 micro_batch)  # fmt: skip
+                if not math.isfinite(loss_value):
+                    raise FloatingPointError(f"training loss became {loss_value} at epoch {epoch + 1}, step "
+                                             f"{step + 1}")  # fmt: skip
+                step += 1
+                train_loss += loss_value * n_valid
+                train_weight += n_valid
         val_loss, val_qad = evaluate_split(module, val_items, config)
         seconds = time.perf_counter() - t_epoch
         history.append({"epoch": epoch + 1, "train_loss": train_loss / max(train_weight, 1), "val_loss": val_loss,
