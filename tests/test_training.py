@@ -20,6 +20,7 @@ from imubench.estimators import TrialSpec
 from imubench.training import TrainConfig, load_weights, save_weights, train
 from imubench.training.augment import (
     augment,
+    heading_turn,
     rotation_offset,
     sensor_dropout,
     sensor_noise,
@@ -315,6 +316,27 @@ def test_augment_at_level_zero_is_the_identity_and_is_seeded():
     a = augment(tr, TrainConfig(), 1.0, torch.Generator().manual_seed(5))
     b = augment(tr, TrainConfig(), 1.0, torch.Generator().manual_seed(5))
     assert torch.equal(a.acc, b.acc) and torch.equal(a.quat, b.quat)
+
+
+def test_heading_turn_turns_the_reference_about_the_vertical_and_keeps_the_field(small):
+    tr = load_split(small, "train")[0]
+    out = heading_turn(tr, torch.Generator().manual_seed(3))
+    q, q2 = tr.quat.double(), out.quat.double()
+    turn = rt.multiply(q2, rt.conjugate(q))  # world-frame rotation from the old to the new orientation
+    assert torch.allclose(turn[..., 1:3], torch.zeros_like(turn[..., 1:3]), atol=1e-5)  # about the vertical only
+    assert torch.allclose(rt.canonical(turn), rt.canonical(turn[:1, :1]).expand_as(turn), atol=1e-5)  # one angle
+    dots = [heading_turn(tr, torch.Generator().manual_seed(k)).quat.double()[0, 0] @ q[0, 0] for k in range(8)]
+    angles = [float(2 * torch.arccos(d.abs().clamp(max=1))) for d in dots]
+    assert max(angles) > 2.0 and len({round(a, 3) for a in angles}) == 8  # the whole circle, a new angle per draw
+    # The world field seen by each segment is unchanged; gravity and the gyro need no change and get none.
+    assert torch.allclose(rt.rotate(q2, out.mag.double()), rt.rotate(q, tr.mag.double()), atol=1e-5)
+    assert torch.equal(out.acc, tr.acc) and torch.equal(out.gyr, tr.gyr)
+    # Off by default, and left out of the recipe's record there (earlier runs' keys and records stay equal).
+    plain = augment(tr, TrainConfig(augment=False), 0.0, torch.Generator())
+    turned = augment(tr, TrainConfig(augment=False, heading_augment=True), 0.0, torch.Generator().manual_seed(3))
+    assert plain is tr and torch.equal(turned.quat, out.quat)
+    assert "heading_augment" not in TrainConfig().to_dict()
+    assert TrainConfig(heading_augment=True).to_dict()["heading_augment"] is True
 
 
 # --- data and losses ---------------------------------------------------------------------------------------------

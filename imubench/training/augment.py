@@ -1,10 +1,11 @@
 """Train-time augmentation of the Deep Inertial Pose recipe, applied per trial with an explicit generator.
 
-Four kinds, each scaled by a ``strength`` in ``[0, 1]`` that the loop raises every epoch (the paper increases
-the augmentation incrementally): sensor noise (gaussian or uniform, chosen per trial, same standard deviation),
-sensor dropout (a segment's sensor reads zero for the whole trial), time-step dropout (samples removed; the
+Four kinds of the paper's, each scaled by a ``strength`` in ``[0, 1]`` that the loop raises every epoch (the paper
+increases the augmentation incrementally): sensor noise (gaussian or uniform, chosen per trial, same standard
+deviation), sensor dropout (a segment's sensor reads zero for the whole trial), time-step dropout (samples removed; the
 next kept sample's ``dt`` spans the gap) and small sensor rotation offsets (a random rotation ``r`` per
 segment: readings become ``r* ⊗ v ⊗ r`` and the reference ``q ⊗ r``, so inputs and targets stay consistent).
+One of the suite's, off by default (``heading_augment``): the whole trial turned about the world vertical.
 """
 
 from __future__ import annotations
@@ -45,6 +46,24 @@ def rotation_offset(trial: TrialTensors, max_deg: float, gen: torch.Generator) -
     return replace(trial, acc=rotate(trial.acc), gyr=rotate(trial.gyr), mag=rotate(trial.mag), quat=quat)
 
 
+def heading_turn(trial: TrialTensors, gen: torch.Generator) -> TrialTensors:
+    """Turn the subject by one random angle ``ψ`` (uniform in [0, 2π)) about the world vertical, for the whole trial.
+
+    The reference becomes ``y ⊗ q`` (``y``: the turn, w, x, y, z; segment→NWU world) and each magnetometer reading
+    ``m`` the same field seen from the turned segment, ``R(y ⊗ q)ᵀ R(q) m``. Accelerometer and gyroscope readings
+    (segment frames) do not change: gravity is vertical, and the body's own accelerations turn with it. Exact for
+    the field part of the reading; a sensor-fixed offset (hard iron) turns with the field instead of staying put.
+    Samples without a reference (NaN) keep their reading.
+    """
+    psi = 2.0 * math.pi * float(_uniform((1,), gen)[0])
+    turn = torch.tensor([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)], dtype=trial.quat.dtype)
+    finite = torch.isfinite(trial.quat).all(-1, keepdim=True)
+    q = torch.nan_to_num(trial.quat)
+    turned = rt.multiply(turn.expand_as(q), q)
+    mag = rt.rotate_inverse(turned, rt.rotate(q, trial.mag.to(q.dtype))).to(trial.mag.dtype)
+    return replace(trial, quat=torch.where(finite, turned, trial.quat), mag=torch.where(finite, mag, trial.mag))
+
+
 def sensor_noise(trial: TrialTensors, config: TrainConfig, level: float, gen: torch.Generator) -> TrialTensors:
     """Add zero-mean noise of standard deviation ``level × noise_*`` (gaussian or uniform, per trial)."""
     gaussian = bool(_uniform((1,), gen)[0] < 0.5)
@@ -81,7 +100,10 @@ def timestep_dropout(trial: TrialTensors, fraction: float, gen: torch.Generator)
 
 
 def augment(trial: TrialTensors, config: TrainConfig, level: float, gen: torch.Generator) -> TrialTensors:
-    """All four augmentations at ``level`` (0 = none, 1 = the config's full strengths), in physical order."""
+    """The heading turn (when the recipe asks for it, at full strength from the first epoch), then the paper's four
+    augmentations at ``level`` (0 = none, 1 = the config's full strengths), in physical order."""
+    if config.heading_augment:
+        trial = heading_turn(trial, gen)
     if level <= 0.0:
         return trial
     if config.rotation_offset_deg > 0:

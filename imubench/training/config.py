@@ -24,7 +24,7 @@ OUTPUTS = ("quat", "6d", "euler")
 
 #: Recipe fields added after weights were first shipped. Each one's default is the behaviour before it existed, and
 #: ``to_dict`` leaves it out at that default (see :meth:`TrainConfig.to_dict`).
-ADDED_FIELDS = ("carry_state",)
+ADDED_FIELDS = ("carry_state", "heading_augment")
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,9 @@ class TrainConfig:
     as many steps as windows, but the network learns to carry what it knows across a whole trial. ``warmup_epochs``
     is the linear warmup before the cosine decay (the paper does not give its length). The ``noise_*``,
     ``*_dropout`` and ``rotation_offset_deg`` values are the augmentation strengths reached in the last epoch.
+    ``heading_augment`` (not the paper's) turns each training trial, every epoch, by one random rotation about the
+    world vertical (uniform over the full circle, from the first epoch): the subject faces another way relative to
+    the magnetic field, so a network cannot learn the headings of the training trials instead of reading them.
     """
 
     epochs: int = 25
@@ -48,6 +51,7 @@ class TrainConfig:
     output: str = "quat"
     use_magnetometer: bool = True
     augment: bool = True
+    heading_augment: bool = False
     seed: int = 0
     lr: float = 2e-3
     lr_min: float = 1e-5
@@ -70,6 +74,8 @@ class TrainConfig:
                 problems.append(f"{name} must be a positive integer, got {value!r}")
         if self.window is not None and (not isinstance(self.window, int) or self.window < 1):
             problems.append(f"window must be None (full trajectories) or a positive integer, got {self.window!r}")
+        if not isinstance(self.heading_augment, bool):
+            problems.append(f"heading_augment must be true or false, got {self.heading_augment!r}")
         if not isinstance(self.carry_state, bool):
             problems.append(f"carry_state must be true or false, got {self.carry_state!r}")
         elif self.carry_state and self.window is None:

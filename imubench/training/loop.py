@@ -360,7 +360,8 @@ def train(
         f"{steps_per_epoch} steps, batch {config.batch_size}, window {config.window or 'full'}"
         f"{' (state carried across windows)' if config.carry_state else ''}, loss {config.loss}, "
         f"output {config.output}, magnetometer {'on' if config.use_magnetometer else 'off'}, "
-        f"augment {'on' if config.augment else 'off'}")  # fmt: skip
+        f"augment {'on' if config.augment else 'off'}"
+        f"{', heading turns' if config.heading_augment else ''}")  # fmt: skip
     t0 = time.perf_counter()
     if start_epoch == 0:
         # The untrained network is a candidate too: a hybrid or complementary network starts as a filter, and
