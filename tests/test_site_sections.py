@@ -1,5 +1,6 @@
-"""The site shows what the printed board shows: the robustness and joint-angle sections, the heading-aligned QAD, and
-latency as median and interquartile range with tiers and the Pareto points that the measurement cannot resolve."""
+"""The site shows what the printed board shows: the robustness, joint-angle and movement-type sections, the
+heading-aligned QAD, and latency as median and interquartile range with tiers and the Pareto points that the
+measurement cannot resolve."""
 
 from __future__ import annotations
 
@@ -83,6 +84,17 @@ def test_the_joint_angle_section_ranks_by_joint_qad(site: tuple[Path, str]) -> N
     assert '<section id="joint-angles">' in index
     body = _table(index, "j-")
     assert re.findall(r'<td class="name"><a href="[^"]+">([^<]+)</a>', body) == ["slow", "fast", "accurate"]
+
+
+def test_the_movement_type_section_shows_each_rows_qad_per_sequence(site: tuple[Path, str]) -> None:
+    _, index = site
+    assert '<section id="movement-types">' in index
+    body = _table(index, "m-")
+    assert "<th>walk (°)</th>" in body  # the entries' one movement type
+    rows = re.findall(r'<a href="[^"]+">([^<]+)</a>.*?</td>\s*<td class="num">([^<]+)</td><td class="num">([^<]+)</td>',
+                      body, re.S)  # fmt: skip
+    assert [r[0] for r in rows] == ["slow", "accurate", "fast", "old"]  # the headline table's order
+    assert all(r[1] == r[2] for r in rows)  # one movement type: it is the whole split
 
 
 def test_heading_aligned_qad_column_and_detail(site: tuple[Path, str], tmp_path: Path) -> None:

@@ -57,10 +57,29 @@ def leaderboard(
         help="only one section: fresh-subjects (the baselines on the test subjects of dataset seeds 1-5, pooled, "
         "as md or json)",
     ),
+    write: bool = typer.Option(
+        False,
+        "--write",
+        help="maintainers, with --board reference: re-render the committed leaderboard/"
+        "LEADERBOARD.md from its entries (after a change to how the page is rendered; no score is recomputed)",
+    ),
 ) -> None:
     """Render the leaderboard: rows ranked within one dataset release, reference and local rows together."""
     from imubench.cli._common import fail
     from imubench.leaderboard import leaderboard as render
+
+    if write:
+        from imubench import leaderboard as lb
+        from imubench.errors import ImubenchError
+
+        if board != "reference" or dataset or section is not None or fmt != "md" or out is not None:
+            fail("--write re-renders the whole committed page: give it with --board reference and nothing else")
+        try:
+            path = lb.write_markdown(lb.require_reference_dir("re-renders"))
+        except ImubenchError as err:
+            fail(str(err).replace("--reference", "--write"))
+        typer.echo(f"wrote {path}")
+        return
 
     if section is not None:
         from imubench.leaderboard.fresh import FRESH_SECTION, boards_of, fresh_json, fresh_markdown

@@ -154,6 +154,38 @@ def format_joint_section(rows: list[Row]) -> str:
     )
 
 
+#: What the movement-type section says first (the printed board and the site).
+MOVEMENT_INTRO = (
+    "Pooled QAD (°) of each movement type of the split (the trials' sequence: static calibration poses, short "
+    "validation recordings, daily tasks, walking circuits, single-joint sequences, and random: fast free movement "
+    "of every joint while turning on the spot), from the entries' per-trial scores; rows in the order of the "
+    "headline table. An estimator that is good on average can fail on one kind of movement: this is where to see it."
+)
+
+
+def format_movement_section(rows: list[Row]) -> str:
+    """The movement-type section: per dataset group, each row's QAD pooled per sequence type (degrees), in the
+    headline table's order; empty when no row has per-trial sequence scores."""
+    from tabulate import tabulate
+
+    groups: dict[tuple[str, ...], list[Row]] = {}
+    for r in rows:
+        if r.qad_by_sequence:
+            groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
+    parts = []
+    for g in groups.values():
+        kinds = list(dict.fromkeys(k for r in g for k in r.qad_by_sequence or {}))
+        table = [[_label(r), md_cell(r.version), number_cell(r.qad_mean_deg),
+                  *(number_cell((r.qad_by_sequence or {}).get(k)) for k in kinds)] for r in g]  # fmt: skip
+        first = g[0]
+        head = f"### By movement · {md_cell(first.dataset)} · release `{md_cell(first.release)}` · split {first.split}"
+        parts.append(head + "\n\n" + tabulate(table, headers=["estimator", "version", "all (°)", *kinds],
+                                               tablefmt="github", disable_numparse=True))  # fmt: skip
+    if not parts:
+        return ""
+    return "## By movement type\n\n" + MOVEMENT_INTRO + "\n\n" + "\n\n".join(parts)
+
+
 def overview_key(r: Row) -> tuple[str, ...]:
     """The overview line a row belongs to: ``(name, version, board)`` (reference and local rows apart)."""
     return (r.name, r.version, r.board)
@@ -260,9 +292,9 @@ def render(rows: list[Row], fmt: str = "md") -> str:
         body = format_table(rows)
         if overview:
             body = "## Overview\n\n" + overview + "\n\n" + body
-        joints = format_joint_section(rows)
-        if joints:
-            body = body + "\n\n" + joints
+        for section in (format_joint_section(rows), format_movement_section(rows)):
+            if section:
+                body = body + "\n\n" + section
         return HEADER + "\n" + body + "\n"
     if fmt == "json":
         return json.dumps([jsonable(asdict(r)) for r in rows], indent=2, sort_keys=True) + "\n"
@@ -272,7 +304,8 @@ def render(rows: list[Row], fmt: str = "md") -> str:
         w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
         w.writeheader()
         for r in rows:
-            w.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
+            w.writerow({k: "" if v is None else json.dumps(v) if isinstance(v, dict) else v
+                        for k, v in asdict(r).items()})  # fmt: skip
         return buf.getvalue()
     raise InputError(f"format must be one of {FORMATS}, got {fmt!r}")
 

@@ -151,6 +151,16 @@ class Group:
         rows = [r for r in self.rows if r.row.joint_qad_mean_deg is not None]
         return sorted(rows, key=lambda r: (r.row.joint_qad_mean_deg, r.row.name, r.row.version, r.row.board))
 
+    @property
+    def movement_rows(self) -> list[SiteRow]:
+        """Rows with QAD per movement type, in the table's order (the board's movement-type section)."""
+        return [r for r in self.rows if r.row.qad_by_sequence]
+
+    @property
+    def movement_kinds(self) -> list[str]:
+        """The movement types of :attr:`movement_rows`, in the board's order."""
+        return list(dict.fromkeys(k for r in self.movement_rows for k in r.row.qad_by_sequence or {}))
+
 
 def order_families(families: set[str]) -> list[str]:
     """Families in the DESIGN's order, unknown ones after it, sorted."""

@@ -194,10 +194,12 @@ def build_site(out: str | os.PathLike[str], directory: str | os.PathLike[str] | 
         names = sorted({g.dataset.get("name", "") for g in content.groups})
         pages = {n: dataset_page(n, [g.dataset for g in content.groups if g.dataset.get("name") == n],
                                  slug=model.safe(n), stats=stats) for n in names}  # fmt: skip
+        from imubench.leaderboard.render import MOVEMENT_INTRO
         from imubench.leaderboard.sections import DELTAS, INTRO
 
         common = {"version": __version__, "rule": model.RULE, "n_rows": len(content.rows),
                   "robustness_intro": INTRO.replace("`", ""), "robustness_deltas": DELTAS,
+                  "movement_intro": MOVEMENT_INTRO,
                   "nav_datasets": [(n, p.slug) for n, p in pages.items()]}  # fmt: skip
         for g in content.groups:
             for r in g.rows:
