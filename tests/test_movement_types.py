@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from imubench.leaderboard.render import format_movement_section, render
-from imubench.leaderboard.rows import MOVEMENT_ORDER, load_rows, qad_by_sequence
+from imubench.leaderboard.rows import load_rows
+from imubench.results.movement import MOVEMENT_ORDER, qad_by_sequence
 
 BOARD = Path(__file__).resolve().parent.parent / "leaderboard"
 
@@ -21,15 +22,15 @@ def _trial(seq: str, qad: float, n: int, subject: str = "s1") -> dict:
 
 
 def test_qad_by_sequence_pools_trials_by_their_valid_values_in_movement_order() -> None:
-    entry = {"per_trial": [_trial("random", 10.0, 100), _trial("task", 4.0, 50), _trial("random", 20.0, 300),
-                           _trial("calibration", 1.0, 10), _trial("zigzag", 3.0, 10)]}  # fmt: skip
-    by = qad_by_sequence(entry)
+    trials = [_trial("random", 10.0, 100), _trial("task", 4.0, 50), _trial("random", 20.0, 300),
+              _trial("calibration", 1.0, 10), _trial("zigzag", 3.0, 10)]  # fmt: skip
+    by = qad_by_sequence(trials)
     assert by == pytest.approx({"calibration": 1.0, "task": 4.0, "random": 17.5, "zigzag": 3.0})
     assert list(by) == ["calibration", "task", "random", "zigzag"]  # known types in order, then others by name
     # Trials without a sequence or a score are left out; an entry with none has no movement scores.
-    assert qad_by_sequence({"per_trial": [{**_trial("task", 4.0, 50), "sequence": None}]}) is None
-    assert qad_by_sequence({"per_trial": [{**_trial("task", 4.0, 50), "qad_mean_deg": None}]}) is None
-    assert qad_by_sequence({}) is None
+    assert qad_by_sequence([{**_trial("task", 4.0, 50), "sequence": None}]) is None
+    assert qad_by_sequence([{**_trial("task", 4.0, 50), "qad_mean_deg": None}]) is None
+    assert qad_by_sequence([]) is None
 
 
 def test_the_reference_board_pools_back_to_each_rows_headline_and_renders_the_section() -> None:
@@ -41,7 +42,7 @@ def test_the_reference_board_pools_back_to_each_rows_headline_and_renders_the_se
         d = json.loads(path.read_text())
         entries[(d["dataset"]["name"], d["dataset"]["seed"], d["estimator"]["name"])] = d
     d = entries[("synth-ergowear", 0, "lstm")]
-    by = qad_by_sequence(d)
+    by = qad_by_sequence(d["per_trial"])
     n = {}
     for t in d["per_trial"]:
         n[t["sequence"]] = n.get(t["sequence"], 0) + sum(t["per_segment_n"])
@@ -88,3 +89,44 @@ def test_leaderboard_write_rerenders_the_reference_page(tmp_path: Path, monkeypa
     for bad in (["--write"], ["--board", "reference", "--write", "-d", "synth-ergowear"]):
         res = runner.invoke(app, ["leaderboard", *bad])
         assert res.exit_code != 0 and "--board reference and nothing else" in res.stderr
+
+
+def test_evaluate_prints_the_qad_of_each_movement_type(tmp_path: Path) -> None:
+    import imubench
+    from imubench.results.text import format_result
+
+    small = imubench.load_dataset("synth-mtwawinda", scale="small")
+    res = imubench.evaluate("madgwick-imu", small, progress=False, out_dir=tmp_path, jobs=1)
+    by = qad_by_sequence(res.per_trial)
+    assert by is not None and list(by) == [k for k in MOVEMENT_ORDER if k in by] and len(by) >= 4
+    line = next(x for x in format_result(res).splitlines() if x.startswith("QAD by movement type: "))
+    assert line == "QAD by movement type: " + ", ".join(f"{k} {v:.2f}" for k, v in by.items()) + " deg"
+
+
+def test_compare_on_some_movement_types_pools_only_their_trials() -> None:
+    from imubench.errors import InputError
+    from imubench.leaderboard.compare import compare, format_comparison
+
+    entries = {}
+    for name in ("lstm", "madgwick-imu"):
+        (path,) = (BOARD / "entries" / "synth-ergowear").glob(f"*seed-0_*/{name}__*.json")
+        entries[name] = qad_by_sequence(json.loads(path.read_text())["per_trial"])
+    only = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200,
+                   movements=["random"])  # fmt: skip
+    overall = only.rows[0]
+    assert (
+        only.n_trials == 6 and only.movements == "random only" and "(movement: random only)" in format_comparison(only)
+    )
+    assert overall["a_mean_deg"] == pytest.approx(entries["lstm"]["random"])
+    assert overall["b_mean_deg"] == pytest.approx(entries["madgwick-imu"]["random"])
+    assert overall["ci_low_deg"] > 0  # two subjects, but 3x the error: B better
+    rest = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200,
+                   skip_movements=["random"])  # fmt: skip
+    assert rest.n_trials == 45 and rest.movements == "all but random"
+    everything = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200)
+    assert everything.n_trials == 51 and everything.movements == ""
+    with pytest.raises(InputError, match=r"no 'randon' trials .* Did you mean 'random'"):
+        compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, movements=["randon"])
+    with pytest.raises(InputError, match="no trial is left"):
+        compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, movements=["random"],
+                skip_movements=["random"])  # fmt: skip

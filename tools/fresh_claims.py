@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from imubench.errors import ImubenchError
-from imubench.leaderboard.compare import compare
+from imubench.leaderboard.compare import compare, movements_text
 
 REFERENCE = Path(__file__).resolve().parents[1] / "leaderboard"
 ERGO, MTW = "synth-ergowear", "synth-mtwawinda"
@@ -62,7 +62,17 @@ CLAIMS: list[tuple[str, str, str]] = [
 ]
 
 
-def cell(a: str, b: str, dataset: str, n_boot: int, **kw: str) -> str:
+#: (A, B, dataset, movement filter): the comparisons the docs make on some movement types (board section "By
+#: movement type"; docs/learned.md, "Where the error is").
+MOVEMENT_CLAIMS: list[tuple[str, str, str, dict[str, list[str]]]] = [
+    ("lstm", "madgwick-imu", ERGO, {"skip_movements": ["random"]}),
+    ("lstm", "madgwick-imu", ERGO, {"movements": ["random"]}),
+    ("gru", "madgwick-imu", ERGO, {"skip_movements": ["random"]}),
+    ("lstm", "madgwick-marg", MTW, {"skip_movements": ["random"]}),
+]
+
+
+def cell(a: str, b: str, dataset: str, n_boot: int, **kw: object) -> str:
     """``-1.13 [-1.24, -1.02]`` (``*`` when over fewer than 5 subjects), or why there is none."""
     try:
         c = compare(a, b, dataset=dataset, n_boot=n_boot, directory=REFERENCE, **kw)  # type: ignore[arg-type]
@@ -86,6 +96,14 @@ def main() -> None:
         subject = cell(a, b, dataset, args.n_boot)
         fresh = cell(a, b, dataset, args.n_boot, section="fresh-subjects")
         print(f"| `{a}` − `{b}` | {dataset.removeprefix('synth-')} | {trial} | {subject} | {fresh} |")
+    print("\n| A − B (movements) | dataset | fixed split, trials | fixed split, 2 subjects | fresh subjects (10) |")
+    print("|---|---|---|---|---|")
+    for a, b, dataset, which in MOVEMENT_CLAIMS:
+        trial = cell(a, b, dataset, args.n_boot, resampling="trial", **which)
+        subject = cell(a, b, dataset, args.n_boot, **which)
+        fresh = cell(a, b, dataset, args.n_boot, section="fresh-subjects", **which)
+        label = movements_text(which.get("movements", ()), which.get("skip_movements", ()))
+        print(f"| `{a}` − `{b}` ({label}) | {dataset.removeprefix('synth-')} | {trial} | {subject} | {fresh} |")
 
 
 if __name__ == "__main__":

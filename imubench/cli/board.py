@@ -148,6 +148,17 @@ def compare(
         help="fixed-split (the entries or results of one dataset file) or fresh-subjects (the board's entries "
         "on the test subjects of dataset seeds 1-5, pooled: 10 people; needs --dataset)",
     ),
+    movement: list[str] = typer.Option(
+        None,
+        "--movement",
+        help="only the trials of this movement type (repeatable): calibration, validation, task, "
+        "circuit, sequence, random (the board's By movement type section)",
+    ),
+    skip_movement: list[str] = typer.Option(
+        None,
+        "--skip-movement",
+        help="leave out the trials of this movement type (repeatable), e.g. random",
+    ),
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Per-segment and overall QAD difference A − B with a paired bootstrap 95 % CI (subject-level by default)."""
@@ -157,7 +168,8 @@ def compare(
 
     result = do_compare(a, b, dataset=dataset, n_boot=n_boot, seed=seed, resampling=resampling,  # type: ignore[arg-type]
                         section=section, params_a=parse_params(a_param) or None,
-                        params_b=parse_params(b_param) or None)  # fmt: skip
+                        params_b=parse_params(b_param) or None, movements=movement or (),
+                        skip_movements=skip_movement or ())  # fmt: skip
     if fmt is Format.json:
         emit_json(result.to_dict())
     else:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imubench.data.release import FIXED_SECTION, FRESH_SECTION, check_section, release_of_record, release_section
-from imubench.errors import InputError, UnknownNameError
+from imubench.errors import InputError, UnknownNameError, did_you_mean
 from imubench.leaderboard.fresh import fresh_pair
 from imubench.leaderboard.store import release_key
 from imubench.results import Result, jsonable, validate_result
@@ -65,6 +66,8 @@ class Comparison:
     a_params: dict[str, Any] = field(default_factory=dict)
     b_params: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)  # how each side's parameter set was chosen, where it mattered
+    #: The movement types compared when not all of them: e.g. ``"random only"``, ``"all but random"`` ("": all).
+    movements: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """The record, with the overall figures on top: ``difference_deg``, ``ci95``, ``resampling``,
@@ -257,17 +260,43 @@ def _subjects(d: dict[str, Any], trials: list[str]) -> list[str]:
     return [str(by[t]["subject"]) for t in trials]
 
 
+def only_movements(result: dict[str, Any], keep: Sequence[str] = (), skip: Sequence[str] = ()) -> dict[str, Any]:
+    """``result`` with the trials of the movement types in ``keep`` (all when empty) less those in ``skip``; an
+    InputError names a type the result has no trial of, and the types it has."""
+    kinds = sorted({str(t.get("sequence")) for t in result["per_trial"] if t.get("sequence")})
+    for kind in (*keep, *skip):
+        if kind not in kinds:
+            raise InputError(f"no {kind!r} trials in the result of {result['estimator']['name']!r}; its movement "
+                             f"types: {', '.join(kinds) or 'none recorded'}.{did_you_mean(kind, kinds)}")  # fmt: skip
+    trials = [
+        t for t in result["per_trial"] if (not keep or t.get("sequence") in keep) and t.get("sequence") not in skip
+    ]
+    if not trials:
+        raise InputError(f"no trial is left of {result['estimator']['name']!r} with movement types {list(keep)} "
+                         f"less {list(skip)}")  # fmt: skip
+    return {**result, "per_trial": trials}
+
+
+def movements_text(keep: Sequence[str] = (), skip: Sequence[str] = ()) -> str:
+    """How a comparison's movement filter reads: ``"random only"``, ``"all but random"``, ``""`` for all."""
+    text = " + ".join(keep) + " only" if keep else "all"
+    return "" if not keep and not skip else text + (f" but {' + '.join(skip)}" if skip else "")
+
+
 def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, seed: int = 0,
             directory: str | os.PathLike[str] | None = None, resampling: Resampling = "subject",
             section: str = FIXED_SECTION, params_a: dict[str, Any] | None = None,
-            params_b: dict[str, Any] | None = None) -> Comparison:  # fmt: skip
+            params_b: dict[str, Any] | None = None, movements: Sequence[str] = (),
+            skip_movements: Sequence[str] = ()) -> Comparison:  # fmt: skip
     """Paired bootstrap comparison of ``a`` and ``b`` (see :func:`resolve_pair` for what they may be, and how
     ``params_a``/``params_b`` choose among a name's parameter sets).
 
     Degrees; ``diff = A − B``; 95 % percentile interval from ``n_boot`` replicates (seeded) that resample
     subjects and their trials (``resampling="subject"``, the default) or trials alone (``"trial"``).
     ``section="fresh-subjects"`` compares the two estimators' board entries on the fresh-subject seeds, pooled
-    (:mod:`imubench.leaderboard.fresh`; ``a`` and ``b`` are names, ``dataset`` is required).
+    (:mod:`imubench.leaderboard.fresh`; ``a`` and ``b`` are names, ``dataset`` is required). ``movements`` keeps
+    only the trials of those movement types (sequences: ``random``, ``circuit``, ...), ``skip_movements`` leaves
+    those out (:func:`only_movements`).
     """
     check_options(resampling, n_boot)
     notes: list[str] = []
@@ -280,6 +309,9 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
         ra, rb = fresh_pair(str(a), str(b), dataset, directory)
     else:
         ra, rb = resolve_pair(a, b, dataset, directory, params_a, params_b, notes)
+    keep, skip = tuple(movements or ()), tuple(skip_movements or ())
+    if keep or skip:
+        ra, rb = only_movements(ra, keep, skip), only_movements(rb, keep, skip)
     ta = sorted(r["trial"] for r in ra["per_trial"])
     tb = sorted(r["trial"] for r in rb["per_trial"])
     if ta != tb:
@@ -319,7 +351,7 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
     return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows, resampling,
                       n_subjects, note, dict(ra["estimator"].get("params") or {}),
-                      dict(rb["estimator"].get("params") or {}), notes)  # fmt: skip
+                      dict(rb["estimator"].get("params") or {}), notes, movements_text(keep, skip))  # fmt: skip
 
 
 def p_cell(p: float | None, n_boot: int) -> str:
@@ -339,9 +371,10 @@ def format_comparison(c: Comparison) -> str:
     where = (f"release {c.dataset['release']} (the {FRESH_SECTION} section: test subjects of seeds "
              f"{', '.join(map(str, c.dataset['seeds']))}, pooled)" if c.dataset.get("seeds") else
              f"(sha256 {c.dataset['sha256'][:12]})")  # fmt: skip
+    movement = f" (movement: {c.movements})" if c.movements else ""
     head = (f"A = {c.a} ({params_text(c.a_params)}), B = {c.b} ({params_text(c.b_params)}) on "
             f"{c.dataset['name']} {where} split "
-            f"{c.split['name']}: {c.n_trials} trials; {what}, {c.n_boot} resamples, seed {c.seed}"
+            f"{c.split['name']}: {c.n_trials} trials{movement}; {what}, {c.n_boot} resamples, seed {c.seed}"
             f"{' [' + c.note + ']' if c.note else ''}; diff = A - B in degrees, negative means A is better"
             )  # fmt: skip
     head += "".join(f"\nnote: {n}" for n in c.notes)

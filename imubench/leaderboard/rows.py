@@ -26,6 +26,7 @@ from imubench.results import (
     seeds_problems,
     validate_result,
 )
+from imubench.results.movement import qad_by_sequence
 from imubench.results.uncertainty import FEW_SUBJECTS_NOTE, rank_groups
 
 
@@ -91,7 +92,8 @@ class Row:
     #: (:func:`imubench.scoring.yaw_aligned_errors`); None for entries scored before it.
     qad_aligned_mean_deg: float | None = None
     #: Pooled QAD (degrees) of each movement type of the split, ``{sequence: QAD}`` in the order of
-    #: :data:`MOVEMENT_ORDER` (from the entry's per-trial scores; :func:`qad_by_sequence`); None without them.
+    #: :data:`~imubench.results.movement.MOVEMENT_ORDER` (from the entry's per-trial scores,
+    #: :func:`~imubench.results.movement.qad_by_sequence`); None without them.
     qad_by_sequence: dict[str, float] | None = None
     #: Latency quartiles (ms; 25th and 75th percentile of the timed steps); None for entries measured before them.
     latency_ms_q25: float | None = None
@@ -201,28 +203,6 @@ def _merge_reproduced(entries: list[dict[str, Any]]) -> tuple[list[dict[str, Any
         else:
             checks[id(ref)] = checks[id(local)] = "differs"
     return [d for d in entries if id(d) not in dropped], checks
-
-
-#: The order movement types are shown in: the recordings' sequence types from the calmest to the widest movement
-#: (:data:`imubench.data.splits.SEQUENCES`), then any other type by name.
-MOVEMENT_ORDER = ("calibration", "validation", "task", "circuit", "sequence", "random")
-
-
-def qad_by_sequence(d: dict[str, Any]) -> dict[str, float] | None:
-    """An entry's QAD pooled per movement type (degrees): each trial's mean QAD weighted by its valid values,
-    over the trials of one ``sequence``; None when no trial names its sequence or scores."""
-    sums: dict[str, list[float]] = {}
-    for t in d.get("per_trial") or []:
-        seq, qad = t.get("sequence"), _number(t.get("qad_mean_deg"))
-        n = sum(t.get("per_segment_n") or [t.get("n_samples") or 0])
-        if not isinstance(seq, str) or not seq or qad is None or not n:
-            continue
-        acc = sums.setdefault(seq, [0.0, 0.0])
-        acc[0], acc[1] = acc[0] + qad * n, acc[1] + n
-    if not sums:
-        return None
-    order = sorted(sums, key=lambda k: (MOVEMENT_ORDER.index(k) if k in MOVEMENT_ORDER else len(MOVEMENT_ORDER), k))
-    return {k: sums[k][0] / sums[k][1] for k in order}
 
 
 def _number(x: Any) -> float | None:
@@ -393,7 +373,8 @@ def load_rows(directory: str | os.PathLike[str] | None = None, datasets: list[st
                 **uncertainty.get(i - 1, {}),
                 local_check=checks.get(id(d), ""), section=release_section(g[1]),
                 extra_training_subjects=extra_subjects(d),
-                qad_aligned_mean_deg=_number(s.get("qad_aligned_mean_deg")), qad_by_sequence=qad_by_sequence(d),
+                qad_aligned_mean_deg=_number(s.get("qad_aligned_mean_deg")),
+                qad_by_sequence=qad_by_sequence(d.get("per_trial") or []),
                 **dict(zip(("latency_ms_q25", "latency_ms_q75"), latency_quartiles(d), strict=True)),
             ))  # fmt: skip
         tiers = latency_tiers(rows[start:])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from imubench.results.movement import qad_by_sequence
 from imubench.results.schema import Result
 
 
@@ -23,11 +24,12 @@ def _latency(result: Any) -> str:
 
 
 def format_result(result: Result) -> str:
-    """The printed summary of a result: headline figure, timing, a per-segment table (degrees) and, where the
-    segment set has a kinematic model, a per-keypoint position table (cm)."""
+    """The printed summary of a result: headline figure, QAD per movement type, timing, a per-segment table
+    (degrees) and, where the segment set has a kinematic model, a per-keypoint position table (cm)."""
     from tabulate import tabulate
 
     s = result.summary
+    by_movement = qad_by_sequence(result.per_trial) or {}
     head = (
         f"{result.name} {result.estimator.get('version', '')} on {result.dataset['name']} "
         f"(sha256 {result.dataset['sha256'][:12]}, scale {result.dataset.get('scale')}) "
@@ -45,6 +47,11 @@ def format_result(result: Result) -> str:
             f"position error {_fmt(s.get('pos_mean_cm'))} ± {_fmt(s.get('pos_std_cm'))} cm (keypoints, root-relative, "
             f"pooled mean ± std), p95 {_fmt(s.get('pos_p95_cm'))} cm\n"
             if "pos_mean_cm" in s
+            else ""
+        )
+        + (
+            "QAD by movement type: " + ", ".join(f"{k} {_fmt(v)}" for k, v in by_movement.items()) + " deg\n"
+            if len(by_movement) > 1
             else ""
         )
         + f"latency {_latency(result)} ms/sample "
