@@ -130,3 +130,18 @@ def test_compare_on_some_movement_types_pools_only_their_trials() -> None:
     with pytest.raises(InputError, match="no trial is left"):
         compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, movements=["random"],
                 skip_movements=["random"])  # fmt: skip
+
+
+def test_the_fresh_subject_section_shows_each_rows_qad_per_movement_type() -> None:
+    from imubench.leaderboard.fresh import fresh_markdown, fresh_pair, fresh_rows
+
+    boards = [(BOARD, "reference")]
+    rows = {(r.dataset, r.name): r for r in fresh_rows(boards)}
+    lstm = rows[("synth-ergowear", "lstm")]
+    pooled, _ = fresh_pair("lstm", "madgwick-imu", "synth-ergowear", BOARD)
+    assert lstm.qad_by_sequence == pytest.approx(qad_by_sequence(pooled["per_trial"]))
+    assert lstm.qad_by_sequence["random"] > 2 * lstm.qad_by_sequence["circuit"]  # the board's finding, 10 people
+    page = fresh_markdown(boards)
+    assert page.count("By movement type (10 subjects") == 2
+    line = next(x for x in page.split("By movement type (10 subjects")[1].splitlines() if x.startswith("| lstm "))
+    assert f"{lstm.qad_by_sequence['random']:.2f}" in line

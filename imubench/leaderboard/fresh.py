@@ -31,6 +31,7 @@ from imubench.leaderboard.markdown import md_cell, number_cell
 from imubench.leaderboard.rows import Boards, boards_of, ci_cell, extra_mark, extra_subjects, load_entries, trial_arrays
 from imubench.leaderboard.store import LOCAL, release_key
 from imubench.results import jsonable
+from imubench.results.movement import qad_by_sequence
 from imubench.results.uncertainty import rank_groups
 
 
@@ -57,6 +58,8 @@ class FreshRow:
     incomplete: str = ""
     #: Training subjects added beyond the fixed train split (None: none), as :attr:`Row.extra_training_subjects`.
     extra_training_subjects: int | None = None
+    #: Pooled QAD per movement type over the fresh subjects' trials (degrees), as :attr:`Row.qad_by_sequence`.
+    qad_by_sequence: dict[str, float] | None = None
 
 
 def pooled_entry(entries: list[dict[str, Any]]) -> dict[str, Any]:
@@ -158,7 +161,7 @@ def _row(dataset: str, release: str, key: tuple[str, ...], p: dict[str, Any], se
          incomplete: str = "") -> FreshRow:  # fmt: skip
     return FreshRow(dataset, release, key[2], key[3], p["estimator"]["family"], key[4], seeds,
                     len(p["per_trial"]), n_subjects, mean, low, high, note, None, group, incomplete,
-                    extra_subjects(p))  # fmt: skip
+                    extra_subjects(p), qad_by_sequence(p["per_trial"]) if not incomplete else None)  # fmt: skip
 
 
 def fixed_index(rows: list[Any]) -> dict[tuple[str, str, str, str], Any]:
@@ -227,6 +230,16 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
             table, headers=["group", "rank", "estimator", "version", "family", "QAD (°)", "95 % CI (subjects)",
                             "subjects", "trials", "fixed split (seed 0): QAD (°) (group)"],
             tablefmt="github", disable_numparse=True))  # fmt: skip
+        moving = [r for r in group if r.qad_by_sequence]
+        kinds = list(dict.fromkeys(k for r in moving for k in r.qad_by_sequence or {}))
+        if len(kinds) > 1:
+            mtable = [[md_cell(r.name) + (" *(local)*" if r.board == LOCAL else "")
+                       + extra_mark(r.extra_training_subjects), number_cell(r.qad_mean_deg),
+                       *(number_cell((r.qad_by_sequence or {}).get(k)) for k in kinds)] for r in moving]  # fmt: skip
+            parts.append(f"By movement type ({n} subjects; `imubench compare A B -d {md_cell(dataset)} --section "
+                         f"{FRESH_SECTION} --movement TYPE` for an interval):\n\n"
+                         + tabulate(mtable, headers=["estimator", "all (°)", *kinds], tablefmt="github",
+                                    disable_numparse=True))  # fmt: skip
     return (
         "## Fresh subjects: how each baseline does on people it has never seen\n\n"
         f"Every baseline as trained and tuned on seed 0 (no retraining, no tuning), on the test subjects of the "
