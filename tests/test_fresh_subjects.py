@@ -168,8 +168,13 @@ def test_the_site_shows_the_section_pooled(section_board: Path, tmp_path: Path) 
 
     build_site(tmp_path / "site", directory=section_board, stats=False, qad_time=False, board="local")
     index = (tmp_path / "site" / "index.html").read_text()
-    assert 'id="fresh-subjects"' in index and index.count('<td class="name">madgwick-marg') == 1
+    assert 'id="fresh-subjects"' in index
+    pooled = index.split('id="t-fresh"')[1].split("</table>")[0]
+    assert pooled.count('<td class="name">madgwick-marg') == 1  # one pooled row, not one per seed
     assert "seed-3" not in index  # no per-seed release tables
+    # ... and its movement types over the pooled people, as the printed section has them.
+    moving = index.split(f'id="fm-{NAME}"')[1].split("</table>")[0]
+    assert moving.count('<td class="name">madgwick-marg') == 1 and "<th>all (°)</th>" in moving
 
 
 def test_compare_by_name_matches_rows_by_release_not_content_hash(section_board: Path, tmp_path: Path) -> None:

@@ -210,6 +210,16 @@ class Board:
     def rows(self) -> list[SiteRow]:
         return [r for g in self.groups for r in g.rows]
 
+    @property
+    def fresh_movement(self) -> list[tuple[str, list[str], list[Any]]]:
+        """Per dataset of the fresh-subjects section: ``(dataset, movement types, rows)`` of the rows with QAD per
+        movement type, in the section's order (the printed section's movement tables)."""
+        out: dict[str, list[Any]] = {}
+        for r in self.fresh:
+            if r.qad_by_sequence:
+                out.setdefault(r.dataset, []).append(r)
+        return [(ds, list(dict.fromkeys(k for r in rows for k in r.qad_by_sequence)), rows) for ds, rows in out.items()]
+
     def group_size(self, r: SiteRow) -> int:
         """How many rows the release table of ``r`` holds."""
         return next(len(g.rows) for g in self.groups if g.slug == r.group_slug)
