@@ -664,7 +664,7 @@ def test_an_untrained_complementary_network_is_the_complementary_filter(small, t
     inputs["valid"] = torch.ones(1, tr.n_samples, dtype=torch.bool)
     with torch.no_grad():
         q, _ = module(inputs)
-    alpha = float(torch.sigmoid(module.alpha_logit[0]))  # the default 0.02, as stored (float32 logit)
+    alpha = float(torch.sigmoid(module.alpha_logit[0].detach()))  # the default 0.02, as stored (float32 logit)
     assert alpha == pytest.approx(0.02)
     expect = np.empty((tr.n_samples, tr.n_segments, 4))
     prev = rot.from_acc_mag(tr.acc[0].astype(float), tr.mag[0].astype(float))
