@@ -68,6 +68,9 @@ def test_no_movement_section_without_per_trial_sequences() -> None:
     for r in rows:
         r.qad_by_sequence = None
     assert format_movement_section(rows) == "" and "## By movement type" not in render(rows, "md")
+    for r in rows:  # one kind of trial: the table would repeat the headline
+        r.qad_by_sequence = {"walk": r.qad_mean_deg}
+    assert format_movement_section(rows) == ""
 
 
 def test_leaderboard_write_rerenders_the_reference_page(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -125,6 +128,12 @@ def test_compare_on_some_movement_types_pools_only_their_trials() -> None:
     assert rest.n_trials == 45 and rest.movements == "all but random"
     everything = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200)
     assert everything.n_trials == 51 and everything.movements == ""
+    fresh_rest = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200,
+                         section="fresh-subjects", skip_movements=["random"])  # fmt: skip
+    fresh_all = compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, n_boot=200,
+                        section="fresh-subjects")  # fmt: skip
+    assert fresh_rest.n_subjects == 10 and 0 < fresh_rest.n_trials < fresh_all.n_trials
+    assert fresh_rest.rows[0]["diff_deg"] < fresh_all.rows[0]["diff_deg"] - 3  # the random trials hold the excess
     with pytest.raises(InputError, match=r"no 'randon' trials .* Did you mean 'random'"):
         compare("lstm", "madgwick-imu", dataset="synth-ergowear", directory=BOARD, movements=["randon"])
     with pytest.raises(InputError, match="no trial is left"):

@@ -25,6 +25,7 @@ def _entry(name: str, qad: float, lat: float | None, iqr: tuple[float, float] | 
     if aligned is not None:
         extra["qad_aligned_mean_deg"] = aligned
     d = make_result(name, qad, lat, family=family, summary_extra=extra)
+    d["per_trial"][0]["sequence"] = "run"  # two kinds of trial (run: qad - 1; walk: qad and qad + 1)
     if iqr is not None:
         d["timing"] = {"latency_ms_median": lat, "latency_ms_q25": iqr[0], "latency_ms_q75": iqr[1]}
     return d
@@ -90,11 +91,12 @@ def test_the_movement_type_section_shows_each_rows_qad_per_sequence(site: tuple[
     _, index = site
     assert '<section id="movement-types">' in index
     body = _table(index, "m-")
-    assert "<th>walk (°)</th>" in body  # the entries' one movement type
-    rows = re.findall(r'<a href="[^"]+">([^<]+)</a>.*?</td>\s*<td class="num">([^<]+)</td><td class="num">([^<]+)</td>',
-                      body, re.S)  # fmt: skip
+    assert "<th>run (°)</th><th>walk (°)</th>" in body  # the entries' movement types, unknown ones by name
+    pattern = r'<a href="[^"]+">([^<]+)</a>.*?</td>\s*' + r'<td class="num">([^<]+)</td>' * 3
+    rows = re.findall(pattern, body, re.S)
     assert [r[0] for r in rows] == ["slow", "accurate", "fast", "old"]  # the headline table's order
-    assert all(r[1] == r[2] for r in rows)  # one movement type: it is the whole split
+    qad = {"slow": 5.0, "accurate": 10.0, "fast": 20.0, "old": 30.0}
+    assert all(r[2] == f"{qad[r[0]] - 1:.2f}" and r[3] == f"{qad[r[0]] + 0.5:.2f}" for r in rows)
 
 
 def test_heading_aligned_qad_column_and_detail(site: tuple[Path, str], tmp_path: Path) -> None:

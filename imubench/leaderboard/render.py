@@ -164,8 +164,8 @@ MOVEMENT_INTRO = (
 
 
 def format_movement_section(rows: list[Row]) -> str:
-    """The movement-type section: per dataset group, each row's QAD pooled per sequence type (degrees), in the
-    headline table's order; empty when no row has per-trial sequence scores."""
+    """The movement-type section: per dataset group with more than one kind of trial, each row's QAD pooled per
+    sequence type (degrees), in the headline table's order; empty when no group has."""
     from tabulate import tabulate
 
     groups: dict[tuple[str, ...], list[Row]] = {}
@@ -175,6 +175,8 @@ def format_movement_section(rows: list[Row]) -> str:
     parts = []
     for g in groups.values():
         kinds = list(dict.fromkeys(k for r in g for k in r.qad_by_sequence or {}))
+        if len(kinds) < 2:  # one kind of trial: the headline table says it all
+            continue
         table = [[_label(r), md_cell(r.version), number_cell(r.qad_mean_deg),
                   *(number_cell((r.qad_by_sequence or {}).get(k)) for k in kinds)] for r in g]  # fmt: skip
         first = g[0]

@@ -153,8 +153,10 @@ class Group:
 
     @property
     def movement_rows(self) -> list[SiteRow]:
-        """Rows with QAD per movement type, in the table's order (the board's movement-type section)."""
-        return [r for r in self.rows if r.row.qad_by_sequence]
+        """Rows with QAD per movement type, in the table's order (the board's movement-type section); none when
+        the release has one kind of trial only (the table would repeat the headline)."""
+        rows = [r for r in self.rows if r.row.qad_by_sequence]
+        return rows if len({k for r in rows for k in r.row.qad_by_sequence or {}}) > 1 else []
 
     @property
     def movement_kinds(self) -> list[str]:
@@ -218,7 +220,8 @@ class Board:
         for r in self.fresh:
             if r.qad_by_sequence:
                 out.setdefault(r.dataset, []).append(r)
-        return [(ds, list(dict.fromkeys(k for r in rows for k in r.qad_by_sequence)), rows) for ds, rows in out.items()]
+        kinds = {ds: list(dict.fromkeys(k for r in rows for k in r.qad_by_sequence)) for ds, rows in out.items()}
+        return [(ds, kinds[ds], rows) for ds, rows in out.items() if len(kinds[ds]) > 1]
 
     def group_size(self, r: SiteRow) -> int:
         """How many rows the release table of ``r`` holds."""
