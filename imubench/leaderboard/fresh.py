@@ -31,7 +31,7 @@ from imubench.leaderboard.markdown import md_cell, number_cell
 from imubench.leaderboard.rows import Boards, boards_of, ci_cell, extra_mark, extra_subjects, load_entries, trial_arrays
 from imubench.leaderboard.store import LOCAL, release_key
 from imubench.results import jsonable
-from imubench.results.movement import qad_by_sequence
+from imubench.results.movement import movement_columns, qad_by_sequence
 from imubench.results.uncertainty import rank_groups
 
 
@@ -231,8 +231,8 @@ def fresh_markdown(boards: Boards, datasets: list[str] | None = None,
                             "subjects", "trials", "fixed split (seed 0): QAD (°) (group)"],
             tablefmt="github", disable_numparse=True))  # fmt: skip
         moving = [r for r in group if r.qad_by_sequence]
-        kinds = list(dict.fromkeys(k for r in moving for k in r.qad_by_sequence or {}))
-        if len(kinds) > 1:
+        kinds = movement_columns(r.qad_by_sequence for r in moving)
+        if kinds:
             mtable = [[md_cell(r.name) + (" *(local)*" if r.board == LOCAL else "")
                        + extra_mark(r.extra_training_subjects), number_cell(r.qad_mean_deg),
                        *(number_cell((r.qad_by_sequence or {}).get(k)) for k in kinds)] for r in moving]  # fmt: skip

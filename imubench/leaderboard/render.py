@@ -30,6 +30,7 @@ from imubench.leaderboard.store import LOCAL, REFERENCE, board_lock, leaderboard
 from imubench.results import (
     jsonable,
 )
+from imubench.results.movement import movement_columns
 
 FORMATS = ("md", "csv", "json")
 
@@ -174,8 +175,8 @@ def format_movement_section(rows: list[Row]) -> str:
             groups.setdefault((r.dataset, r.release, r.split, r.split_sha256), []).append(r)
     parts = []
     for g in groups.values():
-        kinds = list(dict.fromkeys(k for r in g for k in r.qad_by_sequence or {}))
-        if len(kinds) < 2:  # one kind of trial: the headline table says it all
+        kinds = movement_columns(r.qad_by_sequence for r in g)
+        if not kinds:
             continue
         table = [[_label(r), md_cell(r.version), number_cell(r.qad_mean_deg),
                   *(number_cell((r.qad_by_sequence or {}).get(k)) for k in kinds)] for r in g]  # fmt: skip

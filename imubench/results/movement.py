@@ -24,5 +24,16 @@ def qad_by_sequence(per_trial: Iterable[Mapping[str, Any]]) -> dict[str, float] 
         acc[0], acc[1] = acc[0] + qad * n, acc[1] + n
     if not sums:
         return None
-    order = sorted(sums, key=lambda k: (MOVEMENT_ORDER.index(k) if k in MOVEMENT_ORDER else len(MOVEMENT_ORDER), k))
-    return {k: sums[k][0] / sums[k][1] for k in order}
+    return {k: sums[k][0] / sums[k][1] for k in sorted(sums, key=_order)}
+
+
+def _order(kind: str) -> tuple[int, str]:
+    return (MOVEMENT_ORDER.index(kind) if kind in MOVEMENT_ORDER else len(MOVEMENT_ORDER), kind)
+
+
+def movement_columns(tables: Iterable[Mapping[str, float] | None]) -> list[str]:
+    """The columns of a movement table over several rows' :func:`qad_by_sequence` results: every movement type any
+    of them has, in :data:`MOVEMENT_ORDER`; empty when there are fewer than two (one kind of trial would only repeat
+    the headline QAD)."""
+    kinds = sorted({k for t in tables for k in t or {}}, key=_order)
+    return kinds if len(kinds) > 1 else []

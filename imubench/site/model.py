@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from imubench import leaderboard as lb
+from imubench.results.movement import movement_columns
 
 #: The DESIGN's families, in the order the filters list them; others found in entries follow, sorted.
 FAMILY_ORDER = ("classical", "peer", "model-free", "hybrid-complementary", "hybrid-cff", "user")
@@ -155,13 +156,12 @@ class Group:
     def movement_rows(self) -> list[SiteRow]:
         """Rows with QAD per movement type, in the table's order (the board's movement-type section); none when
         the release has one kind of trial only (the table would repeat the headline)."""
-        rows = [r for r in self.rows if r.row.qad_by_sequence]
-        return rows if len({k for r in rows for k in r.row.qad_by_sequence or {}}) > 1 else []
+        return [r for r in self.rows if r.row.qad_by_sequence] if self.movement_kinds else []
 
     @property
     def movement_kinds(self) -> list[str]:
-        """The movement types of :attr:`movement_rows`, in the board's order."""
-        return list(dict.fromkeys(k for r in self.movement_rows for k in r.row.qad_by_sequence or {}))
+        """The movement types of :attr:`movement_rows`, in the board's order (none for one kind of trial)."""
+        return movement_columns(r.row.qad_by_sequence for r in self.rows)
 
 
 def order_families(families: set[str]) -> list[str]:
@@ -220,8 +220,8 @@ class Board:
         for r in self.fresh:
             if r.qad_by_sequence:
                 out.setdefault(r.dataset, []).append(r)
-        kinds = {ds: list(dict.fromkeys(k for r in rows for k in r.qad_by_sequence)) for ds, rows in out.items()}
-        return [(ds, kinds[ds], rows) for ds, rows in out.items() if len(kinds[ds]) > 1]
+        kinds = {ds: movement_columns(r.qad_by_sequence for r in rows) for ds, rows in out.items()}
+        return [(ds, kinds[ds], rows) for ds, rows in out.items() if kinds[ds]]
 
     def group_size(self, r: SiteRow) -> int:
         """How many rows the release table of ``r`` holds."""
