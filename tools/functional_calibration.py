@@ -115,6 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", default="0", help="comma-separated dataset seeds; seeds > 0 read their test file")
     parser.add_argument("--min-rate", type=float, default=1.5)
     parser.add_argument("--min-samples", type=int, default=300)
+    parser.add_argument("--base", choices=("marg", "imu"), default="marg", help="madgwick-marg or madgwick-imu")
     args = parser.parse_args(argv)
 
     import baselines  # noqa: F401  (registers the estimators)
@@ -125,9 +126,9 @@ def main(argv: list[str] | None = None) -> None:
 
     ds0 = imubench.load_dataset(args.dataset)
     segments = list(ds0.segments)
-    hybrid = make_estimator("lstm-mg-detach")  # only its `prepare`, which runs madgwick-marg
+    hybrid = make_estimator({"marg": "lstm-mg-detach", "imu": "lstm-mi-detach"}[args.base])  # its `prepare`: the filter
     hybrid.reset(TrialSpec(tuple(segments), ds0.fs, ds0.name))
-    const = make_estimator("madgwick-marg-const")
+    const = make_estimator(f"madgwick-{args.base}-const")
     labels = ("filter", "constant", "constant + axes", "oracle offset")
     sums, count, fitted = np.zeros((4, len(segments))), 0, np.zeros(len(segments), int)
     by_subject: dict[tuple[int, str], np.ndarray] = {}
