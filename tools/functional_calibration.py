@@ -116,6 +116,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--min-rate", type=float, default=1.5)
     parser.add_argument("--min-samples", type=int, default=300)
     parser.add_argument("--base", choices=("marg", "imu"), default="marg", help="madgwick-marg or madgwick-imu")
+    parser.add_argument(
+        "--on-reference",
+        action="store_true",
+        help="fit on the reference orientations and rates instead (the fit's own error)",
+    )
     args = parser.parse_args(argv)
 
     import baselines  # noqa: F401  (registers the estimators)
@@ -141,6 +146,11 @@ def main(argv: list[str] | None = None) -> None:
             acc, gyr, mag, dt = (np.asarray(x, np.float64) for x in (tr.acc, tr.gyr, tr.mag, tr.dt()))
             q_f = hybrid.prepare(acc, gyr, mag, dt)["q_filter"]
             ref = np.asarray(tr.quat, np.float64)
+            if args.on_reference:  # the fitted rotations should then be the identity
+                found = axis_corrections(ref, R.angular_velocity(ref, ds.fs), segments, args.min_rate,
+                                         args.min_samples)  # fmt: skip
+                print(tid, {segments[k]: round(float(np.degrees(qad(d, R.identity()))), 1) for k, d in found.items()})
+                continue
             q_c = run_trial(const, tr.acc, tr.gyr, tr.mag, tr.dt(), trial_spec(ds, tr)).astype(np.float64)
             q_ca = q_c.copy()
             for s, d in axis_corrections(q_f, gyr, segments, args.min_rate, args.min_samples).items():
@@ -154,6 +164,8 @@ def main(argv: list[str] | None = None) -> None:
                 row[k] += err.sum()
             row[4] += err.size
             count += len(ref)
+    if args.on_reference:
+        return
     print("segment            " + " ".join(f"{s[:11]:>11s}" for s in segments))
     print("trials fitted      " + " ".join(f"{n:11d}" for n in fitted))
     for k, label in enumerate(labels):
