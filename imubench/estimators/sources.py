@@ -14,7 +14,6 @@ import (its last line in the file), an object that is not an estimator.
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import importlib.util
 import re
@@ -25,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from imubench.errors import InputError, MissingFileError, UnknownNameError, did_you_mean
+from imubench.io import file_sha256
 
 _ATTR_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 
@@ -67,11 +67,6 @@ def is_spec(text: object) -> bool:
 
 def _is_file_form(left: str) -> bool:
     return left.endswith(".py") or "/" in left or "\\" in left
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def load_spec(spec: str) -> tuple[Any, Source]:

@@ -39,6 +39,7 @@ from torch import nn
 from imubench.data.segments import SEGMENT_SETS, SegmentSet, find_segment_set
 from imubench.errors import InputError, ParameterError
 from imubench.estimators import BaseEstimator, TrialSpec
+from imubench.io import file_sha256
 from imubench.training.config import TrainConfig
 from imubench.training.weights import load_weights, read_provenance
 
@@ -122,7 +123,7 @@ class TorchEstimator(BaseEstimator):
         h = hashlib.sha256()
         try:
             for f in files:
-                h.update(f.name.encode() + hashlib.sha256(f.read_bytes()).digest())
+                h.update(f.name.encode() + bytes.fromhex(file_sha256(f)))
         except OSError:
             return None
         return h.hexdigest()

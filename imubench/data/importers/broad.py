@@ -19,7 +19,6 @@ Output: one segment ``imu``, split ``test`` = every trial found, ``fs`` 2000/7 H
 
 from __future__ import annotations
 
-import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from numpy.typing import NDArray
 from imubench import rotations as rot
 from imubench.data.segments import SINGLE_IMU
 from imubench.errors import InputError, MissingFileError
+from imubench.io import file_sha256
 
 #: Standard gravity (m/s²) used to express acc in g.
 G0 = 9.80665
@@ -60,14 +60,6 @@ class BroadRecording:
     quat_enu: NDArray[np.float64]
     movement: NDArray[np.bool_]
     sha256: str
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 #: The longest trial a BROAD file may declare (two hours at 285.7 Hz; BROAD's longest is a few minutes):
@@ -142,7 +134,7 @@ def read_broad_file(path: str | Path) -> BroadRecording:
         raise BroadFormatError(f"{p}: sampling_rate is {fs} Hz; BROAD trials are recorded at {FS:.4f} Hz")
     return BroadRecording(
         name=p.stem, fs=fs, acc=arrays["imu_acc"], gyr=arrays["imu_gyr"], mag=arrays["imu_mag"],
-        quat_enu=arrays["opt_quat"], movement=movement, sha256=_sha256(p),
+        quat_enu=arrays["opt_quat"], movement=movement, sha256=file_sha256(p),
     )  # fmt: skip
 
 
