@@ -3,6 +3,7 @@ runs in processes with the same result, and run_baselines resumes without recomp
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,6 +15,7 @@ from test_results import ToyTilt, make_toy_dataset
 from imubench import harness
 from imubench.data import Dataset
 from imubench.estimators import register_estimator, unregister_estimator
+from imubench.estimators.recipe import resolve_estimator
 from imubench.results import read_predictions, score_predictions
 from imubench.studies import suite
 
@@ -87,6 +89,36 @@ def test_the_harness_predictions_file_is_compressed_and_keeps_each_job(toy: Data
     # Every job came from the file and this very code scored them: neither file is written again.
     assert [f.stat().st_mtime_ns for f in files] == before and again.to_dict() == r.to_dict()
     assert r.provenance["scorer_sha256"] == harness.evaluation.scorer_sha256()
+
+
+class EditedTilt(ToyTilt):
+    """ToyTilt whose code a test "edits" (``extra_deg``, a class attribute: not a parameter, not the version)."""
+
+    extra_deg = 0.0
+
+    def _q(self, acc: np.ndarray) -> np.ndarray:
+        turned = ToyTilt(self.yaw_deg + type(self).extra_deg)
+        return turned._q(acc)
+
+
+def test_jobs_of_other_code_are_computed_again_into_the_same_files(toy: Dataset, tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    spec = resolve_estimator(EditedTilt(yaw_deg=5.0))
+    r = harness.evaluate(spec, toy, progress=False, out_dir=tmp_path, cache=True)
+    monkeypatch.setattr(EditedTilt, "extra_deg", 10.0)  # an edit without a version bump: other code, other hash
+    edited = dataclasses.replace(spec, code_sha256="0" * 64)
+    again = harness.evaluate(edited, toy, progress=False, out_dir=tmp_path, cache=True)
+    # Neither the job cache nor the predictions file served the old code's jobs: the new code ran.
+    fresh = harness.evaluate(EditedTilt(yaw_deg=5.0), toy, progress=False, out_dir=tmp_path / "fresh", cache=False)
+    assert again.per_trial == fresh.per_trial != r.per_trial
+    assert again.files == r.files and sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == sorted(
+        Path(f).name for k, f in r.files.items() if k != "dataset"
+    )  # replaced, not left beside the new ones
+    files = [Path(f) for k, f in again.files.items() if k != "dataset"]
+    before = [f.stat().st_mtime_ns for f in files]
+    third = harness.evaluate(edited, toy, progress=False, out_dir=tmp_path, cache=True)
+    # The new code's jobs are served from its file and its result kept: nothing is written again.
+    assert [f.stat().st_mtime_ns for f in files] == before and third.to_dict() == again.to_dict()
 
 
 def test_a_result_is_scored_again_when_the_scorer_changed(toy: Dataset, tmp_path: Path,

@@ -14,6 +14,7 @@ from typing import Any
 
 from imubench.errors import InputError, ParameterError
 from imubench.estimators.contract import constructor_parameters, get_params
+from imubench.estimators.fingerprint import code_sha256
 from imubench.estimators.registry import estimator_info, make_estimator, typed_params
 from imubench.estimators.sources import load_source
 
@@ -34,6 +35,7 @@ class EstimatorSpec:
     factory: Any = None
     instance: Any = None
     source: dict[str, Any] | None = None  # the code of a spec's class (imubench.estimators.sources.Source)
+    code_sha256: str | None = None  # the code it runs (imubench.estimators.fingerprint.code_sha256)
 
     def build(self) -> Any:
         """A fresh estimator (a copy of the instance, or ``factory(**params)``)."""
@@ -62,6 +64,15 @@ class EstimatorSpec:
             parts.append({"source_sha256": self.source["sha256"]})
         blob = json.dumps(parts, sort_keys=True, default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()
+
+    @property
+    def job_key(self) -> str:
+        """Key of this estimator's cached jobs and probes: :attr:`key` and the hash of the code it runs, so a job
+        computed by other code (an edit without a version bump) is computed again. File names of results use
+        :attr:`key` alone: a rerun after an edit replaces its results instead of leaving them beside new ones."""
+        if not self.code_sha256:
+            return self.key
+        return hashlib.sha256(f"{self.key}:{self.code_sha256}".encode()).hexdigest()
 
     def __getstate__(self) -> dict[str, Any]:
         # The class of a user's file lives in a module only this process has: a worker loads it again.
@@ -102,7 +113,7 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
             tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=info.reference, target=rec["target"],
             weights_sha256=getattr(est, "weights_sha256", None),
             factory=factory if _accepts(factory, full) else None, instance=None if _accepts(factory, full) else est,
-            source=info.source,
+            source=info.source, code_sha256=code_sha256(factory),
         )  # fmt: skip
     if params:
         raise InputError("params can only be given with a registered estimator name, not with an instance")
@@ -124,7 +135,7 @@ def resolve_estimator(estimator_or_name: Any, params: dict[str, Any] | None = No
         name=name, version=version, family=family, params=p, trained_on=tuple(trained),
         tuned_on=tuple(getattr(est, "tuned_on", ()) or ()), reference=ref,
         target=f"{type(est).__module__}:{type(est).__qualname__}",
-        weights_sha256=getattr(est, "weights_sha256", None), instance=est,
+        weights_sha256=getattr(est, "weights_sha256", None), instance=est, code_sha256=code_sha256(est),
     )  # fmt: skip
 
 

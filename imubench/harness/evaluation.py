@@ -99,8 +99,8 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
         scores, dataset, split, estimator=spec.record(), summary=summary, wall_s=wall_s,
         seeds={"dataset": getattr(dataset, "seed", None), "estimator": spec.params.get("seed")},
         provenance={"trained_on": list(spec.trained_on), "tuned_on": list(spec.tuned_on),
-                    "weights_sha256": spec.weights_sha256, "stream_check": {**probe["stream"],
-                                                                            "prefix": _prefix_summary(outputs)},
+                    "weights_sha256": spec.weights_sha256,
+                    "stream_check": {**probe["stream"], "prefix": _prefix_summary(outputs)},
                     "predictions_sha256": pred_sha, "scored_by": "imubench.scoring.score_predictions",
                     "scorer_sha256": scorer_sha256(),
                     "training": _training_provenance(spec, dataset)},
@@ -110,7 +110,7 @@ def _build_result(spec: EstimatorSpec, dataset: Any, split: str, outputs: dict[s
     if paths is not None:
         pred_path, res_path = paths
         if not unchanged:  # a rerun whose jobs all came intact from this very file leaves it (compressing costs s)
-            records = {tid: job_record(outputs[tid]) for tid in arrays}
+            records = {tid: job_record(outputs[tid], spec.code_sha256) for tid in arrays}
             write_predictions(pred_path, arrays, dataset=dataset, split=split, estimator=spec.record(),
                               job_records=records)  # fmt: skip
         result.files = {"predictions": str(pred_path), "result": str(res_path), "dataset": str(dataset.path)}

@@ -167,7 +167,7 @@ def _run_job(spec: EstimatorSpec, dataset: Any, trial_id: str, causality: bool) 
 
 
 def job_cache_path(spec: EstimatorSpec, dataset: Any, trial_id: str) -> Path:
-    folder = f"{safe_name(spec.name)}__{safe_name(spec.version)}__{spec.key[:16]}"
+    folder = f"{safe_name(spec.name)}__{safe_name(spec.version)}__{spec.job_key[:16]}"
     return cache_dir() / "jobs" / f"v{__version__}" / dataset.sha256[:16] / folder / f"{safe_name(trial_id)}.npz"
 
 
@@ -211,11 +211,13 @@ def _save_cached(path: Path, out: JobOutput) -> None:
         )
 
 
-def job_record(out: JobOutput) -> dict[str, Any]:
+def job_record(out: JobOutput, code_sha256: str | None) -> dict[str, Any]:
     """What a results predictions file keeps of a job beside its array, so the file can serve it again
-    (:func:`run_jobs` ``stores``): compute time, checksum, causality-check record."""
+    (:func:`run_jobs` ``stores``): compute time, checksum, causality-check record and the hash of the code that
+    computed it (``EstimatorSpec.code_sha256``; left out when unknown)."""
     assert out.q is not None
-    return {"compute_s": out.compute_s, "job_sha256": _q_sha256(out.q, out.compute_s), "prefix": out.prefix}
+    record = {"compute_s": out.compute_s, "job_sha256": _q_sha256(out.q, out.compute_s), "prefix": out.prefix}
+    return {**record, "code_sha256": code_sha256} if code_sha256 else record
 
 
 #: Where a pair's finished jobs are kept: its results predictions file and the trials' shapes ``(T, S, 4)``.
@@ -223,7 +225,8 @@ JobStore = tuple[Path, dict[str, tuple[int, int, int]]]
 
 
 def _load_stored(store: JobStore, spec: EstimatorSpec, dataset: Any) -> dict[str, JobOutput]:
-    """The jobs that the predictions file of ``store`` holds with intact records (arrays of the expected shape)."""
+    """The jobs that the predictions file of ``store`` holds with intact records (arrays of the expected shape),
+    computed by the code ``spec`` runs (a record of other code, or of unknown code, is silently not served)."""
     from imubench.results import read_job_records
 
     path, shapes = store
@@ -234,6 +237,8 @@ def _load_stored(store: JobStore, spec: EstimatorSpec, dataset: Any) -> dict[str
         return {}
     found = {}
     for tid, (q, rec) in records.items():
+        if rec.get("code_sha256") != spec.code_sha256:
+            continue
         if _q_sha256(q, rec["compute_s"]) != rec["job_sha256"] or not isinstance(rec["prefix"], dict):
             warnings.warn(f"imubench: damaged job record of trial {tid} in {path}; recomputing it", stacklevel=2)
             continue

@@ -71,8 +71,8 @@ def write_predictions(
     """Write ``arrays`` (trial id -> ``(T, S, 4)``) atomically as a compressed predictions file; returns the path.
 
     ``dataset`` is a Dataset or its record dict; ``split`` a split name (needs a Dataset) or record dict.
-    ``job_records`` (trial id -> ``{compute_s, job_sha256, prefix}``): the harness's job records, stored as each
-    trial's attributes. The root attribute ``predictions_sha256`` is the arrays' content hash.
+    ``job_records`` (trial id -> ``{compute_s, job_sha256, prefix[, code_sha256]}``): the harness's job records,
+    stored as each trial's attributes. The root attribute ``predictions_sha256`` is the arrays' content hash.
     """
     ds_rec = dataset_record(dataset) if hasattr(dataset, "describe") else dict(dataset)
     sp_rec = split_record(dataset, split) if isinstance(split, str) else dict(split)
@@ -109,7 +109,8 @@ def stored_sha256(path: str | os.PathLike[str]) -> str | None:
 def read_job_records(path: str | os.PathLike[str], shapes: Mapping[str, tuple[int, ...]]
                      ) -> dict[str, tuple[NDArray[np.float32], dict[str, Any]]]:  # fmt: skip
     """The job records the harness stored in a predictions file: trial id -> (``(T, S, 4)`` float32 array,
-    ``{compute_s, job_sha256, prefix}``), for the trials of ``shapes`` (id -> expected shape) that carry them.
+    ``{compute_s, job_sha256, prefix, code_sha256}``, ``code_sha256`` None where the file has none), for the trials
+    of ``shapes`` (id -> expected shape) that carry them.
 
     Only arrays of the expected shape and type are read (so the allocation is bounded by the dataset); a trial
     that cannot be read is left out, a file that cannot be opened raises ``OSError``. The caller verifies
@@ -129,6 +130,8 @@ def read_job_records(path: str | os.PathLike[str], shapes: Mapping[str, tuple[in
             try:
                 record = {"compute_s": float(obj.attrs["compute_s"]), "job_sha256": str(obj.attrs["job_sha256"]),
                           "prefix": json.loads(str(obj.attrs["prefix"]))}  # fmt: skip
+                code = obj.attrs.get("code_sha256")
+                record["code_sha256"] = code if isinstance(code, str) else None
                 out[tid] = (obj[()], record)
             except (OSError, RuntimeError, ValueError, TypeError):  # truncated chunks, bad attributes
                 continue

@@ -99,7 +99,7 @@ def _cell_path(spec: Any, ds: Any, level: Level, ids: Sequence[str], seed: int) 
         / ds.sha256[:16]
         / f"{plain_name(level.id)}-{level.key[:12]}"
         / (
-            f"{plain_name(spec.name)}__{plain_name(spec.version)}__{spec.key[:16]}__{_trials_sha(ids)[:12]}"
+            f"{plain_name(spec.name)}__{plain_name(spec.version)}__{spec.job_key[:16]}__{_trials_sha(ids)[:12]}"
             f"{seeded}.json"
         )
     )
