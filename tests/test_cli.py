@@ -221,3 +221,19 @@ def test_evaluate_quiet_prints_one_line_and_no_progress() -> None:
     assert code == 0 and len(out.strip().splitlines()) == 1, out
     assert out.startswith("madgwick-marg on synth-mtwawinda test: QAD ") and out.strip().endswith(".json")
     assert "jobs (estimator x trial)" not in err  # no progress bar
+
+
+def test_compare_two_reference_rows_in_a_new_data_home(isolated_home: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 29's example: nothing evaluated locally, the committed board's rows are compared (read only)."""
+    committed = Path(__file__).resolve().parents[1] / "leaderboard"
+    monkeypatch.setenv("IMUBENCH_REFERENCE_LEADERBOARD", str(committed))
+    code, out, err = run("compare", "madgwick-marg", "mahony-imu", "-d", "synth-mtwawinda", "--n-boot", "200",
+                         "--format", "json")  # fmt: skip
+    assert code == 0, err
+    d = json.loads(out)
+    entries = {e["estimator"]["name"]: e for e in map(json.loads, (p.read_text() for p in committed.glob(
+        "entries/synth-mtwawinda/*seed-0*/*.json")))}  # fmt: skip
+    expected = entries["madgwick-marg"]["summary"]["qad_mean_deg"] - entries["mahony-imu"]["summary"]["qad_mean_deg"]
+    assert d["difference_deg"] == pytest.approx(expected, abs=1e-9)
+    assert (d["a_origin"], d["b_origin"]) == ("reference board", "reference board") and d["ci95"] is not None
+    assert not (isolated_home / "results").exists() or not any((isolated_home / "results").rglob("*.json"))

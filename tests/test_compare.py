@@ -73,6 +73,28 @@ def test_names_resolve_from_the_leaderboard(toy: Dataset, tmp_path: Path) -> Non
         compare(r, "near", dataset="toy", directory=d)
 
 
+def test_names_resolve_from_the_reference_board_in_a_new_data_home(
+    toy: Dataset, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ref, local = tmp_path / "reference", tmp_path / "local"
+    means = {}
+    for name, yaw in (("near", 2.0), ("far", 40.0)):
+        r = evaluate(ToyTilt(yaw_deg=yaw), toy, progress=False, out_dir=tmp_path / "runs")
+        lb.write_entry(Result.from_dict(r.to_dict() | {"estimator": r.estimator | {"name": name}}), directory=ref)
+        means[name] = r.summary["qad_mean_deg"]
+    monkeypatch.setenv("IMUBENCH_REFERENCE_LEADERBOARD", str(ref))
+    c = compare("near", "far", dataset="toy", directory=local, n_boot=500)  # nothing of either in the local board
+    assert c.rows[0]["diff_deg"] == pytest.approx(means["near"] - means["far"], rel=1e-9)
+    assert (c.a_origin, c.b_origin) == ("reference board", "reference board")
+    assert "A = near@1 (yaw_deg=2.0) from the reference board" in format_comparison(c)
+    # A run of the user's own (local board) is taken before the older reference row of the same release.
+    r = evaluate(ToyTilt(yaw_deg=2.0), toy, progress=False, out_dir=tmp_path / "mine")
+    lb.write_entry(Result.from_dict(r.to_dict() | {"estimator": r.estimator | {"name": "near"},
+                                                   "date": "9999-01-01T00:00:00Z"}), directory=local)  # fmt: skip
+    mine = compare("near", "far", dataset="toy", directory=local, n_boot=500)
+    assert (mine.a_origin, mine.b_origin) == ("local board", "reference board")
+
+
 def test_resampling_is_subject_level_by_default_and_labelled(toy: Dataset) -> None:
     rng = np.random.default_rng(8)
     pa = offset_predictions(toy, "test", 0.0)

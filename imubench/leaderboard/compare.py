@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from imubench.data.release import FIXED_SECTION, FRESH_SECTION, check_section, release_of_record, release_section
 from imubench.errors import InputError, UnknownNameError, did_you_mean
 from imubench.leaderboard.fresh import fresh_pair
+from imubench.leaderboard.rows import boards_of
 from imubench.leaderboard.store import release_key
 from imubench.results import Result, jsonable, validate_result
 from imubench.results.uncertainty import (
@@ -68,6 +69,9 @@ class Comparison:
     notes: list[str] = field(default_factory=list)  # how each side's parameter set was chosen, where it mattered
     #: The movement types compared when not all of them: e.g. ``"random only"``, ``"all but random"`` ("": all).
     movements: str = ""
+    #: Where each side's scores come from: ``"reference board"``, ``"local board"`` or ``"result file"``.
+    a_origin: str = ""
+    b_origin: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """The record, with the overall figures on top: ``difference_deg``, ``ci95``, ``resampling``,
@@ -100,7 +104,9 @@ def _candidates(name: str, dataset: str | None, directory: Any) -> list[dict[str
     from imubench.paths import results_dir
 
     est, version = split_name(name)
-    found = [d for d in leaderboard.load_entries(directory, [dataset] if dataset else None)
+    # Both boards, as the printed board reads them: the committed reference rows answer a new data home too.
+    found = [d for path, board in boards_of(directory)
+             for d in leaderboard.load_entries(path, [dataset] if dataset else None, board=board)
              if d["estimator"]["name"] == est]  # fmt: skip
     folders = [results_dir() / dataset] if dataset else [p for p in results_dir().iterdir() if p.is_dir()]
     for folder in folders:
@@ -199,8 +205,9 @@ def resolve_pair(a: Any, b: Any, dataset: str | None = None, directory: str | os
                  params_a: dict[str, Any] | None = None, params_b: dict[str, Any] | None = None,
                  notes: list[str] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
     """Result dicts for ``a`` and ``b``: Results, result/entry JSON paths, or names (``name``, ``name@version`` or a
-    ``module:Class`` / ``file.py:Class`` spec) looked up in the leaderboard and in ``results_dir()``; the pair must
-    share one dataset release and split (a board entry is preferred to a loose result file).
+    ``module:Class`` / ``file.py:Class`` spec) looked up in the reference and local boards (``directory``: the local
+    one) and in ``results_dir()``; the pair must share one dataset release and split (a board entry is preferred to
+    a loose result file, then the latest).
 
     Of a name with several parameter sets the registered defaults are used, or the set ``params_a``/``params_b``
     names (:func:`choose_params`); how each was chosen is appended to ``notes``.
@@ -351,7 +358,13 @@ def compare(a: Any, b: Any, dataset: str | None = None, n_boot: int = N_BOOT, se
     name_b = f"{rb['estimator']['name']}@{rb['estimator']['version']}"
     return Comparison(name_a, name_b, ra["dataset"], ra["split"], len(ta), n_boot, seed, rows, resampling,
                       n_subjects, note, dict(ra["estimator"].get("params") or {}),
-                      dict(rb["estimator"].get("params") or {}), notes, movements_text(keep, skip))  # fmt: skip
+                      dict(rb["estimator"].get("params") or {}), notes, movements_text(keep, skip),
+                      _origin(ra), _origin(rb))  # fmt: skip
+
+
+def _origin(d: dict[str, Any]) -> str:
+    board = (d.get("entry") or {}).get("board")
+    return f"{board} board" if board else "result file"
 
 
 def p_cell(p: float | None, n_boot: int) -> str:
@@ -370,9 +383,15 @@ def format_comparison(c: Comparison) -> str:
             "paired bootstrap over trials (trials treated as independent, subjects ignored)")  # fmt: skip
     where = (f"release {c.dataset['release']} (the {FRESH_SECTION} section: test subjects of seeds "
              f"{', '.join(map(str, c.dataset['seeds']))}, pooled)" if c.dataset.get("seeds") else
-             f"(sha256 {c.dataset['sha256'][:12]})")  # fmt: skip
+             f"release {c.dataset['release']} (A's file sha256 {c.dataset['sha256'][:12]})" if c.dataset.get("release")
+             else f"(sha256 {c.dataset['sha256'][:12]})")  # fmt: skip
     movement = f" (movement: {c.movements})" if c.movements else ""
-    head = (f"A = {c.a} ({params_text(c.a_params)}), B = {c.b} ({params_text(c.b_params)}) on "
+
+    def side(name: str, params: dict[str, Any], origin: str) -> str:
+        where = {"result file": " from a result file"}.get(origin, f" from the {origin}" if origin else "")
+        return f"{name} ({params_text(params)}){where}"
+
+    head = (f"A = {side(c.a, c.a_params, c.a_origin)}, B = {side(c.b, c.b_params, c.b_origin)} on "
             f"{c.dataset['name']} {where} split "
             f"{c.split['name']}: {c.n_trials} trials{movement}; {what}, {c.n_boot} resamples, seed {c.seed}"
             f"{' [' + c.note + ']' if c.note else ''}; diff = A - B in degrees, negative means A is better"
