@@ -172,6 +172,16 @@ def test_run_baselines_and_study_robustness_take_a_file_spec(user_file) -> None:
     assert code == 0, out
     names = {r["estimator"]["name"]: r["estimator"] for r in json.loads(out)["results"]}
     assert set(names) == {cls, "integral"} and names[cls]["source"]["path"] == str(path.resolve())
+    # On the board the user's row is not called a baseline, and its reproduce command names the code, not the name
+    # (which only a process that loaded the file knows).
+    from imubench import leaderboard
+    from imubench.site.model import reproduce_command
+
+    entries = {d["estimator"]["name"]: d for d in leaderboard.load_entries()}
+    assert (entries[cls]["entry"]["kind"], entries["integral"]["entry"]["kind"]) == ("user", "baseline")
+    command = reproduce_command(entries[cls])
+    assert command.startswith(f"imubench evaluate {path.resolve()}:{cls} --dataset synth-mtwawinda")
+    assert reproduce_command(entries["integral"]).startswith("imubench evaluate integral --dataset")
     code, out = _run("study", "robustness", "-e", f"{path}:{cls}", "-d", "synth-mtwawinda", "--scale", "small",
                      "--kind", "dropout", "--trials", "1", "-j", "1", "--no-cache", "--format", "json",
                      "--out", str(path.parent / "rob"))  # fmt: skip

@@ -78,12 +78,21 @@ def reproduce_command(entry: dict[str, Any]) -> str:
     if entry.get("entry", {}).get("kind") == "submission" or est.get("target") == "submission":
         pred = entry.get("provenance", {}).get("predictions_file") or "PREDICTIONS.h5"
         return f"imubench submit {q(str(pred))} --name {q(est['name'])} --meta META.json"
-    cmd = ["imubench", "evaluate", q(est["name"]), "--dataset", q(ds["name"]), "--split", q(split["name"])]
+    cmd = ["imubench", "evaluate", q(_estimator_argument(est)), "--dataset", q(ds["name"]), "--split", q(split["name"])]
     if ds.get("scale") is not None:
         cmd += ["--scale", q(f"{ds['scale']:g}" if isinstance(ds["scale"], float | int) else str(ds["scale"]))]
     for k, v in sorted(est.get("params", {}).items()):
         cmd += ["-p", q(f"{k}={json.dumps(v, sort_keys=True)}")]
     return " ".join(cmd)
+
+
+def _estimator_argument(est: dict[str, Any]) -> str:
+    """What names ``est`` on the command line: a spec's code where it was loaded from (the name a user's file
+    registers is known only in a process that loaded the file), else the registered name."""
+    source = est.get("source") or {}
+    if source.get("kind") == "file" and source.get("path") and source.get("attr"):
+        return f"{source['path']}:{source['attr']}"
+    return str(source.get("spec") or est["name"])
 
 
 @dataclass
@@ -176,7 +185,7 @@ def group_key(r: lb.Row) -> tuple[str, ...]:
 
 
 def _origin(row: lb.Row, entry: dict[str, Any]) -> str:
-    """The row's source: its kind (baseline, submission), after "reference"/"local" where the board says which."""
+    """The row's source: its kind (baseline, user, submission), after "reference"/"local" where the board says which."""
     kind = str(entry.get("entry", {}).get("kind") or row.kind)
     return f"{row.board} {kind}".strip()
 

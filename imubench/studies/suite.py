@@ -137,7 +137,9 @@ def run_baselines(
     )
     t2 = time.perf_counter()
     lb_dir = leaderboard.leaderboard_dir(leaderboard_dir)
-    entries = [leaderboard.write_entry(r, kind="baseline", overwrite=True, directory=lb_dir) for r in results]
+    # A user's own estimator run beside the baselines is computed alike but is not a baseline: its source says so.
+    entries = [leaderboard.write_entry(r, kind="user" if r.estimator.get("family") == "user" else "baseline",
+                                       overwrite=True, directory=lb_dir) for r in results]  # fmt: skip
     if reference:  # the regenerated rows replace the ones they supersede (e.g. an older entry layout)
         leaderboard.prune_superseded(entries, directory=lb_dir)
     md = leaderboard.write_markdown(directory=lb_dir)
