@@ -154,6 +154,21 @@ def test_the_main_job_generates_only_the_split_it_scores(isolated_home: Path) ->
     assert problems == [] and worst == 0.0
 
 
+def test_evaluate_checks_its_input_first_and_generates_only_the_split_it_scores(isolated_home: Path) -> None:
+    from imubench.data.catalog import dataset_path
+    from imubench.errors import ImubenchError
+
+    folder = dataset_path("synth-mtwawinda", "small").parent
+    with pytest.raises(ImubenchError, match="Did you mean 'madgwick-marg'"):
+        harness.evaluate("madgwik-marg", "synth-mtwawinda", scale="small", progress=False)
+    with pytest.raises(ImubenchError, match="unknown split 'tset'.*Did you mean 'test'"):
+        harness.evaluate("integral", "synth-mtwawinda", scale="small", split="tset", progress=False)
+    assert not list(folder.glob("*.h5"))  # neither bad input generated anything
+    r = harness.evaluate("integral", "synth-mtwawinda", scale="small", progress=False)
+    test_only = dataset_path("synth-mtwawinda", "small", split_only="test")
+    assert [p.name for p in folder.glob("*.h5")] == [test_only.name] and r.files["dataset"] == str(test_only)
+
+
 def test_evaluate_by_name_records_registry_metadata(toy: Dataset, tmp_path: Path, toy_registered: list[str]) -> None:
     r = harness.evaluate("toy-tilt-b", toy, progress=False, out_dir=tmp_path, params={"yaw_deg": 7.0})
     assert r.estimator["name"] == "toy-tilt-b" and r.estimator["family"] == "classical"

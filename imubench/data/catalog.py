@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,13 +189,38 @@ def load_dataset(
     return Dataset(path, scale=resolve_scale(name, scale), seed=seed if row.kind == "synthetic" else None)
 
 
-def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0, progress: bool = False) -> Dataset:
+#: The splits of every simulated dataset (the published subject splits).
+SYNTHETIC_SPLITS = ("train", "val", "test")
+
+
+def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0, progress: bool = False,
+                 split: str | None = None, jobs: int | None = None) -> Dataset:  # fmt: skip
     """A Dataset from an instance, a catalog name (generated on first use, with a progress bar when
-    ``progress``) or a canonical file path."""
+    ``progress``) or a canonical file path.
+
+    ``split``: the one split the caller will use. A simulated dataset that is absent is then generated with that
+    split alone when a file may hold it alone (:data:`PARTIAL_SPLITS`; a whole file of the release is used when
+    present), and an unknown split is refused before anything is generated. ``jobs``: generator workers.
+    """
     if hasattr(dataset, "split") and hasattr(dataset, "sha256"):
         return dataset  # type: ignore[no-any-return]
     if isinstance(dataset, str) and dataset in DATASETS:
-        return load_dataset(dataset, scale=scale, seed=seed, progress=progress)
+        part = None
+        if split is not None and DATASETS[dataset].kind == "synthetic":
+            if split not in SYNTHETIC_SPLITS:
+                raise UnknownNameError(
+                    f"unknown split {split!r} of {dataset!r}; expected one of "
+                    f"{', '.join(SYNTHETIC_SPLITS)}." + did_you_mean(split, SYNTHETIC_SPLITS)
+                )
+            part = split if split in PARTIAL_SPLITS else None
+            target = dataset_path(dataset, scale, seed)
+            if part is not None and not target.exists():
+                target = dataset_path(dataset, scale, seed, split_only=part)
+            if progress and not target.exists():
+                what = "" if part is None else f"its {part} split "
+                print(f"{dataset} is not in the data home yet: generating {what}(first use only) -> {target}",
+                      file=sys.stderr)  # fmt: skip
+        return load_dataset(dataset, scale=scale, seed=seed, progress=progress, jobs=jobs, split_only=part)
     if not isinstance(dataset, str | os.PathLike):
         raise ParameterError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
     path = Path(dataset)

@@ -317,9 +317,10 @@ def evaluate(
     """
     from imubench.data.catalog import open_dataset
 
-    ds = open_dataset(dataset, scale=scale)
-    ds.split(split)  # unknown split: clear KeyError before any work
+    # The estimator first: a misspelt name is one line at once, not after a dataset was generated.
     spec = resolve_estimator(estimator_or_name, params)
+    ds = open_dataset(dataset, scale=scale, progress=progress, split=split, jobs=jobs)
+    ds.split(split)  # unknown split: clear KeyError before any work
     results, _, _ = run_pairs(
         [(spec, ds)],
         split,

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from imubench import leaderboard
-from imubench.data.catalog import DATASETS, PARTIAL_SPLITS, dataset_path, load_dataset, open_dataset
+from imubench.data.catalog import DATASETS, open_dataset
 from imubench.data.release import FIXED_SECTION, FRESH_SECTION, FRESH_SEEDS, check_section
 from imubench.errors import ImubenchError, InputError
 from imubench.estimators import list_estimators
@@ -113,7 +113,8 @@ def run_baselines(
     if section == FRESH_SECTION:
         dsets = fresh_datasets(datasets or DEFAULT_DATASETS, scale, n_workers, progress)
     else:
-        dsets = [_open_with_progress(d, scale, n_workers, progress, split) for d in (datasets or DEFAULT_DATASETS)]
+        dsets = [open_dataset(d, scale=scale, progress=progress, split=split, jobs=n_workers)
+                 for d in (datasets or DEFAULT_DATASETS)]  # fmt: skip
     phases["datasets"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     for d in dsets:
@@ -179,28 +180,6 @@ def fresh_datasets(names: Sequence[Any], scale: Any, jobs: int, progress: bool) 
             raise InputError(f"the {FRESH_SECTION} section draws new subjects from the simulator: pass synthetic "
                              f"dataset names ({', '.join(n for n, d in DATASETS.items() if d.kind == 'synthetic')}), "
                              f"got {name!r}")  # fmt: skip
-        for seed in FRESH_SEEDS:
-            if progress and not dataset_path(name, scale, seed).exists() and \
-                    not dataset_path(name, scale, seed, split_only="test").exists():  # fmt: skip
-                print(f"{name} seed {seed}: generating its test split (first use only)", file=sys.stderr)
-            out.append(load_dataset(name, scale=scale, seed=seed, progress=progress, jobs=jobs, split_only="test"))
+        out += [open_dataset(name, scale=scale, seed=seed, progress=progress, split="test", jobs=jobs)
+                for seed in FRESH_SEEDS]  # fmt: skip
     return out
-
-
-def _open_with_progress(dataset: Any, scale: Any, jobs: int, progress: bool, split: str = "test") -> Any:
-    """A Dataset; a synthetic one that is absent is generated now with ``jobs`` workers and a progress bar.
-
-    Only ``split`` is generated when it is one a file may hold alone (the test split: the main job needs no
-    training data, and the file is a fifth of the whole, generated in a fifth of the time); a whole file of the
-    same release is used when present, and generating one later (``imubench generate``, training) is unaffected.
-    """
-    if isinstance(dataset, str) and dataset in DATASETS and DATASETS[dataset].kind == "synthetic":
-        whole = dataset_path(dataset, scale)
-        part = split if split in PARTIAL_SPLITS and not whole.exists() else None
-        path = whole if part is None else dataset_path(dataset, scale, split_only=part)
-        if progress and not path.exists():
-            what = "" if part is None else f"its {part} split "
-            print(f"{dataset} is not in the data home yet: generating {what}(first use only) -> {path}",
-                  file=sys.stderr)  # fmt: skip
-        return load_dataset(dataset, scale=scale, progress=progress, jobs=jobs, split_only=part)
-    return open_dataset(dataset, scale=scale)
