@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, info, parse_scale, resolve_jobs, table
+from imubench.cli._common import FORMAT_OPTION, Format, emit_json, fail, parse_scale, resolve_jobs, table
 from imubench.cli.app import app
 from imubench.data.catalog import DATASETS, dataset_path, load_dataset
 from imubench.data.dataset import Dataset
@@ -205,7 +205,6 @@ def generate(
     fmt: Format = FORMAT_OPTION,
 ) -> None:
     """Generate a simulated CIP-like dataset (deterministic in the seed)."""
-    from imubench.data import synth
     from imubench.data.catalog import info as catalog_info
 
     if catalog_info(name).kind != "synthetic":
@@ -218,11 +217,6 @@ def generate(
     path = dataset_path(name, s, seed, hardware, split)
     if path.exists() and force:
         path.unlink()
-    if not path.exists() and not (split and dataset_path(name, s, seed, hardware).exists()):
-        variant = "" if hardware == "profile" else f", {hardware} hardware"
-        part = "" if split is None else f", {split} split only"
-        info(f"generating {name} (scale {synth.resolve_scale(synth.DEFAULT_SCALE if s is None else s):g}, "
-             f"seed {seed}{variant}{part}) -> {path}")  # fmt: skip
     ds = load_dataset(name, scale=s, seed=seed, progress=True, jobs=jobs, hardware=hardware, split_only=split)
     if fmt is Format.json:
         emit_json({**ds.describe(), "hardware": ds.hardware, "path": str(ds.path), "splits": ds.split_summary()})

@@ -183,6 +183,11 @@ def load_dataset(
         # A lock, so two processes asking for the same dataset generate it once.
         with file_lock(path.with_suffix(".lock")):
             if not path.exists():
+                if progress:
+                    variant = "" if hardware == "profile" else f", {hardware} hardware"
+                    part = "" if split_only is None else f", {split_only} split only"
+                    print(f"{name} is not in the data home yet: generating it (scale {resolve_scale(name, scale):g}, "
+                          f"seed {seed}{variant}{part}) -> {path}", file=sys.stderr)  # fmt: skip
                 synth.generate_dataset(name, path, scale=resolve_scale(name, scale), seed=seed, progress=progress,
                                        jobs=jobs, hardware=hardware,
                                        splits=None if split_only is None else (split_only,))  # fmt: skip
@@ -213,13 +218,6 @@ def open_dataset(dataset: Any, scale: float | str | None = None, seed: int = 0, 
                     f"{', '.join(SYNTHETIC_SPLITS)}." + did_you_mean(split, SYNTHETIC_SPLITS)
                 )
             part = split if split in PARTIAL_SPLITS else None
-            target = dataset_path(dataset, scale, seed)
-            if part is not None and not target.exists():
-                target = dataset_path(dataset, scale, seed, split_only=part)
-            if progress and not target.exists():
-                what = "" if part is None else f"its {part} split "
-                print(f"{dataset} is not in the data home yet: generating {what}(first use only) -> {target}",
-                      file=sys.stderr)  # fmt: skip
         return load_dataset(dataset, scale=scale, seed=seed, progress=progress, jobs=jobs, split_only=part)
     if not isinstance(dataset, str | os.PathLike):
         raise ParameterError(f"dataset must be a name, a path or a Dataset, got {dataset!r}")
