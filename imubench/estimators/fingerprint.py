@@ -41,18 +41,20 @@ def code_sha256(obj: Any) -> str | None:
 def _code_root(module_name: str) -> str | None:
     """The folder of the top-level package of ``module_name`` (or the module's file), or None."""
     top = sys.modules.get(module_name.partition(".")[0])
-    paths = list(getattr(top, "__path__", None) or [])
+    paths = [str(Path(p).resolve()) for p in getattr(top, "__path__", None) or []]
     if paths and len(_files(paths[0])) <= MAX_TREE_FILES:
-        return str(Path(paths[0]).resolve())
+        return paths[0]
     file = getattr(sys.modules.get(module_name), "__file__", None)
     return str(Path(file).resolve()) if file else None
 
 
-def _files(root: str) -> list[Path]:
+@lru_cache(maxsize=64)
+def _files(root: str) -> tuple[Path, ...]:
+    """The files under ``root`` (a folder, or one file), byte-code caches left out; listed once per process."""
     base = Path(root)
     if base.is_file():
-        return [base]
-    return sorted(p for p in base.rglob("*") if p.is_file() and "__pycache__" not in p.relative_to(base).parts)
+        return (base,)
+    return tuple(sorted(p for p in base.rglob("*") if p.is_file() and "__pycache__" not in p.relative_to(base).parts))
 
 
 @lru_cache(maxsize=64)
