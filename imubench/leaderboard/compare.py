@@ -388,8 +388,8 @@ def format_comparison(c: Comparison) -> str:
     movement = f" (movement: {c.movements})" if c.movements else ""
 
     def side(name: str, params: dict[str, Any], origin: str) -> str:
-        where = {"result file": " from a result file"}.get(origin, f" from the {origin}" if origin else "")
-        return f"{name} ({params_text(params)}){where}"
+        source = " from a result file" if origin == "result file" else f" from the {origin}" if origin else ""
+        return f"{name} ({params_text(params)}){source}"
 
     head = (f"A = {side(c.a, c.a_params, c.a_origin)}, B = {side(c.b, c.b_params, c.b_origin)} on "
             f"{c.dataset['name']} {where} split "
