@@ -92,9 +92,15 @@ def axis_corrections(q_filter: np.ndarray, gyr: np.ndarray, segments: list[str],
         if np.linalg.matrix_rank(nominal, tol=0.1) < 2:
             out[s] = R.from_two_vectors(nominal.mean(0), fitted.mean(0))
         else:
-            u, _, vt = np.linalg.svd(fitted.T @ nominal)
-            out[s] = R.from_matrix(u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt)
+            out[s] = R.from_matrix(best_rotation(fitted, nominal))
     return out
+
+
+def best_rotation(target: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """The rotation matrix ``M`` minimising ``sum |target_i - M source_i|²`` over paired rows ``(N, 3)`` (Wahba's
+    problem, by SVD with the reflection removed)."""
+    u, _, vt = np.linalg.svd(target.T @ source)
+    return u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
 
 
 def rate_mismatch(gyr: np.ndarray, q_ref: np.ndarray, fs: float) -> np.ndarray:
@@ -103,8 +109,7 @@ def rate_mismatch(gyr: np.ndarray, q_ref: np.ndarray, fs: float) -> np.ndarray:
     w = R.angular_velocity(q_ref, fs)
     out = np.empty(gyr.shape[1])
     for s in range(gyr.shape[1]):
-        u, _, vt = np.linalg.svd(w[:, s].T @ gyr[:, s])
-        m = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+        m = best_rotation(w[:, s], gyr[:, s])
         out[s] = np.sqrt(((w[:, s] - gyr[:, s] @ m.T) ** 2).sum(-1).mean() / (w[:, s] ** 2).sum(-1).mean())
     return out
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-G = 9.80665
+from imubench.data.synth.sensors import G  # the standard gravity the simulated readings are scaled by
+
 BROAD_TRIALS = ("02_undisturbed_slow_rotation_B.hdf5", "07_undisturbed_fast_rotation_B.hdf5",
                 "09_undisturbed_fast_rotation_with_breaks_B.hdf5", "16_undisturbed_fast_translation_B.hdf5",
                 "21_undisturbed_fast_combined.mat")  # fmt: skip
