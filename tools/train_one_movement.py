@@ -17,7 +17,7 @@ from typing import Any
 from imubench.data.catalog import open_dataset
 from imubench.errors import ImubenchError
 from imubench.training import train
-from imubench.training.config import parse_field, recipe
+from imubench.training.config import parse_assignment, recipe
 
 
 class OneMovement:
@@ -45,15 +45,10 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="recipe field, as imubench train")
     args = p.parse_args()
-    changes = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"--set expects field=value, got {item!r}")
-        try:
-            changes[key] = parse_field(key, value)  # read by the field's type, as `imubench train --set`
-        except ImubenchError as err:
-            raise SystemExit(f"error: {err}") from None
+    try:
+        changes = dict(parse_assignment(item) for item in args.set)  # read by each field's type, as `imubench train`
+    except ImubenchError as err:
+        raise SystemExit(f"error: {err}") from None
     dataset = OneMovement(open_dataset(args.dataset), args.sequence)
     if not dataset.split("train") or not dataset.split("val"):  # before any training
         raise SystemExit(f"no {args.sequence!r} trials in the train or val split of {args.dataset}")

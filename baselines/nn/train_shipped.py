@@ -248,13 +248,13 @@ def main(argv: list[str] | None = None) -> None:
         print(curves(args.models, args.datasets, runs, args.before, args.curves))
         return
     micro = {k: int(v) for k, _, v in (item.partition(":") for item in args.micro_batch)}
-    from imubench.training.config import parse_field
+    from imubench.training.config import parse_assignment
 
     sets: dict[str, dict[str, Any]] = {}
     for item in args.set:
         model, _, assignment = item.partition(":")
-        field, _, value = assignment.partition("=")
-        sets.setdefault(model, {})[field] = parse_field(field, value)
+        field, value = parse_assignment(assignment)
+        sets.setdefault(model, {})[field] = value
     # Seed-major order: every pair's first seed before any second seed, so a short session ships every pair.
     tasks: list[Task] = [(m, d, s, args.recipe, str(runs), micro.get(m), sets.get(m, {})) for s in args.seeds
                          for m in args.models for d in args.datasets]  # fmt: skip

@@ -68,19 +68,13 @@ def train(
     Every option that changes the result is recorded in the provenance's command, so a run reproduces from
     its own record.
     """
-    from imubench.errors import InputError
     from imubench.estimators import make_estimator
     from imubench.training import train as run_training
     from imubench.training.command import training_command
-    from imubench.training.config import parse_field
+    from imubench.training.config import parse_assignment, parse_field
     from imubench.training.config import recipe as named_recipe
 
-    overrides: dict[str, object] = {}
-    for item in set_fields or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise InputError(f"--set expects field=value, got {item!r}")
-        overrides[key] = parse_field(key, value)
+    overrides: dict[str, object] = dict(parse_assignment(item) for item in set_fields or [])
     if window is not None:
         overrides["window"] = parse_field("window", window)
     explicit = {"epochs": epochs, "batch_size": batch, "loss": loss, "output": output, "seed": seed}

@@ -16,7 +16,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from imubench.errors import ProblemsError, UnknownNameError
+from imubench.errors import InputError, ProblemsError, UnknownNameError
 
 LOSSES = ("qad", "qdist", "mse", "relqad")
 OUTPUTS = ("quat", "6d", "euler")
@@ -153,6 +153,15 @@ def recipe(name: str = DEFAULT_RECIPE, **overrides: Any) -> TrainConfig:
 def nearest_recipe(config: TrainConfig) -> str:
     """The name of the named recipe ``config`` differs from in the fewest fields (``paper`` on a tie)."""
     return min(RECIPES, key=lambda name: (len(config.differences(RECIPES[name])), name != "paper"))
+
+
+def parse_assignment(item: str) -> tuple[str, Any]:
+    """``field=value`` (``imubench train --set``) as ``(field, value)``, the value read by :func:`parse_field`; an
+    item without ``=`` or without a field name is an error naming it."""
+    key, sep, value = item.partition("=")
+    if not sep or not key:
+        raise InputError(f"--set expects field=value, got {item!r}")
+    return key, parse_field(key, value)
 
 
 def parse_field(name: str, text: str) -> Any:
